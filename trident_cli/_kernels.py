@@ -1,0 +1,229 @@
+"""Compiled (numba) twins of :func:`trident_cli.kinematics.xi_dot` and the fixed-step integrator.
+
+Nothing here is public API: :mod:`trident_cli.simulate` wraps it.  The right-hand side exploits the
+structure of eq. (1): in Case 1 each branch's joint rates follow from the body twist by forward
+substitution (B is lower-triangular per branch, diagonal -d); in Case 2 the three proximal wheels
+alone fix the twist (a 3x3 solve by Cramer's rule), then the same substitution gives the hinges.
+Compiled code is cached on disk (``cache=True``) so that the command line starts quickly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STATUS_OK = 0
+STATUS_SINGULAR = 1
+
+
+@njit(cache=True, fastmath=False)
+def rhs(xi, u, case, N, rb, L, d, beta, out, work):
+    """xi_dot = F(xi) u into ``out``; returns the proximal block's determinant (Case 2) or 1.0.
+
+    ``work`` is scratch of shape (4, 3, N): cos psi, sin psi, e.W, psidot.
+    """
+    n = 3 * N
+    cs = work[0]
+    sn = work[1]
+    ew = work[2]
+    pd = work[3]
+    for i in range(3):
+        psi = beta[i]
+        px = rb * np.cos(beta[i])
+        py = rb * np.sin(beta[i])
+        for j in range(N):
+            psi += xi[3 * j + i]
+            c = np.cos(psi)
+            s = np.sin(psi)
+            cs[i, j] = c
+            sn[i, j] = s
+            ew[i, j] = c * (px + d * c) + s * (py + d * s)
+            px += L * c
+            py += L * s
+    th = xi[n + 2]
+    ct = np.cos(th)
+    st = np.sin(th)
+    det = 1.0
+    if case == 1:
+        vx = ct * u[0] + st * u[1]
+        vy = -st * u[0] + ct * u[1]
+        om = u[2]
+    else:
+        a00 = -sn[0, 0]
+        a01 = cs[0, 0]
+        a02 = ew[0, 0]
+        a10 = -sn[1, 0]
+        a11 = cs[1, 0]
+        a12 = ew[1, 0]
+        a20 = -sn[2, 0]
+        a21 = cs[2, 0]
+        a22 = ew[2, 0]
+        c00 = a11 * a22 - a12 * a21
+        c01 = a12 * a20 - a10 * a22
+        c02 = a10 * a21 - a11 * a20
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        b0 = -d * u[0]
+        b1 = -d * u[1]
+        b2 = -d * u[2]
+        vx = (c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2) / det
+        vy = (c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2) / det
+        om = (c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2) / det
+    for i in range(3):
+        for j in range(N):
+            if case == 2 and j == 0:
+                r = u[i]
+            else:
+                acc = -sn[i, j] * vx + cs[i, j] * vy + om * ew[i, j]
+                for m in range(j):
+                    acc += L * pd[i, m] * (cs[i, j] * cs[i, m] + sn[i, j] * sn[i, m])
+                r = -acc / d
+            pd[i, j] = r
+            if j == 0:
+                out[3 * j + i] = r
+            else:
+                out[3 * j + i] = r - pd[i, j - 1]
+    if case == 1:
+        out[n] = u[0]
+        out[n + 1] = u[1]
+        out[n + 2] = u[2]
+    else:
+        out[n] = ct * vx - st * vy
+        out[n + 1] = st * vx + ct * vy
+        out[n + 2] = om
+    return det
+
+
+@njit(cache=True)
+def margin(xi, N, rb, L, d, beta):
+    """Smallest singular value of the proximal block (rows [n_k, e_k . W_k]) at ``xi``'s shape."""
+    a = np.empty((3, 3))
+    for i in range(3):
+        psi = beta[i] + xi[i]
+        c = np.cos(psi)
+        s = np.sin(psi)
+        px = rb * np.cos(beta[i])
+        py = rb * np.sin(beta[i])
+        a[i, 0] = -s
+        a[i, 1] = c
+        a[i, 2] = c * (px + d * c) + s * (py + d * s)
+    sv = np.linalg.svd(a)[1]
+    return sv[2]
+
+
+@njit(cache=True)
+def gait_input(K1, K2, eps, omega, tau, u):
+    """Eq. (11), (14): u = K1 ubar1 + K2 ubar2, ubar = eps omega [-sin omega tau, cos omega tau]."""
+    a = -eps * omega * np.sin(omega * tau)
+    b = eps * omega * np.cos(omega * tau)
+    for k in range(3):
+        u[k] = K1[k] * a + K2[k] * b
+
+
+@njit(cache=True)
+def prox_det_bound(xi, N, rb, L, d, beta):
+    """(det, ||A||_F^2) of the proximal block at ``xi``'s shape."""
+    a = np.empty((3, 3))
+    fro = 0.0
+    for i in range(3):
+        psi = beta[i] + xi[i]
+        c = np.cos(psi)
+        s = np.sin(psi)
+        px = rb * np.cos(beta[i])
+        py = rb * np.sin(beta[i])
+        a[i, 0] = -s
+        a[i, 1] = c
+        a[i, 2] = c * (px + d * c) + s * (py + d * s)
+        fro += 1.0 + a[i, 2] * a[i, 2]
+    det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+           + a[0, 1] * (a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2])
+           + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+    return det, fro
+
+
+@njit(cache=True)
+def is_singular(xi, N, rb, L, d, beta, threshold):
+    """margin(xi) <= threshold, paying for the SVD only near singular postures.
+
+    |det| = s1 s2 s3 <= s3 (s1^2 + s2^2) / 2 <= s3 ||A||_F^2 / 2, so |det| > threshold ||A||_F^2 / 2
+    proves the margin s3 is above the threshold.
+    """
+    det, fro = prox_det_bound(xi, N, rb, L, d, beta)
+    if abs(det) > threshold * fro * 0.5:
+        return False
+    return margin(xi, N, rb, L, d, beta) <= threshold
+
+
+@njit(cache=True)
+def integrate_gait(
+    xi0, K1s, K2s, epss, omegas, case, N, rb, L, d, beta, steps, sample_every, threshold,
+    tab_a, tab_b, tab_c, poincare, traj_t, traj_x, traj_u, t0,
+):
+    """Integrate cycle by cycle with a fixed-step explicit Runge-Kutta method (tableau a, b, c).
+
+    Cycle k runs the gait (K1s[k], K2s[k], epss[k], omegas[k]) for one period in ``steps`` steps,
+    in cycle-local time.  ``poincare[k+1]`` receives xi after cycle k (the caller puts xi0 in
+    ``poincare[0]``).  Every ``sample_every`` steps the state, time and input go to ``traj_*``;
+    the first sample is xi0 at t0.  In Case 2 with ``threshold > 0`` the run stops after the first
+    step whose end state has a singularity margin <= threshold; that state is the last sample.
+
+    Returns (status, cycles completed, trajectory samples written, time reached).
+    """
+    n = xi0.shape[0]
+    ncyc = K1s.shape[0]
+    s = tab_b.shape[0]
+    k_st = np.empty((s, n))
+    work = np.empty((4, 3, N))
+    xi = xi0.copy()
+    y = np.empty(n)
+    u = np.empty(3)
+    du = np.empty(n)
+    nt = 0
+    cap = traj_t.shape[0]
+    if cap > 0:
+        traj_t[0] = t0
+        traj_x[0] = xi
+        gait_input(K1s[0], K2s[0], epss[0], omegas[0], 0.0, u)
+        traj_u[0] = u
+        nt = 1
+    count = 0
+    tc = t0
+    for cyc in range(ncyc):
+        K1 = K1s[cyc]
+        K2 = K2s[cyc]
+        eps = epss[cyc]
+        om = omegas[cyc]
+        T = 2.0 * np.pi / om
+        h = T / steps
+        for step in range(steps):
+            tau = step * h
+            for st in range(s):
+                for q in range(n):
+                    y[q] = xi[q]
+                for r in range(st):
+                    ar = tab_a[st, r]
+                    if ar != 0.0:
+                        for q in range(n):
+                            y[q] += h * ar * k_st[r, q]
+                gait_input(K1, K2, eps, om, tau + tab_c[st] * h, u)
+                rhs(y, u, case, N, rb, L, d, beta, du, work)
+                for q in range(n):
+                    k_st[st, q] = du[q]
+            for st in range(s):
+                bs = tab_b[st]
+                if bs != 0.0:
+                    for q in range(n):
+                        xi[q] += h * bs * k_st[st, q]
+            count += 1
+            tnow = tau + h
+            stop = case == 2 and threshold > 0.0 and is_singular(xi, N, rb, L, d, beta, threshold)
+            if (stop or count % sample_every == 0) and nt < cap:
+                gait_input(K1, K2, eps, om, tnow, u)
+                traj_t[nt] = tc + tnow
+                traj_x[nt] = xi
+                traj_u[nt] = u
+                nt += 1
+            if stop:
+                return STATUS_SINGULAR, cyc, nt, tc + tnow
+        poincare[cyc + 1] = xi
+        tc += T
+    return STATUS_OK, ncyc, nt, tc

@@ -1,0 +1,155 @@
+"""Gaits: the periodic input of eq. (11), (14), the exterior product equation (18) kappa <-> (K1, K2),
+and the area-rule prediction (15)-(17).
+
+A gait runs ``u(t) = K1 ubar1(t) + K2 ubar2(t)``, ``ubar = eps omega [-sin omega t, cos omega t]``,
+t measured from the start of the cycle, period ``T = 2 pi / omega`` (eq. (20) with its misprint
+corrected).  Over one cycle ``int u dt = 0``, and the first-order net motion is
+``pi eps^2 [g_bar1, g_bar2] = pi eps^2 (k12 g12 + k23 g23 + k31 g31)`` (eq. (15)-(17)) with
+``kappa = [k23, k31, k12] = K1 x K2`` (eq. (18)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import lie
+from .geometry import Geometry
+
+
+def _vec3(x, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {x!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class Kappa:
+    """The coefficients of the first-order brackets in eq. (17): [g_bar1, g_bar2] = k12 g12 + k23 g23 + k31 g31."""
+
+    k12: float
+    k23: float
+    k31: float
+
+    @classmethod
+    def from_cross(cls, v: np.ndarray) -> Kappa:
+        """From the vector of eq. (18), ordered [k23, k31, k12]."""
+        v = _vec3(v, "kappa")
+        return cls(k12=float(v[2]), k23=float(v[0]), k31=float(v[1]))
+
+    @classmethod
+    def from_pairs(cls, v: np.ndarray) -> Kappa:
+        """From [k12, k23, k31] (the order of eq. (24) and (28))."""
+        v = _vec3(v, "kappa")
+        return cls(k12=float(v[0]), k23=float(v[1]), k31=float(v[2]))
+
+    @property
+    def cross(self) -> np.ndarray:
+        """[k23, k31, k12] = K1 x K2 (eq. (18))."""
+        return np.array([self.k23, self.k31, self.k12])
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """[k12, k23, k31], the coefficients of g12, g23, g31."""
+        return np.array([self.k12, self.k23, self.k31])
+
+    def as_dict(self) -> dict[str, float]:
+        return {"k12": self.k12, "k23": self.k23, "k31": self.k31}
+
+
+def kappa_of(K1: np.ndarray, K2: np.ndarray) -> Kappa:
+    """kappa = K1 x K2 (eq. (17)-(18))."""
+    return Kappa.from_cross(np.cross(_vec3(K1, "K1"), _vec3(K2, "K2")))
+
+
+def canonical_K(kappa: Kappa) -> tuple[np.ndarray, np.ndarray]:
+    """A reproducible solution (K1, K2) of K1 x K2 = kappa (eq. (18)).
+
+    ``K1 = -sqrt|kappa| unit(P e_y)`` with P the projection onto the plane orthogonal to kappa
+    (``e_x`` instead of ``e_y`` when kappa is parallel to e_y), ``K2 = (kappa x K1) / |K1|^2``;
+    |K1| = |K2| = sqrt|kappa|.  kappa = (0.338, -0.338, 0) gives the paper's K1 = [0, -0.69, 0],
+    K2 = [0.49, 0, 0.49].  kappa = 0 gives K1 = K2 = 0 (no motion).
+    """
+    k = kappa.cross
+    norm = float(np.linalg.norm(k))
+    if norm == 0.0:
+        return np.zeros(3), np.zeros(3)
+    khat = k / norm
+    P = np.eye(3) - np.outer(khat, khat)
+    ref = P @ np.array([0.0, 1.0, 0.0])
+    if np.linalg.norm(ref) < 1e-12:
+        ref = P @ np.array([1.0, 0.0, 0.0])
+    K1 = -np.sqrt(norm) * ref / np.linalg.norm(ref)
+    K2 = np.cross(k, K1) / (K1 @ K1)
+    return K1, K2
+
+
+@dataclass(frozen=True, eq=False)
+class Gait:
+    """One cycle's input (eq. (11), (14)): K1, K2 (3,), amplitude epsilon, angular frequency omega."""
+
+    K1: np.ndarray
+    K2: np.ndarray
+    epsilon: float
+    omega: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K1", _vec3(self.K1, "K1"))
+        object.__setattr__(self, "K2", _vec3(self.K2, "K2"))
+        if not (np.isfinite(self.epsilon) and self.epsilon >= 0):
+            raise ValueError(f"epsilon must be a finite number >= 0, got {self.epsilon!r}")
+        if not (np.isfinite(self.omega) and self.omega > 0):
+            raise ValueError(f"omega must be a finite number > 0, got {self.omega!r}")
+        object.__setattr__(self, "epsilon", float(self.epsilon))
+        object.__setattr__(self, "omega", float(self.omega))
+
+    @classmethod
+    def from_kappa(cls, kappa: Kappa, epsilon: float, omega: float = 1.0) -> Gait:
+        """The gait with the canonical (K1, K2) of :func:`canonical_K`."""
+        K1, K2 = canonical_K(kappa)
+        return cls(K1, K2, epsilon, omega)
+
+    @property
+    def period(self) -> float:
+        """T = 2 pi / omega."""
+        return 2.0 * np.pi / self.omega
+
+    @property
+    def kappa(self) -> Kappa:
+        return kappa_of(self.K1, self.K2)
+
+    def ubar(self, t: np.ndarray) -> np.ndarray:
+        """ubar(t) of eq. (14), cycle-local t (...,) -> (..., 2)."""
+        t = np.asarray(t, dtype=float)
+        a = self.epsilon * self.omega
+        return np.stack([-a * np.sin(self.omega * t), a * np.cos(self.omega * t)], axis=-1)
+
+    def input(self, t: np.ndarray) -> np.ndarray:
+        """u(t) of eq. (11), cycle-local t (...,) -> (..., 3)."""
+        ub = self.ubar(t)
+        return ub[..., :1] * self.K1 + ub[..., 1:] * self.K2
+
+    def integral(self, t: np.ndarray) -> np.ndarray:
+        """int_0^t u dt = eps (K1 (cos omega t - 1) + K2 sin omega t): (...,) -> (..., 3).
+
+        In Case 2 this is phi_.1(t) - phi_.1(0): the root joints trace an ellipse centred at
+        phi_.1(0) - eps K1.  In Case 1 it is the pose change w(t) - w(0).
+        """
+        t = np.asarray(t, dtype=float)[..., None]
+        w = self.omega
+        return self.epsilon * (self.K1 * (np.cos(w * t) - 1.0) + self.K2 * np.sin(w * t))
+
+    def as_dict(self) -> dict:
+        return {"K1": self.K1.tolist(), "K2": self.K2.tolist(), "epsilon": self.epsilon, "omega": self.omega}
+
+
+def area_rule(geom: Geometry, xi: np.ndarray, gait: Gait, case: int) -> np.ndarray:
+    """First-order change of xi over one cycle, pi eps^2 [g_bar1, g_bar2](xi) (eq. (15)-(16)).
+
+    ``xi`` (n,) or a batch (n, M).  Exact brackets (no finite differences); the true change differs
+    by O(eps^3).
+    """
+    br = lie.evaluate(lie.area_bracket(geom, gait.K1, gait.K2, case), xi)
+    return np.pi * gait.epsilon**2 * br

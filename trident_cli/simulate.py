@@ -1,0 +1,307 @@
+"""The fast simulator of eq. (4) and (8) under gaits or any input, and its named result.
+
+Contract (kept small, in the spirit of scipy's ``solve_ivp``):
+
+* :func:`simulate` integrates a gait (or one gait per cycle, a *schedule*) cycle by cycle with a
+  compiled fixed-step 8th-order Runge-Kutta method (the Dormand-Prince 8(5,3) weights, with a
+  whole number of steps per cycle, so every cycle ends exactly on the Poincare section t = kT);
+  the step count is chosen by step doubling on the largest-amplitude cycle unless given.
+* :func:`simulate_input` integrates any input function u(t) with scipy's adaptive DOP853 on the
+  same compiled right-hand side, with the singularity as a terminal event.
+* Both return a :class:`SimulationResult`: sample times, states and inputs, the Poincare samples
+  xi(kT) (one per completed cycle from k = 0), ``status`` and ``message``.
+
+In Case 2 the run stops at the first step whose end state's singularity margin is at or below
+``threshold`` (status ``"singular"``), keeping everything up to there.  Memory stays bounded: the
+trajectory is decimated to at most ``max_samples`` samples, the Poincare samples are kept in full.
+A Ctrl-C during :func:`simulate` ends the run between chunks with status ``"interrupted"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gait import Gait
+from .geometry import VERTEX_ANGLES, Geometry
+from .kinematics import CASE_ROOT, _check_case, explain_singularity
+
+#: Default stop threshold on the Case-2 singularity margin.
+DEFAULT_THRESHOLD = 1e-3
+#: Default error target per cycle for the automatic step count (max-norm change under step doubling).
+DEFAULT_CYCLE_TOL = 1e-11
+_STEP_LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
+
+
+@dataclass
+class SimulationResult:
+    """What a simulation returns (arrays are copies the caller owns).
+
+    Attributes:
+      t: (M,) sample times; xi: (M, n) states; u: (M, 3) inputs at those times.
+      poincare: (K+1, n) xi(kT) for k = 0..K, K = ``cycles`` completed cycles.
+      status: "ok", "singular" or "interrupted"; message: a sentence saying what happened.
+      xi_end: (n,) the last state reached; t_end: its time.
+      steps_per_cycle: the fixed steps used per cycle (0 for :func:`simulate_input`).
+      margin_end: the singularity margin at ``xi_end``.
+    """
+
+    t: np.ndarray
+    xi: np.ndarray
+    u: np.ndarray
+    poincare: np.ndarray
+    cycles: int
+    status: str
+    message: str
+    xi_end: np.ndarray
+    t_end: float
+    case: int
+    steps_per_cycle: int
+    margin_end: float
+
+    @property
+    def success(self) -> bool:
+        return self.status == "ok"
+
+
+def _tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # scipy's own DOP853 coefficients: one trusted source for the weights (tested for 8th order).
+    from scipy.integrate._ivp import dop853_coefficients as dc
+
+    s = dc.N_STAGES
+    return (np.ascontiguousarray(dc.A[:s, :s], dtype=float), np.ascontiguousarray(dc.B, dtype=float),
+            np.ascontiguousarray(dc.C[:s], dtype=float))
+
+
+_TABLEAU: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def _kernels():
+    global _TABLEAU
+    from . import _kernels as k  # numba is imported only when something is simulated
+
+    if _TABLEAU is None:
+        _TABLEAU = _tableau()
+    return k, _TABLEAU
+
+
+def _schedule_arrays(gaits: Sequence[Gait]) -> tuple[np.ndarray, ...]:
+    K1s = np.ascontiguousarray([g.K1 for g in gaits], dtype=float).reshape(-1, 3)
+    K2s = np.ascontiguousarray([g.K2 for g in gaits], dtype=float).reshape(-1, 3)
+    eps = np.ascontiguousarray([g.epsilon for g in gaits], dtype=float)
+    om = np.ascontiguousarray([g.omega for g in gaits], dtype=float)
+    return K1s, K2s, eps, om
+
+
+def _geom_args(geom: Geometry) -> tuple:
+    return (int(geom.N), float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset),
+            np.ascontiguousarray(VERTEX_ANGLES, dtype=float))
+
+
+def margin(geom: Geometry, xi: np.ndarray) -> float:
+    """Singularity margin at ``xi`` (compiled; equals :func:`trident_cli.kinematics.singularity_margin`)."""
+    k, _ = _kernels()
+    return float(k.margin(np.ascontiguousarray(xi, dtype=float), *_geom_args(geom)))
+
+
+def _one_cycle(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int) -> np.ndarray:
+    k, tab = _kernels()
+    arrs = _schedule_arrays([gait])
+    P = np.zeros((2, xi0.size))
+    P[0] = xi0
+    empty = (np.zeros(0), np.zeros((0, xi0.size)), np.zeros((0, 3)))
+    k.integrate_gait(xi0, *arrs, int(case), *_geom_args(geom), int(steps), 1, 0.0, *tab, P, *empty, 0.0)
+    return P[1]
+
+
+def choose_steps(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: float = DEFAULT_CYCLE_TOL) -> int:
+    """Smallest step count per cycle from a ladder whose one-cycle result moves by <= ``tol`` when
+    the steps are doubled (an 8th-order method: that change is the error estimate)."""
+    xi0 = np.ascontiguousarray(xi0, dtype=float)
+    prev = None
+    for n in _STEP_LADDER:
+        x = _one_cycle(geom, xi0, gait, case, n) if prev is None else prev
+        x2 = _one_cycle(geom, xi0, gait, case, 2 * n)
+        if np.all(np.isfinite(x2)) and np.max(np.abs(x - x2)) <= tol * max(1.0, np.max(np.abs(x2))):
+            return n
+        prev = x2 if 2 * n in _STEP_LADDER else None
+    return _STEP_LADDER[-1]
+
+
+def simulate(
+    geom: Geometry,
+    xi0: np.ndarray,
+    gait: Gait | Sequence[Gait],
+    cycles: int | None = None,
+    case: int = CASE_ROOT,
+    *,
+    steps_per_cycle: int | None = None,
+    samples_per_cycle: int = 32,
+    max_samples: int = 200_000,
+    threshold: float = DEFAULT_THRESHOLD,
+    cycle_tol: float = DEFAULT_CYCLE_TOL,
+    chunk_cycles: int = 200,
+    progress: Callable[[int, int], None] | None = None,
+    t0: float = 0.0,
+) -> SimulationResult:
+    """Integrate eq. (8) (``case=2``, u = root rates) or eq. (4) (``case=1``, u = base velocity).
+
+    ``gait``: one :class:`~trident_cli.gait.Gait` repeated for ``cycles`` cycles, or a schedule
+    (one gait per cycle; ``cycles`` then defaults to its length).  ``xi0`` (n,) with n = 3N+3.
+    ``progress(done, total)`` is called after every chunk of ``chunk_cycles`` cycles.
+    A Case-2 start at or below ``threshold`` raises :class:`~trident_cli.kinematics.SingularPostureError`.
+    """
+    from .kinematics import SingularPostureError
+
+    _check_case(case)
+    xi0 = np.ascontiguousarray(np.asarray(xi0, dtype=float).reshape(-1))
+    if xi0.size != geom.n_state or not np.all(np.isfinite(xi0)):
+        raise ValueError(f"xi0 must be {geom.n_state} finite numbers, got shape {xi0.shape}")
+    schedule = [gait] if isinstance(gait, Gait) else list(gait)
+    if cycles is None:
+        cycles = len(schedule)
+    if isinstance(gait, Gait):
+        schedule = schedule * cycles
+    elif len(schedule) < cycles:
+        raise ValueError(f"the schedule has {len(schedule)} gaits for {cycles} cycles")
+    schedule = schedule[:cycles]
+    k, tab = _kernels()
+    g_args = _geom_args(geom)
+    if case == CASE_ROOT and threshold > 0 and k.margin(xi0, *g_args) <= threshold:
+        raise SingularPostureError(explain_singularity(geom, xi0[: geom.n_shape]).message)
+    n = xi0.size
+    if cycles == 0:
+        m = float(k.margin(xi0, *g_args))
+        return SimulationResult(np.array([t0]), xi0[None].copy(), np.zeros((1, 3)), xi0[None].copy(), 0, "ok",
+                                "no cycles to run", xi0.copy(), t0, case, 0, m)
+    if steps_per_cycle is None:
+        amp = [g.epsilon * (np.linalg.norm(g.K1) + np.linalg.norm(g.K2)) * g.omega for g in schedule]
+        steps = choose_steps(geom, xi0, schedule[int(np.argmax(amp))], case, cycle_tol)
+    else:
+        steps = int(steps_per_cycle)
+    spc = max(1, min(samples_per_cycle, steps, max_samples // max(cycles, 1)))
+    sample_every = max(1, steps // spc)
+    steps = sample_every * -(-steps // sample_every)  # a whole number of samples per cycle
+    per_cycle = steps // sample_every
+    cap = per_cycle * cycles + 2
+    tt, tx, tu = np.empty(cap), np.empty((cap, n)), np.empty((cap, 3))
+    P = np.empty((cycles + 1, n))
+    P[0] = xi0
+    K1s, K2s, eps, om = _schedule_arrays(schedule)
+    done, nt, t, status = 0, 0, t0, k.STATUS_OK
+    xi = xi0.copy()
+    interrupted = False
+    try:
+        while done < cycles:
+            m = min(chunk_cycles, cycles - done)
+            sl = slice(done, done + m)
+            Pc = np.empty((m + 1, n))
+            Pc[0] = xi
+            # the first sample of every chunk after the first repeats the previous chunk's last
+            first = nt if done == 0 else nt - 1
+            status, c_done, w, t = k.integrate_gait(
+                xi, K1s[sl], K2s[sl], eps[sl], om[sl], int(case), *g_args, int(steps), int(sample_every),
+                float(threshold if case == CASE_ROOT else 0.0), *tab, Pc,
+                tt[first:], tx[first:], tu[first:], float(t),
+            )
+            nt = first + w
+            P[done + 1 : done + 1 + c_done] = Pc[1 : c_done + 1]
+            done += c_done
+            xi = tx[nt - 1].copy()
+            if progress is not None:
+                progress(done, cycles)
+            if status != k.STATUS_OK:
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    xi_end = tx[nt - 1].copy()
+    m_end = float(k.margin(xi_end, *g_args))
+    if interrupted:
+        st, msg = "interrupted", f"interrupted after {done} of {cycles} cycles"
+    elif status == k.STATUS_SINGULAR:
+        st = "singular"
+        msg = (f"stopped at t = {t:.6g} in cycle {done} of {cycles}: singularity margin {m_end:.3e} <= "
+               f"threshold {threshold:.1e}. " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
+    else:
+        st, msg = "ok", f"completed {cycles} cycles"
+    return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), P[: done + 1].copy(), done, st, msg,
+                            xi_end, float(t), case, steps, m_end)
+
+
+def rhs_function(geom: Geometry, case: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The compiled state equation as a Python function ``(xi (n,), u (3,)) -> xi_dot (n,)``."""
+    k, _ = _kernels()
+    g_args = _geom_args(geom)
+    work = np.empty((4, 3, geom.N))
+    _check_case(case)
+
+    def f(xi: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = np.empty(geom.n_state)
+        k.rhs(np.ascontiguousarray(xi, dtype=float), np.ascontiguousarray(u, dtype=float), int(case),
+              *g_args, out, work)
+        return out
+
+    return f
+
+
+def simulate_input(
+    geom: Geometry,
+    xi0: np.ndarray,
+    u: Callable[[float], np.ndarray],
+    t_span: tuple[float, float],
+    case: int = CASE_ROOT,
+    *,
+    period: float | None = None,
+    t_eval: np.ndarray | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    max_step: float = np.inf,
+) -> SimulationResult:
+    """Integrate eq. (4) or (8) under any input ``u(t) -> (3,)`` with adaptive DOP853.
+
+    ``period``: if given, the Poincare samples are xi(t0 + k period).  In Case 2 the singularity
+    margin reaching ``threshold`` is a terminal event.
+    """
+    from scipy.integrate import solve_ivp
+
+    from .kinematics import SingularPostureError
+
+    xi0 = np.asarray(xi0, dtype=float).reshape(-1)
+    f = rhs_function(geom, case)
+    t0, t1 = map(float, t_span)
+    if case == CASE_ROOT and threshold > 0 and margin(geom, xi0) <= threshold:
+        raise SingularPostureError(explain_singularity(geom, xi0[: geom.n_shape]).message)
+    events = []
+    if case == CASE_ROOT and threshold > 0:
+        def singular(t, y):
+            return margin(geom, y) - threshold
+
+        singular.terminal = True
+        singular.direction = -1
+        events.append(singular)
+    if t_eval is None and period is not None:
+        t_eval = t0 + period * np.arange(0, int(np.floor((t1 - t0) / period + 1e-9)) + 1)
+    sol = solve_ivp(lambda t, y: f(y, u(t)), (t0, t1), xi0, method="DOP853", rtol=rtol, atol=atol,
+                    max_step=max_step, events=events or None, t_eval=t_eval, dense_output=period is not None)
+    ts, ys = sol.t, sol.y.T
+    t_end = float(sol.t_events[0][0]) if events and len(sol.t_events[0]) else float(ts[-1] if ts.size else t0)
+    xi_end = sol.sol(t_end) if sol.sol is not None else (ys[-1] if ys.size else xi0)
+    if events and len(sol.t_events[0]):
+        xi_end = sol.y_events[0][0]
+        status = "singular"
+        msg = f"stopped at t = {t_end:.6g}: " + explain_singularity(geom, xi_end[: geom.n_shape]).message
+    elif sol.status != 0:
+        status, msg = "failed", sol.message
+    else:
+        status, msg = "ok", "completed"
+    if period is not None:
+        kmax = int(np.floor((t_end - t0) / period + 1e-9))
+        P = np.array([sol.sol(t0 + k * period) for k in range(kmax + 1)])
+    else:
+        P, kmax = xi0[None].copy(), 0
+    us = np.array([u(t) for t in ts]).reshape(-1, 3)
+    return SimulationResult(ts, ys, us, P, kmax, status, msg, np.asarray(xi_end), t_end, case, 0,
+                            margin(geom, xi_end))
