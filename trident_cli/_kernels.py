@@ -154,6 +154,72 @@ def is_singular(xi, N, rb, L, d, beta, threshold):
 
 
 @njit(cache=True)
+def rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du, work):
+    """One explicit Runge-Kutta step of the gait-driven state equation, in place on ``xi``.
+
+    Generic over the state's dtype: with complex ``xi`` (and complex scratch) it propagates a
+    complex-step perturbation, which gives the step's exact derivative (see :func:`flow_jvp`).
+    """
+    n = xi.shape[0]
+    s = tab_b.shape[0]
+    for st in range(s):
+        for q in range(n):
+            y[q] = xi[q]
+        for r in range(st):
+            ar = tab_a[st, r]
+            if ar != 0.0:
+                for q in range(n):
+                    y[q] += h * ar * k_st[r, q]
+        gait_input(K1, K2, eps, om, tau + tab_c[st] * h, u)
+        rhs(y, u, case, N, rb, L, d, beta, du, work)
+        for q in range(n):
+            k_st[st, q] = du[q]
+    for st in range(s):
+        bs = tab_b[st]
+        if bs != 0.0:
+            for q in range(n):
+                xi[q] += h * bs * k_st[st, q]
+
+
+#: Size of the complex-step perturbation: small enough that its square vanishes against 1 in
+#: double precision (so the imaginary part is the exact directional derivative of every operation),
+#: large enough that nothing underflows.
+COMPLEX_STEP = 1e-100
+
+
+@njit(cache=True)
+def flow_jvp(xi0, V, K1, K2, eps, om, case, N, rb, L, d, beta, steps, tab_a, tab_b, tab_c, x_end, J):
+    """One gait cycle from ``xi0`` and its derivative along the columns of ``V`` (n, m).
+
+    The derivative is that of the discrete flow itself, propagated by complex-step
+    differentiation through every Runge-Kutta stage: no subtraction, so it is exact to rounding
+    (forward-mode differentiation of the integrator; it equals the variational equations solved by
+    the same method).  Writes the end state to ``x_end`` (n,) and D flow . V to ``J`` (n, m).
+    """
+    n = xi0.shape[0]
+    m = V.shape[1]
+    s = tab_b.shape[0]
+    T = 2.0 * np.pi / om
+    h = T / steps
+    xc = np.empty(n, dtype=np.complex128)
+    y = np.empty(n, dtype=np.complex128)
+    k_st = np.empty((s, n), dtype=np.complex128)
+    du = np.empty(n, dtype=np.complex128)
+    work = np.empty((4, 3, N), dtype=np.complex128)
+    u = np.empty(3)
+    for col in range(max(m, 1)):
+        for q in range(n):
+            xc[q] = xi0[q] + 1j * (COMPLEX_STEP * V[q, col] if m > 0 else 0.0)
+        for step in range(steps):
+            rk_step(xc, step * h, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du,
+                    work)
+        for q in range(n):
+            x_end[q] = xc[q].real
+            if m > 0:
+                J[q, col] = xc[q].imag / COMPLEX_STEP
+
+
+@njit(cache=True)
 def integrate_gait(
     xi0, K1s, K2s, epss, omegas, case, N, rb, L, d, beta, steps, sample_every, threshold,
     tab_a, tab_b, tab_c, poincare, traj_t, traj_x, traj_u, t0,
@@ -170,8 +236,7 @@ def integrate_gait(
     """
     n = xi0.shape[0]
     ncyc = K1s.shape[0]
-    s = tab_b.shape[0]
-    k_st = np.empty((s, n))
+    k_st = np.empty((tab_b.shape[0], n))
     work = np.empty((4, 3, N))
     xi = xi0.copy()
     y = np.empty(n)
@@ -196,23 +261,7 @@ def integrate_gait(
         h = T / steps
         for step in range(steps):
             tau = step * h
-            for st in range(s):
-                for q in range(n):
-                    y[q] = xi[q]
-                for r in range(st):
-                    ar = tab_a[st, r]
-                    if ar != 0.0:
-                        for q in range(n):
-                            y[q] += h * ar * k_st[r, q]
-                gait_input(K1, K2, eps, om, tau + tab_c[st] * h, u)
-                rhs(y, u, case, N, rb, L, d, beta, du, work)
-                for q in range(n):
-                    k_st[st, q] = du[q]
-            for st in range(s):
-                bs = tab_b[st]
-                if bs != 0.0:
-                    for q in range(n):
-                        xi[q] += h * bs * k_st[st, q]
+            rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du, work)
             count += 1
             tnow = tau + h
             stop = case == 2 and threshold > 0.0 and is_singular(xi, N, rb, L, d, beta, threshold)
