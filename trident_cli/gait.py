@@ -153,3 +153,15 @@ def area_rule(geom: Geometry, xi: np.ndarray, gait: Gait, case: int) -> np.ndarr
     """
     br = lie.evaluate(lie.area_bracket(geom, gait.K1, gait.K2, case), xi)
     return np.pi * gait.epsilon**2 * br
+
+
+def lead_in(gait: Gait) -> tuple[Gait, float]:
+    """The lead-in of a centred gait: (its input, its duration).
+
+    A gait's root-joint loop (Case 2) is centred at phi_.1(0) - eps K1 (see :meth:`Gait.integral`).
+    To centre it on the initial posture instead, the roots first move from phi_.1(0) to the loop's
+    start phi_.1(0) + eps K1 along a straight line with a smooth (1 - cos) profile over half a period:
+    ``u = eps omega (K1 / 2) sin(omega t)`` for t in [0, pi / omega), which is the input (14) of the
+    gait (K1' = -K1 / 2, K2' = 0) run for half a cycle.  The cycles then run the gait unchanged.
+    """
+    return Gait(-0.5 * gait.K1, np.zeros(3), gait.epsilon, gait.omega), np.pi / gait.omega

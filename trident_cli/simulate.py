@@ -305,3 +305,21 @@ def simulate_input(
     us = np.array([u(t) for t in ts]).reshape(-1, 3)
     return SimulationResult(ts, ys, us, P, kmax, status, msg, np.asarray(xi_end), t_end, case, 0,
                             margin(geom, xi_end))
+
+
+def concatenate(parts: Sequence[SimulationResult]) -> SimulationResult:
+    """Join consecutive runs (each starting where the previous ended) into one result.
+
+    The first sample and Poincare sample of every later part repeat the previous part's end and are
+    dropped; status, message and end state are the last part's.
+    """
+    if not parts:
+        raise ValueError("nothing to concatenate")
+    first, last = parts[0], parts[-1]
+    t = np.concatenate([first.t] + [p.t[1:] for p in parts[1:]])
+    xi = np.concatenate([first.xi] + [p.xi[1:] for p in parts[1:]])
+    u = np.concatenate([first.u] + [p.u[1:] for p in parts[1:]])
+    P = np.concatenate([first.poincare] + [p.poincare[1:] for p in parts[1:]])
+    return SimulationResult(t, xi, u, P, sum(p.cycles for p in parts), last.status, last.message,
+                            last.xi_end.copy(), last.t_end, last.case, max(p.steps_per_cycle for p in parts),
+                            last.margin_end)
