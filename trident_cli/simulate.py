@@ -67,12 +67,10 @@ class SimulationResult:
 
 
 def _tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    # scipy's own DOP853 coefficients: one trusted source for the weights (tested for 8th order).
-    from scipy.integrate._ivp import dop853_coefficients as dc
+    from . import _dop853 as dc
 
-    s = dc.N_STAGES
-    return (np.ascontiguousarray(dc.A[:s, :s], dtype=float), np.ascontiguousarray(dc.B, dtype=float),
-            np.ascontiguousarray(dc.C[:s], dtype=float))
+    return (np.ascontiguousarray(dc.A, dtype=float), np.ascontiguousarray(dc.B, dtype=float),
+            np.ascontiguousarray(dc.C, dtype=float))
 
 
 _TABLEAU: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -120,14 +118,30 @@ def choose_steps(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: fl
     """Smallest step count per cycle from a ladder whose one-cycle result moves by <= ``tol`` when
     the steps are doubled (an 8th-order method: that change is the error estimate)."""
     xi0 = np.ascontiguousarray(xi0, dtype=float)
-    prev = None
+    seen: dict[int, np.ndarray] = {}
+
+    def run(m: int) -> np.ndarray:
+        if m not in seen:
+            seen[m] = _one_cycle(geom, xi0, gait, case, m)
+        return seen[m]
+
     for n in _STEP_LADDER:
-        x = _one_cycle(geom, xi0, gait, case, n) if prev is None else prev
-        x2 = _one_cycle(geom, xi0, gait, case, 2 * n)
+        x, x2 = run(n), run(2 * n)
         if np.all(np.isfinite(x2)) and np.max(np.abs(x - x2)) <= tol * max(1.0, np.max(np.abs(x2))):
             return n
-        prev = x2 if 2 * n in _STEP_LADDER else None
     return _STEP_LADDER[-1]
+
+
+def _sampling(steps: int, cycles: int, samples_per_cycle: int, max_samples: int) -> tuple[int, int]:
+    """(steps between trajectory samples, cycles per chunk multiple) so that samples fall on cycle
+    ends, the step count is left as it is, and at most about ``max_samples`` samples are kept."""
+    want = max(1, min(samples_per_cycle, steps, max_samples // max(cycles, 1)))
+    if max_samples >= cycles:
+        # the smallest divisor of steps giving at most `want` samples per cycle
+        every = next(d for d in range(-(-steps // want), steps + 1) if steps % d == 0)
+        return every, 1
+    per = -(-cycles // max(max_samples, 1))  # sample once every `per` cycles
+    return steps * per, per
 
 
 def simulate(
@@ -162,11 +176,10 @@ def simulate(
     schedule = [gait] if isinstance(gait, Gait) else list(gait)
     if cycles is None:
         cycles = len(schedule)
-    if isinstance(gait, Gait):
-        schedule = schedule * cycles
-    elif len(schedule) < cycles:
-        raise ValueError(f"the schedule has {len(schedule)} gaits for {cycles} cycles")
-    schedule = schedule[:cycles]
+    if not isinstance(gait, Gait):
+        if len(schedule) < cycles:
+            raise ValueError(f"the schedule has {len(schedule)} gaits for {cycles} cycles")
+        schedule = schedule[:cycles]
     k, tab = _kernels()
     g_args = _geom_args(geom)
     if case == CASE_ROOT and threshold > 0 and k.margin(xi0, *g_args) <= threshold:
@@ -177,19 +190,27 @@ def simulate(
         return SimulationResult(np.array([t0]), xi0[None].copy(), np.zeros((1, 3)), xi0[None].copy(), 0, "ok",
                                 "no cycles to run", xi0.copy(), t0, case, 0, m)
     if steps_per_cycle is None:
-        amp = [g.epsilon * (np.linalg.norm(g.K1) + np.linalg.norm(g.K2)) * g.omega for g in schedule]
-        steps = choose_steps(geom, xi0, schedule[int(np.argmax(amp))], case, cycle_tol)
+        if isinstance(gait, Gait):
+            widest = gait
+        else:
+            amp = [g.epsilon * (np.linalg.norm(g.K1) + np.linalg.norm(g.K2)) * g.omega for g in schedule]
+            widest = schedule[int(np.argmax(amp))]
+        steps = choose_steps(geom, xi0, widest, case, cycle_tol)
     else:
         steps = int(steps_per_cycle)
-    spc = max(1, min(samples_per_cycle, steps, max_samples // max(cycles, 1)))
-    sample_every = max(1, steps // spc)
-    steps = sample_every * -(-steps // sample_every)  # a whole number of samples per cycle
-    per_cycle = steps // sample_every
-    cap = per_cycle * cycles + 2
+        if steps < 1:
+            raise ValueError(f"steps_per_cycle must be >= 1, got {steps_per_cycle}")
+    sample_every, chunk_unit = _sampling(steps, cycles, samples_per_cycle, max_samples)
+    chunk_cycles = max(chunk_unit, chunk_cycles - chunk_cycles % chunk_unit)
+    cap = (steps * cycles) // sample_every + 2
     tt, tx, tu = np.empty(cap), np.empty((cap, n)), np.empty((cap, 3))
     P = np.empty((cycles + 1, n))
     P[0] = xi0
-    K1s, K2s, eps, om = _schedule_arrays(schedule)
+    if isinstance(gait, Gait):
+        K1s, K2s = np.tile(gait.K1, (cycles, 1)), np.tile(gait.K2, (cycles, 1))
+        eps, om = np.full(cycles, gait.epsilon), np.full(cycles, gait.omega)
+    else:
+        K1s, K2s, eps, om = _schedule_arrays(schedule)
     done, nt, t, status = 0, 0, t0, k.STATUS_OK
     xi = xi0.copy()
     interrupted = False
