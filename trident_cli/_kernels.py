@@ -16,7 +16,7 @@ STATUS_OK = 0
 STATUS_SINGULAR = 1
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def rhs(xi, u, case, N, rb, L, d, beta, out, work):
     """xi_dot = F(xi) u into ``out``; returns the proximal block's determinant (Case 2) or 1.0.
 
@@ -159,9 +159,13 @@ def rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, 
 
     Generic over the state's dtype: with complex ``xi`` (and complex scratch) it propagates a
     complex-step perturbation, which gives the step's exact derivative (see :func:`flow_jvp`).
+    Returns True when the proximal determinant (Case 2) changed sign, or vanished, between the
+    stages: the step crossed a singular posture even if its end state looks regular.
     """
     n = xi.shape[0]
     s = tab_b.shape[0]
+    det0 = 1.0
+    crossed = False
     for st in range(s):
         for q in range(n):
             y[q] = xi[q]
@@ -171,7 +175,11 @@ def rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, 
                 for q in range(n):
                     y[q] += h * ar * k_st[r, q]
         gait_input(K1, K2, eps, om, tau + tab_c[st] * h, u)
-        rhs(y, u, case, N, rb, L, d, beta, du, work)
+        det = rhs(y, u, case, N, rb, L, d, beta, du, work).real
+        if st == 0:
+            det0 = det
+        elif not det * det0 > 0.0:
+            crossed = True
         for q in range(n):
             k_st[st, q] = du[q]
     for st in range(s):
@@ -179,6 +187,7 @@ def rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, 
         if bs != 0.0:
             for q in range(n):
                 xi[q] += h * bs * k_st[st, q]
+    return crossed
 
 
 #: Size of the complex-step perturbation: small enough that its square vanishes against 1 in
@@ -188,13 +197,15 @@ COMPLEX_STEP = 1e-100
 
 
 @njit(cache=True)
-def flow_jvp(xi0, V, K1, K2, eps, om, case, N, rb, L, d, beta, steps, tab_a, tab_b, tab_c, x_end, J):
-    """One gait cycle from ``xi0`` and its derivative along the columns of ``V`` (n, m).
+def flow_jvp(xi0, V, W, K1, K2, eps, om, case, N, rb, L, d, beta, steps, tab_a, tab_b, tab_c, x_end, J):
+    """One gait cycle from ``xi0`` and its derivatives along m directions.
 
-    The derivative is that of the discrete flow itself, propagated by complex-step
-    differentiation through every Runge-Kutta stage: no subtraction, so it is exact to rounding
-    (forward-mode differentiation of the integrator; it equals the variational equations solved by
-    the same method).  Writes the end state to ``x_end`` (n,) and D flow . V to ``J`` (n, m).
+    Direction c perturbs the initial state by ``V[:, c]`` (n, m) and the gait by ``W[:, c]``
+    (6, m: dK1 then dK2).  The derivative is that of the discrete flow itself, propagated by
+    complex-step differentiation through every Runge-Kutta stage: no subtraction, so it is exact to
+    rounding (forward-mode differentiation of the integrator; for state directions it equals the
+    variational equations solved by the same method).  Writes the end state to ``x_end`` (n,) and
+    the derivatives to ``J`` (n, m).
     """
     n = xi0.shape[0]
     m = V.shape[1]
@@ -206,13 +217,18 @@ def flow_jvp(xi0, V, K1, K2, eps, om, case, N, rb, L, d, beta, steps, tab_a, tab
     k_st = np.empty((s, n), dtype=np.complex128)
     du = np.empty(n, dtype=np.complex128)
     work = np.empty((4, 3, N), dtype=np.complex128)
-    u = np.empty(3)
+    u = np.empty(3, dtype=np.complex128)
+    K1c = np.empty(3, dtype=np.complex128)
+    K2c = np.empty(3, dtype=np.complex128)
     for col in range(max(m, 1)):
         for q in range(n):
             xc[q] = xi0[q] + 1j * (COMPLEX_STEP * V[q, col] if m > 0 else 0.0)
+        for q in range(3):
+            K1c[q] = K1[q] + 1j * (COMPLEX_STEP * W[q, col] if m > 0 else 0.0)
+            K2c[q] = K2[q] + 1j * (COMPLEX_STEP * W[q + 3, col] if m > 0 else 0.0)
         for step in range(steps):
-            rk_step(xc, step * h, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du,
-                    work)
+            rk_step(xc, step * h, h, K1c, K2c, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u,
+                    du, work)
         for q in range(n):
             x_end[q] = xc[q].real
             if m > 0:
@@ -229,8 +245,9 @@ def integrate_gait(
     Cycle k runs the gait (K1s[k], K2s[k], epss[k], omegas[k]) for one period in ``steps`` steps,
     in cycle-local time.  ``poincare[k+1]`` receives xi after cycle k (the caller puts xi0 in
     ``poincare[0]``).  Every ``sample_every`` steps the state, time and input go to ``traj_*``;
-    the first sample is xi0 at t0.  In Case 2 with ``threshold > 0`` the run stops after the first
-    step whose end state has a singularity margin <= threshold; that state is the last sample.
+    the first sample is xi0 at t0.  In Case 2 with ``threshold > 0`` the run stops before the first
+    step that ends at a singularity margin <= threshold or crosses det = 0 on the way; the state
+    before that step is the last sample (the caller refines the stop within the step).
 
     Returns (status, cycles completed, trajectory samples written, time reached).
     """
@@ -240,6 +257,7 @@ def integrate_gait(
     work = np.empty((4, 3, N))
     xi = xi0.copy()
     y = np.empty(n)
+    y0 = np.empty(n)
     u = np.empty(3)
     du = np.empty(n)
     nt = 0
@@ -261,18 +279,30 @@ def integrate_gait(
         h = T / steps
         for step in range(steps):
             tau = step * h
-            rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du, work)
+            for q in range(n):
+                y0[q] = xi[q]
+            crossed = rk_step(xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u,
+                              du, work)
             count += 1
             tnow = tau + h
-            stop = case == 2 and threshold > 0.0 and is_singular(xi, N, rb, L, d, beta, threshold)
-            if (stop or count % sample_every == 0) and nt < cap:
+            if case == 2 and threshold > 0.0 and (crossed or is_singular(xi, N, rb, L, d, beta, threshold)):
+                # the step reached or passed a singular posture: keep the state before it, for the caller
+                # to find where within the step the margin first falls to the threshold
+                for q in range(n):
+                    xi[q] = y0[q]
+                if nt < cap and (count - 1) % sample_every != 0:
+                    traj_t[nt] = tc + tau
+                    traj_x[nt] = xi
+                    gait_input(K1, K2, eps, om, tau, u)
+                    traj_u[nt] = u
+                    nt += 1
+                return STATUS_SINGULAR, cyc, nt, tc + tau
+            if count % sample_every == 0 and nt < cap:
                 gait_input(K1, K2, eps, om, tnow, u)
                 traj_t[nt] = tc + tnow
                 traj_x[nt] = xi
                 traj_u[nt] = u
                 nt += 1
-            if stop:
-                return STATUS_SINGULAR, cyc, nt, tc + tnow
         poincare[cyc + 1] = xi
         tc += T
     return STATUS_OK, ncyc, nt, tc

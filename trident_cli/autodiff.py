@@ -102,6 +102,14 @@ def cos(x: Any) -> Any:
     return np.cos(x)
 
 
+def sqrt(x: Any) -> Any:
+    """sqrt for floats, arrays and Duals (x > 0 where differentiated)."""
+    if isinstance(x, Dual):
+        r = sqrt(x.re)
+        return Dual(x.tag, r, x.eps / (2.0 * r))
+    return np.sqrt(x)
+
+
 def _tangent(y: Any, tag: int) -> Any:
     if isinstance(y, Dual) and y.tag == tag:
         return y.eps

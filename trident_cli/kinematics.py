@@ -253,15 +253,18 @@ def explain_singularity(geom: Geometry, phi: np.ndarray) -> SingularityReport:
     # Axle k: points q with e_k . (q - W_k) = 0.  Least-squares common point of the three lines.
     E = np.stack([np.cos(psi), np.sin(psi)], axis=-1)
     rhs = np.einsum("kd,kd->k", E, W)
-    sv = np.linalg.svd(E, compute_uv=False)
     shape = ", ".join(f"{a:.4f}" for a in phi)
-    if sv[-1] < 1e-6 * max(sv[0], 1.0):
+    q, *_ = np.linalg.lstsq(E, rhs, rcond=None)
+    spread = float(np.max(np.abs(E @ q - rhs)))
+    size = geom.body_radius + geom.N * geom.link_length
+    sv = np.linalg.svd(E, compute_uv=False)
+    # parallel axles meet "at infinity": no finite point lies on all three
+    if sv[-1] < 1e-6 * max(sv[0], 1.0) or spread > 1e-3 * size or np.linalg.norm(q) > 1e3 * size:
         kind, point = "parallel", None
-        why = "the three proximal wheel axles are parallel, so a sideways translation of the body is not resisted"
+        why = ("the three proximal wheel axles are (nearly) parallel, so a translation of the body along the "
+               "wheels' common rolling direction is not resisted")
     else:
-        q, *_ = np.linalg.lstsq(E, rhs, rcond=None)
         kind, point = "concurrent", (float(q[0]), float(q[1]))
-        spread = float(np.max(np.abs(E @ q - rhs)))
         why = (
             f"the three proximal wheel axles (nearly) meet in one point, body frame "
             f"({q[0]:.4f}, {q[1]:.4f}) (largest miss {spread:.2e}), so a rotation of the body about "
@@ -275,7 +278,11 @@ def explain_singularity(geom: Geometry, phi: np.ndarray) -> SingularityReport:
     return SingularityReport(margin=margin, kind=kind, point=point, message=message)
 
 
-def check_regular(geom: Geometry, phi: np.ndarray, threshold: float = 0.0) -> float:
+#: Margins at or below this are singular to rounding (the exact zero computes as ~1e-16).
+SINGULAR_EPS = 1e-12
+
+
+def check_regular(geom: Geometry, phi: np.ndarray, threshold: float = SINGULAR_EPS) -> float:
     """Return the singularity margin, raising :class:`SingularPostureError` when it is <= ``threshold``."""
     margin = singularity_margin(geom, phi)
     if not margin > threshold:

@@ -71,7 +71,9 @@ def word_field(fields: Sequence[Field], word: str) -> Field:
 def evaluate(f: Field, xi: np.ndarray) -> np.ndarray:
     """Evaluate a field at ``xi`` (n,) or at a batch ``xi`` (n, M) -> (n,) or (n, M)."""
     xi = np.asarray(xi, dtype=float)
-    return np.array(f(list(xi)), dtype=float)
+    comps = f(list(xi))
+    # constant components (an input row, a zero tangent) come back as scalars: broadcast them
+    return np.array(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in comps]), dtype=float)
 
 
 def bracket_values(geom: Geometry, xi: np.ndarray, case: int, words: Sequence[str]) -> np.ndarray:
@@ -106,16 +108,21 @@ def larc(
     case: int = CASE_BASE,
     words: Sequence[str] = LARC_WORDS,
     tol: float = 1e-8,
+    zero_tol: float = 1e-10,
 ) -> LarcResult:
     """LARC test (eq. (10)): rank of the span of g1, g2, g3, g12, g23, g31, g121, g122, g311 at ``xi``.
 
     Each field is scaled to unit length before the singular values are taken, so the rank does not
     depend on how long the brackets happen to be; the rank counts singular values above ``tol``
-    times the largest.  A field that vanishes identically is kept as a zero column.
+    times the largest.  A field shorter than ``zero_tol`` times the longest is taken to vanish (a zero
+    column): brackets that are zero in exact arithmetic come out as rounding noise.
     """
     F = bracket_values(geom, xi, case, words)
     norms = np.linalg.norm(F, axis=0)
-    U = np.divide(F, norms, out=np.zeros_like(F), where=norms > 0)
+    # a bracket that vanishes identically comes out as rounding noise: scaled to unit length it
+    # would be a random direction and inflate the rank, so it counts as zero
+    keep = norms > zero_tol * max(float(norms.max()), 1e-300)
+    U = np.divide(F, norms, out=np.zeros_like(F), where=keep)
     sv = np.linalg.svd(U, compute_uv=False)
     rank = int(np.sum(sv > tol * sv[0])) if sv[0] > 0 else 0
     return LarcResult(tuple(words), F, U, sv, rank, tol)

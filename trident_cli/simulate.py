@@ -135,12 +135,13 @@ def choose_steps(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: fl
 def _sampling(steps: int, cycles: int, samples_per_cycle: int, max_samples: int) -> tuple[int, int]:
     """(steps between trajectory samples, cycles per chunk multiple) so that samples fall on cycle
     ends, the step count is left as it is, and at most about ``max_samples`` samples are kept."""
-    want = max(1, min(samples_per_cycle, steps, max_samples // max(cycles, 1)))
-    if max_samples >= cycles:
+    budget = max(max_samples - 1, 1)  # the start sample comes on top of one per sampling point
+    want = max(1, min(samples_per_cycle, steps, budget // max(cycles, 1)))
+    if budget >= cycles:
         # the smallest divisor of steps giving at most `want` samples per cycle
         every = next(d for d in range(-(-steps // want), steps + 1) if steps % d == 0)
         return every, 1
-    per = -(-cycles // max(max_samples, 1))  # sample once every `per` cycles
+    per = -(-cycles // budget)  # sample once every `per` cycles
     return steps * per, per
 
 
@@ -239,16 +240,72 @@ def simulate(
         interrupted = True
     xi_end = tx[nt - 1].copy()
     m_end = float(k.margin(xi_end, *g_args))
+
+    def tc_of(c: int) -> float:
+        """Start time of cycle c."""
+        return t0 + float(np.sum(2.0 * np.pi / om[:c]))
     if interrupted:
         st, msg = "interrupted", f"interrupted after {done} of {cycles} cycles"
     elif status == k.STATUS_SINGULAR:
         st = "singular"
-        msg = (f"stopped at t = {t:.6g} in cycle {done} of {cycles}: singularity margin {m_end:.3e} <= "
-               f"threshold {threshold:.1e}. " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
+        g_c = gait if isinstance(gait, Gait) else schedule[done]
+        tc = tc_of(done)
+        hit = _first_hit(geom, P[done], g_c, t - tc, g_c.period / steps, threshold)
+        if hit is not None:
+            # finish at the first instant in the step where the margin falls to the threshold
+            x_star = _partial_step(geom, xi_end, g_c, t - tc, hit - (t - tc), case)
+            tt_, tx_, tu_ = np.append(tt[:nt], tc + hit), np.vstack([tx[:nt], x_star]), np.vstack([tu[:nt], g_c.input(hit)])
+            xi_end, t = x_star, tc + hit
+            m_end = float(k.margin(xi_end, *g_args))
+        else:
+            tt_, tx_, tu_ = tt[:nt], tx[:nt], tu[:nt]
+        msg = (f"stopped at t = {t:.6g} in cycle {done} of {cycles}: singularity margin {m_end:.3e} "
+               f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
+        return SimulationResult(tt_.copy(), tx_.copy(), tu_.copy(), P[: done + 1].copy(), done, st, msg, xi_end.copy(),
+                                float(t), case, steps, m_end)
     else:
         st, msg = "ok", f"completed {cycles} cycles"
     return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), P[: done + 1].copy(), done, st, msg,
                             xi_end, float(t), case, steps, m_end)
+
+
+def _first_hit(geom: Geometry, xi_cycle: np.ndarray, gait: Gait, tau: float, h: float, threshold: float
+               ) -> float | None:
+    """First cycle-local time in [tau, tau + h] where the Case-2 margin falls to ``threshold`` or the
+    proximal determinant changes sign, on the roots' closed-form path phi_.1(cycle start) + int_0^t u
+    (the margin depends on the roots alone).  None if there is none."""
+    k, _ = _kernels()
+    g_args = _geom_args(geom)
+    x = np.array(xi_cycle, dtype=float)
+
+    def state(s: float) -> np.ndarray:
+        x[:3] = xi_cycle[:3] + gait.integral(s)
+        return x
+
+    sign0 = np.sign(k.prox_det_bound(state(tau), *g_args)[0])
+
+    def bad(s: float) -> bool:
+        det = k.prox_det_bound(state(s), *g_args)[0]
+        return bool(np.sign(det) != sign0 or k.margin(state(s), *g_args) <= threshold)
+
+    grid = np.linspace(tau, tau + h, 65)
+    for a, b in zip(grid[:-1], grid[1:]):
+        if bad(b):
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                a, b = (a, m) if bad(m) else (m, b)
+            return float(b)
+    return None
+
+
+def _partial_step(geom: Geometry, xi: np.ndarray, gait: Gait, tau: float, h: float, case: int) -> np.ndarray:
+    """One Runge-Kutta step of length h (<= the run's step) from ``xi`` at cycle-local time tau."""
+    k, tab = _kernels()
+    n = geom.n_state
+    x = np.array(xi, dtype=float)
+    k.rk_step(x, float(tau), float(h), gait.K1, gait.K2, gait.epsilon, gait.omega, int(case), *_geom_args(geom), *tab,
+              np.empty(n), np.empty((tab[1].size, n)), np.empty(3), np.empty(n), np.empty((4, 3, geom.N)))
+    return x
 
 
 def rhs_function(geom: Geometry, case: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -297,21 +354,28 @@ def simulate_input(
         raise SingularPostureError(explain_singularity(geom, xi0[: geom.n_shape]).message)
     events = []
     if case == CASE_ROOT and threshold > 0:
+        k, _ = _kernels()
+        g_args = _geom_args(geom)
+
         def singular(t, y):
             return margin(geom, y) - threshold
 
-        singular.terminal = True
+        def crossing(t, y):  # the signed determinant: a crossing cannot hide between two steps
+            return k.prox_det_bound(np.ascontiguousarray(y, dtype=float), *g_args)[0]
+
+        singular.terminal = crossing.terminal = True
         singular.direction = -1
-        events.append(singular)
+        events.extend([singular, crossing])
     if t_eval is None and period is not None:
         t_eval = t0 + period * np.arange(0, int(np.floor((t1 - t0) / period + 1e-9)) + 1)
     sol = solve_ivp(lambda t, y: f(y, u(t)), (t0, t1), xi0, method="DOP853", rtol=rtol, atol=atol,
                     max_step=max_step, events=events or None, t_eval=t_eval, dense_output=period is not None)
     ts, ys = sol.t, sol.y.T
-    t_end = float(sol.t_events[0][0]) if events and len(sol.t_events[0]) else float(ts[-1] if ts.size else t0)
+    hits = [(float(te[0]), ye[0]) for te, ye in zip(sol.t_events or [], sol.y_events or []) if len(te)]
+    t_end = min(hits, key=lambda h: h[0])[0] if hits else float(ts[-1] if ts.size else t0)
     xi_end = sol.sol(t_end) if sol.sol is not None else (ys[-1] if ys.size else xi0)
-    if events and len(sol.t_events[0]):
-        xi_end = sol.y_events[0][0]
+    if hits:
+        xi_end = min(hits, key=lambda h: h[0])[1]
         status = "singular"
         msg = f"stopped at t = {t_end:.6g}: " + explain_singularity(geom, xi_end[: geom.n_shape]).message
     elif sol.status != 0:

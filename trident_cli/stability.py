@@ -237,13 +237,21 @@ def nearest_stable(equilibria: list[Equilibrium], hinge: np.ndarray) -> Equilibr
 # Exact analysis
 
 
-def _flow(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int, V: np.ndarray):
+def flow_derivatives(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int, V: np.ndarray,
+                     W: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One cycle from ``xi0`` and the derivative of its end state along m directions, exact to rounding.
+
+    Direction c moves the start by ``V[:, c]`` (n, m) and the gait's [K1; K2] by ``W[:, c]`` (6, m;
+    default 0).  Returns (xi(T) (n,), derivatives (n, m)).
+    """
     from .simulate import _geom_args, _kernels
 
     k, tab = _kernels()
+    V = np.ascontiguousarray(V, dtype=float)
+    W = np.zeros((6, V.shape[1])) if W is None else np.ascontiguousarray(W, dtype=float)
     x = np.empty(geom.n_state)
     J = np.empty((geom.n_state, V.shape[1]))
-    k.flow_jvp(np.ascontiguousarray(xi0, dtype=float), np.ascontiguousarray(V, dtype=float), gait.K1, gait.K2,
+    k.flow_jvp(np.ascontiguousarray(xi0, dtype=float), V, W, gait.K1, gait.K2,
                float(gait.epsilon), float(gait.omega), int(case), *_geom_args(geom), int(steps), *tab, x, J)
     return x, J
 
@@ -261,7 +269,7 @@ def cycle_map(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int = CASE_ROOT
     if steps is None:
         steps = choose_steps(geom, xi0, gait, case)
     V = np.eye(geom.n_state) if directions is None else np.asarray(directions, dtype=float)
-    return _flow(geom, xi0, gait, case, steps, V)
+    return flow_derivatives(geom, xi0, gait, case, steps, V)
 
 
 @dataclass(frozen=True)
