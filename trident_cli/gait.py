@@ -64,6 +64,43 @@ def kappa_of(K1: np.ndarray, K2: np.ndarray) -> Kappa:
     return Kappa.from_cross(np.cross(_vec3(K1, "K1"), _vec3(K2, "K2")))
 
 
+def _canonical_components(k: list) -> list:
+    """The canonical (K1, K2) of kappa = [k23, k31, k12] as 6 components, on any scalar type
+    (floats or Duals, for the exact derivative dK/dkappa).  kappa must be nonzero; e_y is used
+    unless kappa is parallel to it."""
+    from . import autodiff as ad
+
+    nk = ad.sqrt(k[0] * k[0] + k[1] * k[1] + k[2] * k[2])
+    kh = [c / nk for c in k]
+    ref = [0.0, 1.0, 0.0]
+    if abs(_real(kh[1])) > 1.0 - 1e-12:
+        ref = [1.0, 0.0, 0.0]
+    dot = kh[0] * ref[0] + kh[1] * ref[1] + kh[2] * ref[2]
+    r = [ref[i] - dot * kh[i] for i in range(3)]
+    nr = ad.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    s = ad.sqrt(nk)
+    K1 = [-(s * ri) / nr for ri in r]
+    K11 = K1[0] * K1[0] + K1[1] * K1[1] + K1[2] * K1[2]
+    cr = [k[1] * K1[2] - k[2] * K1[1], k[2] * K1[0] - k[0] * K1[2], k[0] * K1[1] - k[1] * K1[0]]
+    return K1 + [c / K11 for c in cr]
+
+
+def _real(x) -> float:
+    while hasattr(x, "re"):
+        x = x.re
+    return float(x)
+
+
+def canonical_K_jacobian(kappa: Kappa) -> np.ndarray:
+    """d[K1; K2] / d[k12, k23, k31] (6, 3) of the canonical map, exact (forward-mode AD)."""
+    from . import autodiff as ad
+
+    def f(pairs: list) -> list:
+        return _canonical_components([pairs[1], pairs[2], pairs[0]])
+
+    return ad.jacobian(f, kappa.pairs)
+
+
 def canonical_K(kappa: Kappa) -> tuple[np.ndarray, np.ndarray]:
     """A reproducible solution (K1, K2) of K1 x K2 = kappa (eq. (18)).
 

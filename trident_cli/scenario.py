@@ -35,7 +35,7 @@ def parse_angle(text: str) -> float:
         if num is not None:
             tokens.append(("num", num))
         elif pi is not None:
-            tokens.append(("num", repr(math.pi)))
+            tokens.append(("num", "pi"))
         elif op is not None and op in "+-*/()":
             tokens.append(("op", op))
         elif op is not None and not op.isspace():
@@ -76,7 +76,7 @@ def parse_angle(text: str) -> float:
     def factor() -> float:
         kind, val = take()
         if kind == "num":
-            return float(val)
+            return math.pi if val == "pi" else float(val)
         if val == "-":
             return -factor()
         if val == "+":
@@ -112,7 +112,8 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+    # strict: true is not 1, "2" is not 2 (angle strings are parsed before validation)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True, strict=True)
 
 
 class Robot(_Strict):
@@ -326,7 +327,11 @@ def load_scenario(path: str | Path) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{p}: TOML syntax error: {e}. Fix the line it names (see https://toml.io).") from None
+        where = str(e)
+        if "end of document" in where:
+            last = text.rstrip("\n").count("\n") + 1
+            where += f" (the file's last line is {last}: something opened there or before is not closed)"
+        raise ScenarioError(f"{p}: TOML syntax error: {where}. Fix the line it names (see https://toml.io).") from None
     return parse_scenario(data, str(p))
 
 

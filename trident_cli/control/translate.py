@@ -27,7 +27,7 @@ from ..gait import Gait, Kappa, area_rule, lead_in
 from ..geometry import Geometry, rotation
 from ..kinematics import CASE_ROOT
 from ..simulate import SimulationResult, choose_steps, concatenate, simulate, simulate_input
-from ..stability import Equilibrium, first_order_equilibria, wrap
+from ..stability import Equilibrium, PeriodicOrbit, exact_periodic_orbit, first_order_equilibria, nearest_stable, wrap
 
 
 def _body_request(alpha_world: np.ndarray, theta0: float) -> np.ndarray:
@@ -246,3 +246,105 @@ def run_goal(
         merged.message = (f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})" if reached else
                           f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})")
     return GoalRun(merged, schedule, designs, reached, np.array(errs), np.array(herrs))
+
+
+@dataclass
+class TranslateRun:
+    """Everything ``trident translate`` computed for a scenario (pure data, no presentation)."""
+
+    result: SimulationResult  #: the cycles (Poincare sample 0 is the start of the first cycle)
+    lead_in: SimulationResult | None  #: the centring lead-in before the cycles, if any
+    lead_in_gait: tuple[Gait, float] | None  #: its input (eq. (14) form) and duration
+    schedule: list[Gait]  #: one gait per completed cycle
+    gait_source: str
+    design: TranslateDesign | None  #: the first cycle's Procedure-1 design (None for an explicit gait)
+    equilibria: list[Equilibrium]  #: first-order hinge equilibria at the first cycle's start
+    requested: np.ndarray | None  #: (3,) world displacement per cycle asked for (direction mode)
+    predicted: np.ndarray  #: (3,) first-order world displacement of the first cycle
+    goal: np.ndarray | None
+    reached: bool | None
+    goal_errors: np.ndarray | None
+    status: str  #: "ok", "not_reached", "singular", "interrupted"
+    message: str
+    simulate_s: float
+    warnings: list[str] = field(default_factory=list)
+    orbit: PeriodicOrbit | None = None  #: exact hinge periodic orbit of an open-loop gait (None in goal mode)
+
+
+def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
+                 samples_per_cycle: int = 32) -> TranslateRun:
+    """Run a translate scenario: an explicit gait open loop, a direction by Procedure 1 (exact), or a goal
+    in closed loop.  ``cycles`` overrides ``gait.cycles``."""
+    import time
+
+    from ..analysis import explicit_gait
+
+    geom = sc.geometry()
+    xi0 = sc.xi0()
+    n = geom.n_shape
+    thr = sc.robot.singularity_threshold
+    ncyc = sc.gait.cycles if cycles is None else int(cycles)
+    eps, om = sc.gait.epsilon, sc.gait.omega
+    centered = sc.gait.centered
+    warnings: list[str] = []
+    t_start = time.perf_counter()
+    if sc.translate is not None and sc.translate.goal is not None:
+        t = sc.translate
+        goal = np.array(t.goal, dtype=float)
+        if centered:
+            warnings.append("gait.centered is ignored in goal mode (the gait changes every cycle)")
+        run = run_goal(geom, xi0, goal, eps, om, ncyc, tolerance=t.tolerance, heading_tolerance=t.heading_tolerance,
+                       max_step=t.max_step, threshold=thr, samples_per_cycle=samples_per_cycle, progress=progress)
+        sim_s = time.perf_counter() - t_start
+        res = run.result
+        d0 = run.designs[0] if run.designs else None
+        if res.status == "ok":
+            status = "ok" if run.reached else "not_reached"
+        else:
+            status = res.status
+        first = run.schedule[0] if run.schedule else (d0.gait if d0 else Gait(np.zeros(3), np.zeros(3), eps, om))
+        predicted = area_rule(geom, xi0, first, CASE_ROOT)[n:]
+        for d in run.designs:
+            warnings.extend(w for w in d.warnings if w not in warnings)
+        if d0 is not None:
+            from ..analysis import hinge_warnings
+
+            warnings.extend(hinge_warnings(d0.equilibria, xi0[3:n]))
+        return TranslateRun(res, None, None, run.schedule, "goal mode: procedure 1 (exact) every cycle", d0,
+                            d0.equilibria if d0 else [], None, predicted, goal, run.reached, run.errors, status, res.message, sim_s, warnings)
+    design_ = None
+    requested = None
+    g = explicit_gait(sc)
+    if g is None:
+        requested = np.zeros(3)
+        requested[: len(sc.translate.direction)] = sc.translate.direction
+        design_ = design(geom, xi0, requested, eps, om, centered=centered, threshold=thr)
+        g = design_.gait
+        warnings.extend(design_.warnings)
+        source = "procedure 1 (exact correction)"
+    else:
+        source = "explicit" if sc.gait.K1 is not None else "kappa"
+    lead_gait = lead_in(g) if centered else None
+    start = start_of_cycles(geom, xi0, g, centered, thr)
+    lead = start.lead_in
+    if lead is not None and lead.status != "ok":
+        return TranslateRun(lead, lead, lead_gait, [], source, design_, [], requested,
+                            np.zeros(3), None, None, None, lead.status, "during the lead-in: " + lead.message,
+                            time.perf_counter() - t_start, warnings)
+    res = simulate(geom, start.xi, g, ncyc, CASE_ROOT, threshold=thr, samples_per_cycle=samples_per_cycle,
+                   progress=progress, t0=lead.t_end if lead is not None else 0.0)
+    sim_s = time.perf_counter() - t_start
+    eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, start.xi[:3], g, CASE_ROOT)
+    predicted = area_rule(geom, start.xi, g, CASE_ROOT)[n:]
+    from ..analysis import hinge_warnings
+
+    warnings.extend(hinge_warnings(eqs, start.xi[3:n]))
+    orbit = None
+    near = nearest_stable(eqs, start.xi[3:n]) if geom.N >= 2 else None
+    if near is not None:
+        orbit = exact_periodic_orbit(geom, start.xi[:3], g, near.hinge)
+        if not orbit.converged:
+            warnings.append("the exact hinge periodic orbit was not found: " + orbit.message)
+            orbit = None
+    return TranslateRun(res, lead, lead_gait, [g] * res.cycles, source, design_, eqs, requested, predicted, None,
+                        None, None, res.status, res.message, sim_s, warnings, orbit)
