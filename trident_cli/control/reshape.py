@@ -1,0 +1,551 @@
+"""Reshaping (Case 1, u = base velocity): Procedure 2 of the paper, made exact, and a multi-cycle
+shooting method beyond it.
+
+In Case 1 the input integrates to zero over every cycle, so the pose returns exactly while the
+shape changes.  Two facts shape the design: the root joints evolve from phi_.1 and the gait alone
+(each root's rate depends on the body twist and its own angle), and the hinge i from phi_i1,
+phi_i2 and the gait.
+
+Procedure 2 (Sec. V), as implemented here (``method = "paper"``):
+
+* Phase A, the M1 approach (Step 3): for ``k_A`` cycles the gait moves phi_.1 towards phi_.1^M
+  with kappa from eq. (28) (re-solved every cycle on the exact per-cycle map for the remaining
+  distance over the remaining cycles), while the hinges settle towards phi_.2^# (eq. (30), (31)).
+  phi_.1^M is where M2 meets the current hinge angles: phi_.1^M = phi_.1^ref - D_k(phi^M), kept in
+  closed loop: it is re-predicted from the current hinge angles as the hinges move, and in the last
+  cycle of the phase it is solved for the hinge angles the switch will actually have.
+* Phase B, the M2 transfer (Step 4): for k = ``k_B`` cycles, kappa[l] moves the hinges by the
+  remaining distance to phi_.2^ref over the remaining cycles (eq. (34) in closed loop: equal steps
+  when on track), solved on the exact per-cycle map.
+* The predictor D_k (eq. (33)) is the exact one: it runs the phase-B law itself on the exact
+  per-cycle map from the given state, so the transfer lands where it was predicted to land.
+
+The per-cycle solves are quasi-Newton iterations on kappa (body frame) with the first-order matrix
+of eq. (28)/(29) as the Jacobian; the canonical K1, K2 of eq. (18) realise each kappa.
+
+The exact method (``method = "exact"``) runs blocks of ``block`` cycles; in each it solves, by
+Gauss-Newton with minimal-norm steps, for all 6 * block gait parameters (K1, K2 of every cycle) that
+bring the shape to an intermediate target (at most ``max_block_step`` rad away per joint, the
+target itself at the end), with derivatives exact to rounding (complex-step through the integrator)
+and |K| bounded by ``max_gain``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import lie
+from ..gait import Gait, Kappa
+from ..geometry import Geometry
+from ..kinematics import CASE_BASE, rotation3
+from ..simulate import SimulationResult, _one_cycle, choose_steps, simulate
+from ..stability import flow_derivatives, wrap
+
+
+def world_gait(body: Gait, theta0: float) -> Gait:
+    """The world-frame input (Case 1 runs u = wdot in the world) of a body-frame gait at heading theta0."""
+    R = rotation3(theta0)
+    return Gait(R @ body.K1, R @ body.K2, body.epsilon, body.omega)
+
+
+def first_order_matrices(geom: Geometry, xi: np.ndarray, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+    """pi eps^2 [g12 g23 g31] restricted to the roots (eq. (28)) and to the hinges (eq. (29)), at theta0 = 0.
+
+    Columns: k12, k23, k31.  The roots' matrix is constant (CONVENTIONS.md); the hinges' depends on phi.
+    """
+    n = geom.n_shape
+    x = np.array(xi, dtype=float)
+    x[n:] = 0.0
+    G = np.pi * epsilon**2 * lie.bracket_values(geom, x, CASE_BASE, ["12", "23", "31"])
+    return G[:3], G[3:n]
+
+
+@dataclass
+class CycleDesign:
+    gait: Gait  #: world-frame gait actually run
+    kappa: Kappa  #: body-frame kappa
+    xi_next: np.ndarray  #: exact state after the cycle
+    iterations: int
+    residual: float
+    jacobian: np.ndarray  #: d(rows' change)/d kappa, exact at some iterate (reused by the next cycle)
+
+
+class _Solver:
+    """Per-cycle exact solve of kappa for a wanted change of the roots or of the hinges.
+
+    Newton's method on kappa (body frame) with the exact Jacobian: d(shape after one cycle)/d[K1; K2]
+    by complex-step differentiation through the integrator, times dK/dkappa of the canonical map
+    (forward-mode AD); backtracking keeps every step an improvement.  The first guess is the
+    first-order solution of eq. (28) or (29).
+    """
+
+    def __init__(self, geom: Geometry, epsilon: float, omega: float, steps: int) -> None:
+        self.geom, self.eps, self.om, self.steps = geom, epsilon, omega, steps
+        self._G1: np.ndarray | None = None
+
+    def first_order(self, xi: np.ndarray, rows: str) -> np.ndarray:
+        if rows == "roots":  # constant (eq. (28)): computed once
+            if self._G1 is None:
+                self._G1 = first_order_matrices(self.geom, xi, self.eps)[0]
+            return self._G1
+        return first_order_matrices(self.geom, xi, self.eps)[1]
+
+    def _evaluate(self, xi: np.ndarray, kap: np.ndarray, sl: slice, jac: bool):
+        from ..gait import canonical_K_jacobian
+
+        n = self.geom.n_shape
+        th = float(xi[n + 2])
+        kappa = Kappa.from_pairs(kap)
+        g = world_gait(Gait.from_kappa(kappa, self.eps, self.om), th)
+        if not jac:
+            return g, _one_cycle(self.geom, xi, g, CASE_BASE, self.steps), None
+        R = rotation3(th)
+        W = np.zeros((6, 6))
+        W[:3, :3] = R
+        W[3:, 3:] = R
+        nxt, JK = flow_derivatives(self.geom, xi, g, CASE_BASE, self.steps, np.zeros((self.geom.n_state, 6)), W)
+        return g, nxt, JK[sl] @ canonical_K_jacobian(kappa)
+
+    def solve(self, xi: np.ndarray, want: np.ndarray, rows: str, tol: float = 1e-11, max_iter: int = 30,
+              guess: CycleDesign | None = None) -> CycleDesign:
+        """kappa whose exact cycle from ``xi`` changes ``rows`` ("roots" or "hinges") by ``want``.
+
+        ``guess``: the previous cycle's design; its kappa and Jacobian start the iteration (the
+        Jacobian is refreshed only when a step fails to improve), which makes a run of similar
+        cycles cheap.
+        """
+        n = self.geom.n_shape
+        sl = slice(0, 3) if rows == "roots" else slice(3, n)
+        if guess is None:
+            kap = np.linalg.lstsq(self.first_order(xi, rows), want, rcond=None)[0]
+            if not np.any(kap):
+                kap = np.full(3, 1e-9)
+            g, nxt, J = self._evaluate(xi, kap, sl, True)
+            fresh = True
+        else:
+            kap = guess.kappa.pairs.copy()
+            g, nxt, _ = self._evaluate(xi, kap, sl, False)
+            J, fresh = guess.jacobian, False
+        err = want - (nxt[sl] - xi[sl])
+        res = float(np.max(np.abs(err)))
+        it = 0
+        for it in range(1, max_iter + 1):
+            if res < tol:
+                break
+            step = np.linalg.lstsq(J, err, rcond=None)[0]
+            lam, improved = 1.0, False
+            while lam > 1e-4:
+                kq = kap + lam * step
+                gq, nq, _ = self._evaluate(xi, kq, sl, False)
+                eq = want - (nq[sl] - xi[sl])
+                rq = float(np.max(np.abs(eq)))
+                if np.all(np.isfinite(eq)) and rq < res:
+                    improved = True
+                    break
+                lam *= 0.5
+            if not improved:
+                if fresh:
+                    break
+                _, _, J = self._evaluate(xi, kap, sl, True)
+                fresh = True
+                continue
+            slow = rq > 0.05 * res
+            kap, g, nxt, err, res = kq, gq, nq, eq, rq
+            if (lam < 1.0 or slow) and not fresh and res >= tol:
+                # a stale Jacobian converges slowly: refresh it once
+                _, _, J = self._evaluate(xi, kap, sl, True)
+                fresh = True
+        return CycleDesign(g, Kappa.from_pairs(kap), nxt, it, res, J)
+
+
+def transfer(solver: _Solver, xi: np.ndarray, k: int, phi2_ref: np.ndarray) -> tuple[list[CycleDesign], np.ndarray]:
+    """The phase-B law (eq. (34) in closed loop) for k cycles from ``xi`` on the exact map.
+
+    Returns the cycle designs and the end state.  It is both the predictor D_k (eq. (33)): the roots'
+    displacement ``end[:3] - xi[:3]``, and what phase B runs.
+    """
+    n = solver.geom.n_shape
+    x = np.asarray(xi, dtype=float).copy()
+    out: list[CycleDesign] = []
+    for j in range(k):
+        want = wrap(phi2_ref - x[3:n]) / (k - j)
+        d = solver.solve(x, want, "hinges", guess=out[-1] if out else None)
+        out.append(d)
+        x = d.xi_next
+    return out, x
+
+
+@dataclass
+class ReshapeRun:
+    """Everything ``trident reshape`` computed (pure data)."""
+
+    result: SimulationResult
+    schedule: list[Gait]
+    phases: dict[str, int]  #: phase name -> cycle at which it began
+    method: str
+    target: np.ndarray  #: (3N,) phi_ref
+    final_shape_error: float  #: max over joints, wrapped
+    pose_drift: float  #: max |w[k] - w[0]| over the Poincare samples
+    reached: bool
+    distances: dict[str, np.ndarray]  #: per-cycle log10 distances ("M1", "M2", "ref")
+    status: str
+    message: str
+    simulate_s: float
+    first_kappa: Kappa | None
+    warnings: list[str] = field(default_factory=list)
+    design_s: float = 0.0  #: of ``simulate_s``, the time spent designing the schedule
+
+
+def _shape_error(geom: Geometry, xi: np.ndarray, target: np.ndarray) -> float:
+    return float(np.max(np.abs(wrap(target - xi[: geom.n_shape]))))
+
+
+def procedure2(
+    geom: Geometry,
+    xi0: np.ndarray,
+    target: np.ndarray,
+    phi2_sharp: float | np.ndarray,
+    epsilon: float,
+    omega: float,
+    *,
+    k_a: int = 60,
+    k_b: int = 60,
+    horizon: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[Gait], dict[str, int], dict[str, list[float]], list[str]]:
+    """Procedure 2 (see the module docstring): the schedule of world-frame gaits, the phases, the
+    per-cycle distances to M1, M2 and phi_ref, and warnings."""
+    n = geom.n_shape
+    if geom.N != 2:
+        raise ValueError("Procedure 2 is defined for two links per branch (phi_.1 and phi_.2)")
+    sharp = np.broadcast_to(np.asarray(phi2_sharp, dtype=float), (3,)).copy()
+    phi1_ref, phi2_ref = np.asarray(target[:3], dtype=float), np.asarray(target[3:n], dtype=float)
+    x = np.asarray(xi0, dtype=float).copy()
+    warnings: list[str] = []
+    # the step count for the largest loops the plan is likely to use: the transfer's first cycle
+    solver = _Solver(geom, epsilon, omega, 32)
+    steps = choose_steps(geom, x, solver.solve(x, wrap(phi2_ref - x[3:n]) / k_b, "hinges").gait, CASE_BASE)
+    solver = _Solver(geom, epsilon, omega, max(steps, 16))
+    schedule: list[Gait] = []
+    dist = {"M1": [], "M2": [], "ref": []}
+
+    def transferred_roots(state: np.ndarray) -> np.ndarray:
+        """phi_.1 at the end of the transfer from ``state``: phi_.1 + D_k (eq. (33), exact)."""
+        _, end = transfer(solver, state, k_b, phi2_ref)
+        return end[:3]
+
+    def approach(state: np.ndarray, M: np.ndarray, left: int, guess: CycleDesign | None):
+        """``left`` cycles of equal root steps from ``state`` to M (eq. (28), exact per cycle)."""
+        out: list[CycleDesign] = []
+        s = state
+        for i in range(left):
+            d = solver.solve(s, (M - s[:3]) / (left - i), "roots", guess=out[-1] if out else guess)
+            out.append(d)
+            s = d.xi_next
+        return out, s
+
+    def record(state: np.ndarray, M: np.ndarray) -> None:
+        dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
+        dist["M2"].append(float(np.max(np.abs(state[:3] - M))))
+        dist["ref"].append(_shape_error(geom, state, target))
+
+    total = k_a + k_b
+    # Step 2 as the paper plans it: M from D_k(phi_.2^ref, phi_.2^#), the hinges at phi_.2^#
+    M = x[:3].copy()
+    for _ in range(12):
+        M_new = phi1_ref - (transferred_roots(np.concatenate([M, sharp, x[n:]])) - M)
+        if np.max(np.abs(M_new - M)) < 1e-10:
+            M = M_new
+            break
+        M = M_new
+    M_sharp = M.copy()
+    H = k_a if horizon <= 0 else min(horizon, k_a)
+    prev: CycleDesign | None = None
+    planned: list[CycleDesign] = []
+    for j in range(k_a):
+        left = k_a - j
+        if left == H:
+            # closed loop onto M = M1 n M2: the last H cycles of phase A go to the M whose switch state
+            # (the hinges those very cycles leave) the transfer carries to phi_ref (Broyden on M)
+            M, planned, ok = _solve_switch(lambda m: approach(x, m, H, prev), transferred_roots, phi1_ref, M)
+            if not ok:
+                warnings.append("the switch onto M2 was not solved to 1e-9; the final error shows by how much")
+        record(x, M)
+        d = planned[H - left] if planned else solver.solve(x, (M - x[:3]) / left, "roots", guess=prev)
+        prev = d
+        schedule.append(d.gait)
+        x = d.xi_next
+        if progress is not None:
+            progress(j + 1, total)
+    plan, _ = transfer(solver, x, k_b, phi2_ref)
+    end = plan[-1].xi_next if plan else x
+    for j, d in enumerate(plan):
+        remaining_D = end[:3] - x[:3]
+        record(x, phi1_ref - remaining_D)
+        schedule.append(d.gait)
+        x = d.xi_next
+        if progress is not None:
+            progress(k_a + j + 1, total)
+    record(x, phi1_ref)
+    far = dist["M1"][k_a] if len(dist["M1"]) > k_a else float("nan")
+    if far > 0.5:
+        warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (they had not settled)")
+    shift = float(np.max(np.abs(M - M_sharp)))
+    if shift > 0.1:
+        warnings.append(f"phi_.1^M for the hinge angles reached at the switch differs by {shift:.2f} rad from the "
+                        "one planned with phi_.2^# (Step 2); the closed loop followed the former")
+    return schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings
+
+
+def _solve_switch(approach, transferred_roots, phi1_ref, M, tol=1e-10, max_iter=20, h=1e-6):
+    """Solve F(M) = phi_.1^ref - (phi_.1 + D_k)(switch(M)) = 0 for M (3,), switch(M) the state that the
+    approach to M leaves, by Newton's method with a central-difference Jacobian and backtracking.
+
+    (A design solve, not a reported derivative: its Jacobian needs only to be good enough for Newton.)
+    Returns (M, the approach's designs, converged).
+    """
+    def F(m):
+        plan, sw = approach(m)
+        return phi1_ref - transferred_roots(sw), plan
+
+    r, plan = F(M)
+    f = float(np.max(np.abs(r)))
+    for _ in range(max_iter):
+        if f < tol:
+            break
+        J = np.stack([(F(M + h * e)[0] - F(M - h * e)[0]) / (2 * h) for e in np.eye(3)], axis=1)
+        try:
+            step = -np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            break
+        lam = 1.0
+        while lam > 1e-3:
+            M2 = M + lam * step
+            r2, plan2 = F(M2)
+            f2 = float(np.max(np.abs(r2)))
+            if np.all(np.isfinite(r2)) and f2 < f:
+                break
+            lam *= 0.5
+        else:
+            break
+        M, r, plan, f = M2, r2, plan2, f2
+    return M, plan, f < 1e-9
+
+
+def exact_reshape(
+    geom: Geometry,
+    xi0: np.ndarray,
+    target: np.ndarray,
+    epsilon: float,
+    omega: float,
+    max_cycles: int,
+    *,
+    tolerance: float = 1e-3,
+    block: int = 4,
+    max_block_step: float = 0.6,
+    max_gain: float = 7.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[Gait], dict[str, list[float]], bool, list[str]]:
+    """Closed-loop multi-cycle shooting on the exact per-cycle map (see the module docstring).
+
+    Returns the schedule, per-cycle distances ("ref"), whether the target was reached, warnings.
+    """
+    n = geom.n_shape
+    x = np.asarray(xi0, dtype=float).copy()
+    target = np.asarray(target, dtype=float)
+    steps = 48
+    schedule: list[Gait] = []
+    dist = {"ref": [_shape_error(geom, x, target)]}
+    warnings: list[str] = []
+    rng = np.random.default_rng(12345)  # a fixed, generic first guess: reproducible runs
+    p = rng.normal(scale=0.5, size=6 * block)
+    reached = dist["ref"][-1] <= tolerance
+    while not reached and len(schedule) + block <= max_cycles:
+        err = wrap(target - x[:n])
+        scale = min(1.0, max_block_step / float(np.max(np.abs(err))))
+        goal = x[:n] + scale * err
+        p, xs, ok = _shoot(geom, x, goal, p, epsilon, omega, block, steps, max_gain)
+        if not ok:
+            warnings.append(f"shooting did not converge in the block starting at cycle {len(schedule)}")
+        th = float(x[n + 2])
+        for c in range(block):
+            schedule.append(world_gait(Gait(p[6 * c : 6 * c + 3], p[6 * c + 3 : 6 * c + 6], epsilon, omega), th))
+            dist["ref"].append(_shape_error(geom, xs[c + 1], target))
+        x = xs[-1]
+        reached = dist["ref"][-1] <= tolerance
+        if progress is not None:
+            progress(len(schedule), max_cycles)
+        if not ok and scale == 1.0:
+            p = rng.normal(scale=0.5, size=6 * block)
+    return schedule, dist, reached, warnings
+
+
+def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_iter=30):
+    """Gauss-Newton (minimal-norm steps, backtracking) on the block's 6*block gait parameters."""
+    n = geom.n_shape
+    th = float(x0[n + 2])
+    R = rotation3(th)
+    p = np.clip(p0.copy(), -max_gain, max_gain)
+
+    def run(p):
+        xs = [x0]
+        Js_state, Js_par = [], []
+        for c in range(block):
+            g = Gait(R @ p[6 * c : 6 * c + 3], R @ p[6 * c + 3 : 6 * c + 6], eps, om)
+            V = np.zeros((geom.n_state, n + 6))
+            V[:n, :n] = np.eye(n)
+            W = np.zeros((6, n + 6))
+            W[:3, n:n + 3] = R
+            W[3:, n + 3:] = R
+            xe, J = flow_derivatives(geom, xs[-1], g, CASE_BASE, steps, V, W)
+            xs.append(xe)
+            Js_state.append(J[:n, :n])
+            Js_par.append(J[:n, n:])
+        # chain rule: d x_end / d p_c = M_{block-1} ... M_{c+1} . dPhi_c/dp_c
+        Jp = np.zeros((n, 6 * block))
+        acc = np.eye(n)
+        for c in range(block - 1, -1, -1):
+            Jp[:, 6 * c : 6 * c + 6] = acc @ Js_par[c]
+            acc = acc @ Js_state[c]
+        return xs, Jp
+
+    xs, Jp = run(p)
+    F = xs[-1][:n] - goal
+    f = float(np.max(np.abs(F)))
+    for _ in range(max_iter):
+        if f < tol:
+            return p, xs, True
+        step = np.linalg.lstsq(Jp, -F, rcond=None)[0]
+        lam = 1.0
+        while lam > 1e-3:
+            q = np.clip(p + lam * step, -max_gain, max_gain)
+            xq, Jq = run(q)
+            Fq = xq[-1][:n] - goal
+            fq = float(np.max(np.abs(Fq)))
+            if np.all(np.isfinite(Fq)) and fq < f:
+                p, xs, Jp, F, f = q, xq, Jq, Fq, fq
+                break
+            lam *= 0.5
+        else:
+            return p, xs, False
+    return p, xs, f < tol
+
+
+def first_order_plan(geom: Geometry, xi0: np.ndarray, target: np.ndarray, phi2_sharp, epsilon: float, k_a: int,
+                     k_b: int) -> tuple[np.ndarray, Kappa]:
+    """Procedure 2 as the paper plans it, to first order: phi_.1^M from D_k(phi_.2^ref, phi_.2^#) of eq. (33)
+    with kappa[l] of eq. (34) along a straight hinge path, and the phase-A kappa of eq. (28).
+
+    Returns (phi_.1^M, the phase-A kappa).  The hinges' matrix of eq. (34) is evaluated along the planned
+    path (roots moving with the accumulated D, hinges in equal steps from phi_.2^# to phi_.2^ref).
+    """
+    n = geom.n_shape
+    sharp = np.broadcast_to(np.asarray(phi2_sharp, dtype=float), (3,))
+    phi1_ref, phi2_ref = target[:3], target[3:n]
+    G1, _ = first_order_matrices(geom, xi0, epsilon)
+
+    def D(M: np.ndarray) -> np.ndarray:
+        x = np.concatenate([M, sharp, np.zeros(3)])
+        tot = np.zeros(3)
+        step = wrap(phi2_ref - sharp) / k_b
+        for _ in range(k_b):
+            _, G2 = first_order_matrices(geom, x, epsilon)
+            dphi1 = G1 @ np.linalg.solve(G2, step)
+            tot += dphi1
+            x[:3] += dphi1
+            x[3:n] += step
+        return tot
+
+    M = np.asarray(xi0[:3], dtype=float).copy()
+    for _ in range(20):
+        M_new = phi1_ref - D(M)
+        if np.max(np.abs(M_new - M)) < 1e-10:
+            M = M_new
+            break
+        M = M_new
+    kap = Kappa.from_pairs(np.linalg.solve(G1, (M - xi0[:3]) / k_a))
+    return M, kap
+
+
+def first_gait(sc) -> tuple[Gait, str]:
+    """The gait of a reshape scenario's first cycle, as planned (for ``trident analyze``, which does not run
+    the whole procedure): Procedure 2's first-order Step 3, or the exact method's first shooting block."""
+    geom = sc.geometry()
+    xi0 = sc.xi0()
+    r = sc.reshape
+    target = np.array(r.target_shape, dtype=float)
+    th = float(xi0[geom.n_shape + 2])
+    if r.method == "exact":
+        sched, _, _, _ = exact_reshape(geom, xi0, target, sc.gait.epsilon, sc.gait.omega, 4, tolerance=0.0)
+        return sched[0], "exact reshape (first shooting block)"
+    k_a = sc.gait.cycles // 2
+    _, kap = first_order_plan(geom, xi0, target, r.hinge_vicinity, sc.gait.epsilon, max(k_a, 1),
+                              max(sc.gait.cycles - k_a, 1))
+    return world_gait(Gait.from_kappa(kap, sc.gait.epsilon, sc.gait.omega), th), \
+        "procedure 2, Step 3 to first order (eq. (28), (33), (34))"
+
+
+def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
+                 samples_per_cycle: int = 32) -> ReshapeRun:
+    """Run a reshape scenario: an explicit gait open loop (no [reshape] table), Procedure 2, or the exact method."""
+    import time
+
+    from ..analysis import explicit_gait
+
+    geom = sc.geometry()
+    xi0 = sc.xi0()
+    n = geom.n_shape
+    eps, om = sc.gait.epsilon, sc.gait.omega
+    max_cycles = sc.gait.cycles if cycles is None else int(cycles)
+    t0 = time.perf_counter()
+    warnings: list[str] = []
+    r = sc.reshape
+    g = explicit_gait(sc)
+    if g is not None:
+        schedule = [g] * max_cycles
+        phases = {"open loop": 0}
+        method = "open loop"
+        target = xi0[:n].copy()
+        dist: dict[str, list[float]] = {}
+    elif r.method == "paper":
+        k_a = max_cycles // 2
+        k_b = max_cycles - k_a
+        schedule, phases, dist, warnings = procedure2(geom, xi0, np.array(r.target_shape), r.hinge_vicinity, eps, om,
+                                                      k_a=k_a, k_b=k_b, progress=progress)
+        method = "paper"
+        target = np.array(r.target_shape, dtype=float)
+    else:
+        target = np.array(r.target_shape, dtype=float)
+        schedule, dist, reached_exact, warnings = exact_reshape(geom, xi0, target, eps, om, max_cycles,
+                                                                tolerance=r.tolerance, progress=progress)
+        phases = {"exact": 0}
+        method = "exact"
+    design_s = time.perf_counter() - t0
+    res = simulate(geom, xi0, schedule, len(schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
+                   progress=None) if schedule else simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0,
+                                                             CASE_BASE)
+    sim_s = time.perf_counter() - t0
+    P = res.poincare
+    err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
+    drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))
+    if method == "open loop":
+        reached, status = True, res.status
+        msg = f"ran the gait open loop for {res.cycles} cycles"
+    elif method == "paper":
+        reached = err <= r.tolerance
+        status = "ok" if res.status == "ok" else res.status
+        msg = (f"Procedure 2 completed in {res.cycles} cycles ({phases['M2 transfer']} + "
+               f"{res.cycles - phases['M2 transfer']}): final shape error {err:.2e} rad")
+    else:
+        reached = err <= r.tolerance
+        status = ("ok" if reached else "not_reached") if res.status == "ok" else res.status
+        msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad" if reached else
+               f"target not reached within {max_cycles} cycles: best shape error {min(dist['ref']):.2e} rad "
+               f"(final {err:.2e})")
+    logd = {k: np.log10(np.maximum(np.asarray(v, dtype=float), 1e-16)) for k, v in dist.items()}
+    first = schedule[0].kappa if schedule else None
+    return ReshapeRun(res, schedule, phases, method, target, err, drift, reached, logd, status, msg, sim_s, first,
+                      warnings, design_s)
