@@ -506,6 +506,7 @@ def _reshape_payload(sc, run, recording: Path | None) -> dict:
         "reached": run.reached,
         "pose_drift": run.pose_drift,
         "phases": run.phases,
+        "plan": run.plan or None,
         "distances_log10": {k: v for k, v in run.distances.items()},
         "timing": {"simulate_s": run.simulate_s, "design_s": run.design_s},
         "recording": str(recording) if recording is not None else None,

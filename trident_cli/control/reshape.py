@@ -8,20 +8,28 @@ phi_i2 and the gait.
 
 Procedure 2 (Sec. V), as implemented here (``method = "paper"``):
 
-* Phase A, the M1 approach (Step 3): for ``k_A`` cycles the gait moves phi_.1 towards phi_.1^M
-  with kappa from eq. (28) (re-solved every cycle on the exact per-cycle map for the remaining
-  distance over the remaining cycles), while the hinges settle towards phi_.2^# (eq. (30), (31)).
-  phi_.1^M is where M2 meets the current hinge angles: phi_.1^M = phi_.1^ref - D_k(phi^M), kept in
-  closed loop: it is re-predicted from the current hinge angles as the hinges move, and in the last
-  cycle of the phase it is solved for the hinge angles the switch will actually have.
-* Phase B, the M2 transfer (Step 4): for k = ``k_B`` cycles, kappa[l] moves the hinges by the
+* Steps 1-2 to first order, as the paper plans them: kappa[l] of eq. (34) along a straight hinge
+  path from phi_.2^# to phi_.2^ref, D_k of eq. (33), and phi_.1^M = phi_.1^ref - D_k (a fixed point:
+  the hinge matrix of (34) depends on the roots too).
+* Phase A, the M1 approach (Step 3): ``k_A`` cycles move phi_.1 from phi_.1[0] to phi_.1^M in equal
+  steps, with kappa from eq. (28) solved every cycle on the exact per-cycle map, while the hinges
+  settle towards phi_.2^# (eq. (30), (31)).
+* Phase B, the M2 transfer (Step 4): ``k_B`` cycles in which kappa[l] moves the hinges by the
   remaining distance to phi_.2^ref over the remaining cycles (eq. (34) in closed loop: equal steps
   when on track), solved on the exact per-cycle map.
-* The predictor D_k (eq. (33)) is the exact one: it runs the phase-B law itself on the exact
-  per-cycle map from the given state, so the transfer lands where it was predicted to land.
+* D_k is predicted exactly: by running the phase-B law itself on the exact per-cycle map from the
+  switch state, so the transfer lands where it was predicted to land.  The switch state is steered
+  onto M = M1 n M2 by choosing phase A's end point phi_.1^M and a waypoint half-way through it:
+  a minimal-norm Gauss-Newton solve for the six that make the predicted end land on phi_.1^ref.
 
-The per-cycle solves are quasi-Newton iterations on kappa (body frame) with the first-order matrix
-of eq. (28)/(29) as the Jacobian; the canonical K1, K2 of eq. (18) realise each kappa.
+Why Procedure 2 cannot be exact: to first order each hinge is slaved to its own root.  In Case 1 the
+hinge rows of [g12 g23 g31] are the root rows scaled per branch, G2 = diag(c(phi)) G1 (tested), so
+dphi_i2 = c_i(phi_i1, phi_i2) dphi_i1 whatever the gait: every branch moves along a fixed curve of its
+(root, hinge) plane.  The transfer then retraces, to first order, the curve that the approach came
+along, and where it ends does not depend on phi_.1^M: only the O(eps^3) drift, largest where the hinges
+creep near -pi (c -> 0 there: the double root), moves a branch onto another curve.  That is why the
+paper's D_k (first order) misses, and why even the exact plan reaches phi_ref only to the accuracy
+that drift allows (see the README for the numbers).
 
 The exact method (``method = "exact"``) runs blocks of ``block`` cycles; in each it solves, by
 Gauss-Newton with minimal-norm steps, for all 6 * block gait parameters (K1, K2 of every cycle) that
@@ -197,6 +205,7 @@ class ReshapeRun:
     first_kappa: Kappa | None
     warnings: list[str] = field(default_factory=list)
     design_s: float = 0.0  #: of ``simulate_s``, the time spent designing the schedule
+    plan: dict = field(default_factory=dict)  #: Procedure 2's plan (phi_.1^M, waypoint, switch hinges, residuals)
 
 
 def _shape_error(geom: Geometry, xi: np.ndarray, target: np.ndarray) -> float:
@@ -213,126 +222,100 @@ def procedure2(
     *,
     k_a: int = 60,
     k_b: int = 60,
-    horizon: int = 0,
+    tol: float = 1e-9,
+    max_iter: int = 12,
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[list[Gait], dict[str, int], dict[str, list[float]], list[str]]:
-    """Procedure 2 (see the module docstring): the schedule of world-frame gaits, the phases, the
-    per-cycle distances to M1, M2 and phi_ref, and warnings."""
+) -> tuple[list[Gait], dict[str, int], dict[str, list[float]], list[str], dict]:
+    """Procedure 2 (see the module docstring).
+
+    Returns the schedule of world-frame gaits, the phases, the per-cycle distances to M1, M2 and
+    phi_ref, warnings, and a summary of the plan (first-order and exact phi_.1^M, the waypoint, the
+    switch hinges, the switch residual before and after the exact planning).
+    """
     n = geom.n_shape
     if geom.N != 2:
         raise ValueError("Procedure 2 is defined for two links per branch (phi_.1 and phi_.2)")
     sharp = np.broadcast_to(np.asarray(phi2_sharp, dtype=float), (3,)).copy()
-    phi1_ref, phi2_ref = np.asarray(target[:3], dtype=float), np.asarray(target[3:n], dtype=float)
-    x = np.asarray(xi0, dtype=float).copy()
+    target = np.asarray(target, dtype=float)
+    phi1_ref, phi2_ref = target[:3], target[3:n]
+    x0 = np.asarray(xi0, dtype=float).copy()
     warnings: list[str] = []
-    # the step count for the largest loops the plan is likely to use: the transfer's first cycle
+    # Steps 1-2 as the paper plans them, to first order: the first guess of phi_.1^M
+    M0, _ = first_order_plan(geom, x0, target, sharp, epsilon, k_a, k_b)
     solver = _Solver(geom, epsilon, omega, 32)
-    steps = choose_steps(geom, x, solver.solve(x, wrap(phi2_ref - x[3:n]) / k_b, "hinges").gait, CASE_BASE)
-    solver = _Solver(geom, epsilon, omega, max(steps, 16))
-    schedule: list[Gait] = []
-    dist = {"M1": [], "M2": [], "ref": []}
+    probe = solver.solve(np.concatenate([M0, sharp, x0[n:]]), wrap(phi2_ref - sharp) / k_b, "hinges")
+    solver = _Solver(geom, epsilon, omega, max(16, choose_steps(geom, x0, probe.gait, CASE_BASE)))
+    k1 = k_a // 2
 
-    def transferred_roots(state: np.ndarray) -> np.ndarray:
-        """phi_.1 at the end of the transfer from ``state``: phi_.1 + D_k (eq. (33), exact)."""
-        _, end = transfer(solver, state, k_b, phi2_ref)
-        return end[:3]
-
-    def approach(state: np.ndarray, M: np.ndarray, left: int, guess: CycleDesign | None):
-        """``left`` cycles of equal root steps from ``state`` to M (eq. (28), exact per cycle)."""
+    def leg(state, goal, cycles, guess):
         out: list[CycleDesign] = []
-        s = state
-        for i in range(left):
-            d = solver.solve(s, (M - s[:3]) / (left - i), "roots", guess=out[-1] if out else guess)
+        for i in range(cycles):
+            d = solver.solve(state, (goal - state[:3]) / (cycles - i), "roots", guess=out[-1] if out else guess)
             out.append(d)
-            s = d.xi_next
-        return out, s
+            state = d.xi_next
+        return out, state
 
-    def record(state: np.ndarray, M: np.ndarray) -> None:
-        dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
-        dist["M2"].append(float(np.max(np.abs(state[:3] - M))))
-        dist["ref"].append(_shape_error(geom, state, target))
+    def plan(p: np.ndarray):
+        """Phase A through waypoint W to M (two legs of equal root steps), then the transfer."""
+        W, M = p[:3], p[3:]
+        a1, s1 = leg(x0, W, k1, None)
+        a2, sw = leg(s1, M, k_a - k1, a1[-1] if a1 else None)
+        b, end = transfer(solver, sw, k_b, phi2_ref)
+        return a1 + a2, b, sw, end
 
-    total = k_a + k_b
-    # Step 2 as the paper plans it: M from D_k(phi_.2^ref, phi_.2^#), the hinges at phi_.2^#
-    M = x[:3].copy()
-    for _ in range(12):
-        M_new = phi1_ref - (transferred_roots(np.concatenate([M, sharp, x[n:]])) - M)
-        if np.max(np.abs(M_new - M)) < 1e-10:
-            M = M_new
-            break
-        M = M_new
-    M_sharp = M.copy()
-    H = k_a if horizon <= 0 else min(horizon, k_a)
-    prev: CycleDesign | None = None
-    planned: list[CycleDesign] = []
-    for j in range(k_a):
-        left = k_a - j
-        if left == H:
-            # closed loop onto M = M1 n M2: the last H cycles of phase A go to the M whose switch state
-            # (the hinges those very cycles leave) the transfer carries to phi_ref (Broyden on M)
-            M, planned, ok = _solve_switch(lambda m: approach(x, m, H, prev), transferred_roots, phi1_ref, M)
-            if not ok:
-                warnings.append("the switch onto M2 was not solved to 1e-9; the final error shows by how much")
-        record(x, M)
-        d = planned[H - left] if planned else solver.solve(x, (M - x[:3]) / left, "roots", guess=prev)
-        prev = d
-        schedule.append(d.gait)
-        x = d.xi_next
-        if progress is not None:
-            progress(j + 1, total)
-    plan, _ = transfer(solver, x, k_b, phi2_ref)
-    end = plan[-1].xi_next if plan else x
-    for j, d in enumerate(plan):
-        remaining_D = end[:3] - x[:3]
-        record(x, phi1_ref - remaining_D)
-        schedule.append(d.gait)
-        x = d.xi_next
-        if progress is not None:
-            progress(k_a + j + 1, total)
-    record(x, phi1_ref)
-    far = dist["M1"][k_a] if len(dist["M1"]) > k_a else float("nan")
-    if far > 0.5:
-        warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (they had not settled)")
-    shift = float(np.max(np.abs(M - M_sharp)))
-    if shift > 0.1:
-        warnings.append(f"phi_.1^M for the hinge angles reached at the switch differs by {shift:.2f} rad from the "
-                        "one planned with phi_.2^# (Step 2); the closed loop followed the former")
-    return schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings
+    def residual(p):
+        A, B, sw, end = plan(p)
+        return phi1_ref - end[:3], (A, B, sw, end)
 
-
-def _solve_switch(approach, transferred_roots, phi1_ref, M, tol=1e-10, max_iter=20, h=1e-6):
-    """Solve F(M) = phi_.1^ref - (phi_.1 + D_k)(switch(M)) = 0 for M (3,), switch(M) the state that the
-    approach to M leaves, by Newton's method with a central-difference Jacobian and backtracking.
-
-    (A design solve, not a reported derivative: its Jacobian needs only to be good enough for Newton.)
-    Returns (M, the approach's designs, converged).
-    """
-    def F(m):
-        plan, sw = approach(m)
-        return phi1_ref - transferred_roots(sw), plan
-
-    r, plan = F(M)
-    f = float(np.max(np.abs(r)))
+    # Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on
+    # M2, i.e. the transfer from it lands on phi_ref (minimal-norm Gauss-Newton, difference Jacobian)
+    p = np.concatenate([0.5 * (x0[:3] + M0), M0])
+    r, best = residual(p)
+    f = f_first = float(np.max(np.abs(r)))
     for _ in range(max_iter):
         if f < tol:
             break
-        J = np.stack([(F(M + h * e)[0] - F(M - h * e)[0]) / (2 * h) for e in np.eye(3)], axis=1)
-        try:
-            step = -np.linalg.solve(J, r)
-        except np.linalg.LinAlgError:
-            break
+        h = 1e-6
+        J = np.stack([(residual(p + h * e)[0] - r) / h for e in np.eye(6)], axis=1)
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
         lam = 1.0
         while lam > 1e-3:
-            M2 = M + lam * step
-            r2, plan2 = F(M2)
-            f2 = float(np.max(np.abs(r2)))
-            if np.all(np.isfinite(r2)) and f2 < f:
+            q = p + lam * step
+            rq, bq = residual(q)
+            fq = float(np.max(np.abs(rq)))
+            if np.all(np.isfinite(rq)) and fq < f:
                 break
             lam *= 0.5
         else:
             break
-        M, r, plan, f = M2, r2, plan2, f2
-    return M, plan, f < 1e-9
+        p, r, best, f = q, rq, bq, fq
+    if f >= tol:
+        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error): to first "
+                        "order each hinge is slaved to its root, so phi_.1^M steers the end only at O(eps^3)")
+    A, B, sw, end = best
+    M = p[3:]
+    dist: dict[str, list[float]] = {"M1": [], "M2": [], "ref": []}
+    schedule: list[Gait] = []
+    state = x0
+    for j, d in enumerate(A + B):
+        # phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref
+        m2 = M if j < k_a else phi1_ref - (end[:3] - state[:3])
+        dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
+        dist["M2"].append(float(np.max(np.abs(state[:3] - m2))))
+        dist["ref"].append(_shape_error(geom, state, target))
+        schedule.append(d.gait)
+        state = d.xi_next
+        if progress is not None:
+            progress(j + 1, k_a + k_b)
+    dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
+    dist["M2"].append(float(np.max(np.abs(state[:3] - phi1_ref))))
+    dist["ref"].append(_shape_error(geom, state, target))
+    far = float(np.max(np.abs(wrap(sw[3:n] - sharp))))
+    if far > 0.3:
+        warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (M1 not reached)")
+    summary = {"phi1_M_first_order": M0, "phi1_M": M, "waypoint": p[:3], "switch_hinges": sw[3:n],
+               "switch_residual_first_order_plan": f_first, "switch_residual": f}
+    return schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, summary
 
 
 def exact_reshape(
@@ -348,6 +331,7 @@ def exact_reshape(
     max_block_step: float = 0.6,
     max_gain: float = 7.0,
     progress: Callable[[int, int], None] | None = None,
+    partial: list[Gait] | None = None,
 ) -> tuple[list[Gait], dict[str, list[float]], bool, list[str]]:
     """Closed-loop multi-cycle shooting on the exact per-cycle map (see the module docstring).
 
@@ -357,7 +341,8 @@ def exact_reshape(
     x = np.asarray(xi0, dtype=float).copy()
     target = np.asarray(target, dtype=float)
     steps = 48
-    schedule: list[Gait] = []
+    # ``partial``: a list to fill as blocks are designed, so that an interruption keeps them
+    schedule: list[Gait] = partial if partial is not None else []
     dist = {"ref": [_shape_error(geom, x, target)]}
     warnings: list[str] = []
     rng = np.random.default_rng(12345)  # a fixed, generic first guess: reproducible runs
@@ -504,25 +489,30 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     warnings: list[str] = []
     r = sc.reshape
     g = explicit_gait(sc)
+    summary: dict = {}
+    interrupted = False
+    schedule: list[Gait] = []
+    dist: dict[str, list[float]] = {}
     if g is not None:
         schedule = [g] * max_cycles
         phases = {"open loop": 0}
         method = "open loop"
         target = xi0[:n].copy()
-        dist: dict[str, list[float]] = {}
-    elif r.method == "paper":
-        k_a = max_cycles // 2
-        k_b = max_cycles - k_a
-        schedule, phases, dist, warnings = procedure2(geom, xi0, np.array(r.target_shape), r.hinge_vicinity, eps, om,
-                                                      k_a=k_a, k_b=k_b, progress=progress)
-        method = "paper"
-        target = np.array(r.target_shape, dtype=float)
     else:
         target = np.array(r.target_shape, dtype=float)
-        schedule, dist, reached_exact, warnings = exact_reshape(geom, xi0, target, eps, om, max_cycles,
-                                                                tolerance=r.tolerance, progress=progress)
-        phases = {"exact": 0}
-        method = "exact"
+        method = r.method
+        phases = {"M1 approach": 0, "M2 transfer": max_cycles // 2} if method == "paper" else {"exact": 0}
+        try:
+            if method == "paper":
+                k_a = max_cycles // 2
+                schedule, phases, dist, warnings, summary = procedure2(
+                    geom, xi0, target, r.hinge_vicinity, eps, om, k_a=k_a, k_b=max_cycles - k_a, progress=progress)
+            else:
+                schedule, dist, _, warnings = exact_reshape(geom, xi0, target, eps, om, max_cycles,
+                                                            tolerance=r.tolerance, progress=progress,
+                                                            partial=schedule)
+        except KeyboardInterrupt:
+            interrupted = True  # keep what was designed (the exact method designs block by block)
     design_s = time.perf_counter() - t0
     res = simulate(geom, xi0, schedule, len(schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
                    progress=None) if schedule else simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0,
@@ -531,7 +521,10 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     P = res.poincare
     err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
     drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))
-    if method == "open loop":
+    if interrupted:
+        reached, status = False, "interrupted"
+        msg = f"interrupted while designing, after {res.cycles} designed cycles (shape error {err:.2e} rad)"
+    elif method == "open loop":
         reached, status = True, res.status
         msg = f"ran the gait open loop for {res.cycles} cycles"
     elif method == "paper":
@@ -545,7 +538,15 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
         msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad" if reached else
                f"target not reached within {max_cycles} cycles: best shape error {min(dist['ref']):.2e} rad "
                f"(final {err:.2e})")
+    if method == "open loop":
+        # how the hinges gather: their spread, and their distance to the folded posture -pi (Fig. 5)
+        h = P[:, 3:n]
+        dist = {"hinge_spread": list(np.max(h, axis=1) - np.min(h, axis=1)),
+                "hinge_to_minus_pi": list(np.max(np.abs(wrap(h + np.pi)), axis=1))}
+    elif dist:
+        # the designed distances stop where the run did (an interrupted or singular run)
+        dist = {k: v[: res.cycles + 1] for k, v in dist.items()}
     logd = {k: np.log10(np.maximum(np.asarray(v, dtype=float), 1e-16)) for k, v in dist.items()}
     first = schedule[0].kappa if schedule else None
     return ReshapeRun(res, schedule, phases, method, target, err, drift, reached, logd, status, msg, sim_s, first,
-                      warnings, design_s)
+                      warnings, design_s, summary)
