@@ -162,7 +162,8 @@ class _Progress:
         self.bar = None
         self.task = None
 
-    def __call__(self, done: int, total: int) -> None:
+    def __call__(self, done: int, total: int, stage: str | None = None) -> None:
+        """Progress ``done`` of ``total`` (cycles, or iterations of a named ``stage``)."""
         if not self.enabled:
             return
         if self.bar is None:
@@ -175,7 +176,8 @@ class _Progress:
                                 TimeRemainingColumn(), console=Console(stderr=True), transient=True)
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=total)
-        self.bar.update(self.task, completed=done, total=total)
+        desc = self.label if stage is None else f"{self.label}: {stage}"
+        self.bar.update(self.task, completed=done, total=total, description=desc)
 
     def close(self) -> None:
         if self.bar is not None:

@@ -71,6 +71,10 @@ def first_order_matrices(geom: Geometry, xi: np.ndarray, epsilon: float) -> tupl
     return G[:3], G[3:n]
 
 
+class DesignError(RuntimeError):
+    """A per-cycle design could not be made (the loops it needs diverge): too few cycles for the move."""
+
+
 @dataclass
 class CycleDesign:
     gait: Gait  #: world-frame gait actually run
@@ -127,6 +131,8 @@ class _Solver:
         """
         n = self.geom.n_shape
         sl = slice(0, 3) if rows == "roots" else slice(3, n)
+        if not (np.all(np.isfinite(xi)) and np.all(np.isfinite(want))):
+            raise DesignError("a cycle was asked of a non-finite state")
         if guess is None:
             kap = np.linalg.lstsq(self.first_order(xi, rows), want, rcond=None)[0]
             if not np.any(kap):
@@ -143,6 +149,8 @@ class _Solver:
         for it in range(1, max_iter + 1):
             if res < tol:
                 break
+            if not (np.all(np.isfinite(J)) and np.all(np.isfinite(err))):
+                raise DesignError(f"the cycle's loop diverged (|kappa| = {np.linalg.norm(kap):.3g})")
             step = np.linalg.lstsq(J, err, rcond=None)[0]
             lam, improved = 1.0, False
             while lam > 1e-4:
@@ -224,7 +232,7 @@ def procedure2(
     k_b: int = 60,
     tol: float = 1e-9,
     max_iter: int = 12,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[..., None] | None = None,
 ) -> tuple[list[Gait], dict[str, int], dict[str, list[float]], list[str], dict]:
     """Procedure 2 (see the module docstring).
 
@@ -267,21 +275,31 @@ def procedure2(
         A, B, sw, end = plan(p)
         return phi1_ref - end[:3], (A, B, sw, end)
 
+    def trial(p):
+        try:
+            return residual(p)
+        except DesignError:
+            return np.full(3, np.inf), None
+
     # Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on
     # M2, i.e. the transfer from it lands on phi_ref (minimal-norm Gauss-Newton, difference Jacobian)
     p = np.concatenate([0.5 * (x0[:3] + M0), M0])
     r, best = residual(p)
     f = f_first = float(np.max(np.abs(r)))
-    for _ in range(max_iter):
+    for it in range(max_iter):
+        if progress is not None:
+            progress(it, max_iter, "planning the switch onto M2 (Gauss-Newton)")
         if f < tol:
             break
         h = 1e-6
-        J = np.stack([(residual(p + h * e)[0] - r) / h for e in np.eye(6)], axis=1)
+        J = np.stack([(trial(p + h * e)[0] - r) / h for e in np.eye(6)], axis=1)
+        if not np.all(np.isfinite(J)):
+            break
         step = np.linalg.lstsq(J, -r, rcond=None)[0]
         lam = 1.0
         while lam > 1e-3:
             q = p + lam * step
-            rq, bq = residual(q)
+            rq, bq = trial(q)
             fq = float(np.max(np.abs(rq)))
             if np.all(np.isfinite(rq)) and fq < f:
                 break
@@ -306,7 +324,7 @@ def procedure2(
         schedule.append(d.gait)
         state = d.xi_next
         if progress is not None:
-            progress(j + 1, k_a + k_b)
+            progress(j + 1, k_a + k_b, "cycles")
     dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
     dist["M2"].append(float(np.max(np.abs(state[:3] - phi1_ref))))
     dist["ref"].append(_shape_error(geom, state, target))
@@ -491,6 +509,7 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     g = explicit_gait(sc)
     summary: dict = {}
     interrupted = False
+    failed = ""
     schedule: list[Gait] = []
     dist: dict[str, list[float]] = {}
     if g is not None:
@@ -513,6 +532,8 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
                                                             partial=schedule)
         except KeyboardInterrupt:
             interrupted = True  # keep what was designed (the exact method designs block by block)
+        except DesignError as e:
+            failed = str(e)
     design_s = time.perf_counter() - t0
     res = simulate(geom, xi0, schedule, len(schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
                    progress=None) if schedule else simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0,
@@ -521,7 +542,11 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     P = res.poincare
     err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
     drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))
-    if interrupted:
+    if failed:
+        reached, status = False, "not_reached"
+        msg = (f"{'Procedure 2' if method == 'paper' else 'the exact reshape'} could not be planned in {max_cycles} "
+               f"cycles: {failed}; give more cycles (gait.cycles or --cycles)")
+    elif interrupted:
         reached, status = False, "interrupted"
         msg = f"interrupted while designing, after {res.cycles} designed cycles (shape error {err:.2e} rad)"
     elif method == "open loop":
