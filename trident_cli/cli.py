@@ -330,7 +330,7 @@ def _translate_payload(sc, run, recording: Path | None) -> dict:
         "equilibrium": None if near is None else {"hinge": near.hinge, "spectral_radius": near.spectral_radius,
                                                    "stable": near.stable, "verdict": near.verdict},
         "equilibria": [e.as_dict() for e in run.equilibria],
-        "timing": {"simulate_s": run.simulate_s},
+        "timing": {"simulate_s": run.simulate_s, "run_s": run.run_s},
         "recording": str(recording) if recording is not None else None,
         "schedule": _schedule_json(run.schedule),
         "singularity_margin_final": res.margin_end,
@@ -477,7 +477,7 @@ def _print_translate(sc, run, payload: dict) -> None:
     t.add_row("final pose [x, y, θ0]", _fmt_vec(res.xi_end[-3:], 5))
     if run.goal is not None:
         t.add_row("goal", f"{_fmt_vec(run.goal)}; reached: {run.reached}; error {payload['goal']['final_error']:.2e}")
-    t.add_row("simulation time", f"{run.simulate_s:.3f} s")
+    t.add_row("time: integration, whole run", f"{run.simulate_s:.3f} s, {run.run_s:.3f} s")
     t.add_row("recording", payload["recording"] or "(none)")
     t.add_row("status", f"{run.status}: {run.message}")
     con.print(t)
@@ -593,7 +593,7 @@ def _print_reshape(sc, run, payload: dict) -> None:
     t.add_row("target shape", _fmt_vec(run.target))
     t.add_row("final shape error (max, rad)", f"{run.final_shape_error:.3e}")
     t.add_row("pose drift", f"{run.pose_drift:.1e}")
-    t.add_row("time (design + simulation)", f"{run.simulate_s:.2f} s")
+    t.add_row("time: design, integration", f"{run.design_s:.2f} s, {run.simulate_s:.3f} s")
     t.add_row("recording", payload["recording"] or "(none)")
     t.add_row("status", f"{run.status}: {run.message}")
     con.print(t)

@@ -19,6 +19,7 @@ A Ctrl-C during :func:`simulate` ends the run between chunks with status ``"inte
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -46,6 +47,7 @@ class SimulationResult:
       xi_end: (n,) the last state reached; t_end: its time.
       steps_per_cycle: the fixed steps used per cycle (0 for :func:`simulate_input`).
       margin_end: the singularity margin at ``xi_end``.
+      integrate_s: seconds spent integrating (the compiled kernel's calls, after its code is loaded).
     """
 
     t: np.ndarray
@@ -60,6 +62,7 @@ class SimulationResult:
     case: int
     steps_per_cycle: int
     margin_end: float
+    integrate_s: float = 0.0  #: wall time spent in the integrator itself (no start-up, no step choice)
 
     @property
     def success(self) -> bool:
@@ -215,6 +218,10 @@ def simulate(
     done, nt, t, status = 0, 0, t0, k.STATUS_OK
     xi = xi0.copy()
     interrupted = False
+    # load the compiled code (from numba's disk cache) outside the timed integration
+    k.integrate_gait(xi0, K1s[:0], K2s[:0], eps[:0], om[:0], int(case), *g_args, int(steps), int(sample_every),
+                     0.0, *tab, np.empty((1, n)), tt[:0], tx[:0], tu[:0], float(t0))
+    t_int = 0.0
     try:
         while done < cycles:
             m = min(chunk_cycles, cycles - done)
@@ -223,11 +230,13 @@ def simulate(
             Pc[0] = xi
             # the first sample of every chunk after the first repeats the previous chunk's last
             first = nt if done == 0 else nt - 1
+            tic = time.perf_counter()
             status, c_done, w, t = k.integrate_gait(
                 xi, K1s[sl], K2s[sl], eps[sl], om[sl], int(case), *g_args, int(steps), int(sample_every),
                 float(threshold if case == CASE_ROOT else 0.0), *tab, Pc,
                 tt[first:], tx[first:], tu[first:], float(t),
             )
+            t_int += time.perf_counter() - tic
             nt = first + w
             P[done + 1 : done + 1 + c_done] = Pc[1 : c_done + 1]
             done += c_done
@@ -262,11 +271,11 @@ def simulate(
         msg = (f"stopped at t = {t:.6g} in cycle {done} of {cycles}: singularity margin {m_end:.3e} "
                f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
         return SimulationResult(tt_.copy(), tx_.copy(), tu_.copy(), P[: done + 1].copy(), done, st, msg, xi_end.copy(),
-                                float(t), case, steps, m_end)
+                                float(t), case, steps, m_end, t_int)
     else:
         st, msg = "ok", f"completed {cycles} cycles"
     return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), P[: done + 1].copy(), done, st, msg,
-                            xi_end, float(t), case, steps, m_end)
+                            xi_end, float(t), case, steps, m_end, t_int)
 
 
 def _first_hit(geom: Geometry, xi_cycle: np.ndarray, gait: Gait, tau: float, h: float, threshold: float
@@ -368,8 +377,10 @@ def simulate_input(
         events.extend([singular, crossing])
     if t_eval is None and period is not None:
         t_eval = t0 + period * np.arange(0, int(np.floor((t1 - t0) / period + 1e-9)) + 1)
+    tic = time.perf_counter()
     sol = solve_ivp(lambda t, y: f(y, u(t)), (t0, t1), xi0, method="DOP853", rtol=rtol, atol=atol,
                     max_step=max_step, events=events or None, t_eval=t_eval, dense_output=period is not None)
+    t_int = time.perf_counter() - tic
     ts, ys = sol.t, sol.y.T
     hits = [(float(te[0]), ye[0]) for te, ye in zip(sol.t_events or [], sol.y_events or []) if len(te)]
     t_end = min(hits, key=lambda h: h[0])[0] if hits else float(ts[-1] if ts.size else t0)
@@ -389,7 +400,7 @@ def simulate_input(
         P, kmax = xi0[None].copy(), 0
     us = np.array([u(t) for t in ts]).reshape(-1, 3)
     return SimulationResult(ts, ys, us, P, kmax, status, msg, np.asarray(xi_end), t_end, case, 0,
-                            margin(geom, xi_end))
+                            margin(geom, xi_end), t_int)
 
 
 def concatenate(parts: Sequence[SimulationResult]) -> SimulationResult:
@@ -407,4 +418,4 @@ def concatenate(parts: Sequence[SimulationResult]) -> SimulationResult:
     P = np.concatenate([first.poincare] + [p.poincare[1:] for p in parts[1:]])
     return SimulationResult(t, xi, u, P, sum(p.cycles for p in parts), last.status, last.message,
                             last.xi_end.copy(), last.t_end, last.case, max(p.steps_per_cycle for p in parts),
-                            last.margin_end)
+                            last.margin_end, sum(p.integrate_s for p in parts))

@@ -209,10 +209,10 @@ class ReshapeRun:
     distances: dict[str, np.ndarray]  #: per-cycle log10 distances ("M1", "M2", "ref")
     status: str
     message: str
-    simulate_s: float
+    simulate_s: float  #: seconds spent integrating the final schedule
     first_kappa: Kappa | None
     warnings: list[str] = field(default_factory=list)
-    design_s: float = 0.0  #: of ``simulate_s``, the time spent designing the schedule
+    design_s: float = 0.0  #: seconds spent designing the schedule (its per-cycle solves integrate too)
     plan: dict = field(default_factory=dict)  #: Procedure 2's plan (phi_.1^M, waypoint, switch hinges, residuals)
 
 
@@ -538,7 +538,7 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     res = simulate(geom, xi0, schedule, len(schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
                    progress=None) if schedule else simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0,
                                                              CASE_BASE)
-    sim_s = time.perf_counter() - t0
+    sim_s = res.integrate_s
     P = res.poincare
     err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
     drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))

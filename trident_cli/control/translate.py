@@ -266,9 +266,10 @@ class TranslateRun:
     goal_errors: np.ndarray | None
     status: str  #: "ok", "not_reached", "singular", "interrupted"
     message: str
-    simulate_s: float
+    simulate_s: float  #: seconds spent integrating (lead-in and cycles; no start-up, design or analysis)
     warnings: list[str] = field(default_factory=list)
     orbit: PeriodicOrbit | None = None  #: exact hinge periodic orbit of an open-loop gait (None in goal mode)
+    run_s: float = 0.0  #: wall time of the whole run: start-up, design, simulation and analysis
 
 
 def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
@@ -295,7 +296,6 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
             warnings.append("gait.centered is ignored in goal mode (the gait changes every cycle)")
         run = run_goal(geom, xi0, goal, eps, om, ncyc, tolerance=t.tolerance, heading_tolerance=t.heading_tolerance,
                        max_step=t.max_step, threshold=thr, samples_per_cycle=samples_per_cycle, progress=progress)
-        sim_s = time.perf_counter() - t_start
         res = run.result
         d0 = run.designs[0] if run.designs else None
         if res.status == "ok":
@@ -311,7 +311,8 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
 
             warnings.extend(hinge_warnings(d0.equilibria, xi0[3:n]))
         return TranslateRun(res, None, None, run.schedule, "goal mode: procedure 1 (exact) every cycle", d0,
-                            d0.equilibria if d0 else [], None, predicted, goal, run.reached, run.errors, status, res.message, sim_s, warnings)
+                            d0.equilibria if d0 else [], None, predicted, goal, run.reached, run.errors, status,
+                            res.message, res.integrate_s, warnings, None, time.perf_counter() - t_start)
     design_ = None
     requested = None
     g = explicit_gait(sc)
@@ -330,10 +331,10 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     if lead is not None and lead.status != "ok":
         return TranslateRun(lead, lead, lead_gait, [], source, design_, [], requested,
                             np.zeros(3), None, None, None, lead.status, "during the lead-in: " + lead.message,
-                            time.perf_counter() - t_start, warnings)
+                            lead.integrate_s, warnings, None, time.perf_counter() - t_start)
     res = simulate(geom, start.xi, g, ncyc, CASE_ROOT, threshold=thr, samples_per_cycle=samples_per_cycle,
                    progress=progress, t0=lead.t_end if lead is not None else 0.0)
-    sim_s = time.perf_counter() - t_start
+    sim_s = res.integrate_s + (lead.integrate_s if lead is not None else 0.0)
     eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, start.xi[:3], g, CASE_ROOT)
     predicted = area_rule(geom, start.xi, g, CASE_ROOT)[n:]
     from ..analysis import hinge_warnings
@@ -347,4 +348,4 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
             warnings.append("the exact hinge periodic orbit was not found: " + orbit.message)
             orbit = None
     return TranslateRun(res, lead, lead_gait, [g] * res.cycles, source, design_, eqs, requested, predicted, None,
-                        None, None, res.status, res.message, sim_s, warnings, orbit)
+                        None, None, res.status, res.message, sim_s, warnings, orbit, time.perf_counter() - t_start)
