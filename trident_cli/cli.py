@@ -603,3 +603,5 @@ def _print_reshape(sc, run, payload: dict) -> None:
 
 def main() -> None:
     app()
+if __name__ == "__main__":
+    main()
