@@ -94,20 +94,23 @@ def rhs(xi, u, case, N, rb, L, d, beta, out, work):
 
 
 @njit(cache=True)
-def margin(xi, N, rb, L, d, beta):
-    """Smallest singular value of the proximal block (rows [n_k, e_k . W_k]) at ``xi``'s shape."""
+def prox_block(xi, N, rb, L, d, beta):
+    """The 3x3 proximal-wheel block (rows [n_k, e_k . W_k]) at ``xi``'s shape."""
     a = np.empty((3, 3))
     for i in range(3):
         psi = beta[i] + xi[i]
         c = np.cos(psi)
         s = np.sin(psi)
-        px = rb * np.cos(beta[i])
-        py = rb * np.sin(beta[i])
         a[i, 0] = -s
         a[i, 1] = c
-        a[i, 2] = c * (px + d * c) + s * (py + d * s)
-    sv = np.linalg.svd(a)[1]
-    return sv[2]
+        a[i, 2] = c * (rb * np.cos(beta[i]) + d * c) + s * (rb * np.sin(beta[i]) + d * s)
+    return a
+
+
+@njit(cache=True)
+def margin(xi, N, rb, L, d, beta):
+    """Smallest singular value of the proximal block at ``xi``'s shape."""
+    return np.linalg.svd(prox_block(xi, N, rb, L, d, beta))[1][2]
 
 
 @njit(cache=True)
@@ -122,17 +125,9 @@ def gait_input(K1, K2, eps, omega, tau, u):
 @njit(cache=True)
 def prox_det_bound(xi, N, rb, L, d, beta):
     """(det, ||A||_F^2) of the proximal block at ``xi``'s shape."""
-    a = np.empty((3, 3))
+    a = prox_block(xi, N, rb, L, d, beta)
     fro = 0.0
     for i in range(3):
-        psi = beta[i] + xi[i]
-        c = np.cos(psi)
-        s = np.sin(psi)
-        px = rb * np.cos(beta[i])
-        py = rb * np.sin(beta[i])
-        a[i, 0] = -s
-        a[i, 1] = c
-        a[i, 2] = c * (px + d * c) + s * (py + d * s)
         fro += 1.0 + a[i, 2] * a[i, 2]
     det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
            + a[0, 1] * (a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2])

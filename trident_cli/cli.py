@@ -413,28 +413,36 @@ def _write_recording(path: Path, data) -> Path:
     return record.write_recording(path, data)
 
 
-@app.command()
-def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
-              json_: JsonOpt = False, open_: OpenOpt = False) -> None:
-    """Procedure 1: design a translation gait (or run an explicit one, or reach a goal), simulate, record."""
+def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | None, no_record: bool, json_: bool,
+           open_: bool) -> None:
+    """What `translate` and `reshape` share: load the scenario, run it, record, report, exit."""
 
     def body() -> None:
-        from .control.translate import run_scenario
-        from .scenario import DEFAULT_TRANSLATE
+        from . import scenario as scn
 
+        if mode == "translate":
+            from .control.translate import run_scenario
+
+            default, payload_of, data_of, show = (scn.DEFAULT_TRANSLATE, _translate_payload, _translate_recording_data,
+                                                  _print_translate)
+        else:
+            from .control.reshape import run_scenario
+
+            default, payload_of, data_of, show = (scn.DEFAULT_RESHAPE, _reshape_payload, _reshape_recording_data,
+                                                  _print_reshape)
         _check_cycles(cycles)
-        sc = _load(scenario, DEFAULT_TRANSLATE, "translate")
+        sc = _load(scenario, default, mode)
         path = None if no_record else _recording_path(out, sc.name)
-        prog = _Progress(not json_, "translate")
+        prog = _Progress(not json_, mode)
         try:
             run = run_scenario(sc, cycles=cycles, progress=prog)
         finally:
             prog.close()
-        payload = _translate_payload(sc, run, None)
+        payload = payload_of(sc, run, None)
         written = None
         if path is not None:
             try:
-                written = _write_recording(path, _translate_recording_data(sc, run, payload))
+                written = _write_recording(path, data_of(sc, run, payload))
             except (OSError, ValueError, RuntimeError) as e:
                 raise CliFailure("invalid_input", f"--out {path}: could not write the recording ({e}).",
                                  payload) from None
@@ -443,12 +451,19 @@ def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOp
         if written is not None and run.status != "ok":
             msg += f" The recording {written} holds the run up to there."
         if not json_:
-            _print_translate(sc, run, payload)
+            show(sc, run, payload)
         if open_ and written is not None:
             _open_viewer(written)
         _finish(run.status, msg, json_, payload)
 
     _guard(json_, body)
+
+
+@app.command()
+def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
+              json_: JsonOpt = False, open_: OpenOpt = False) -> None:
+    """Procedure 1: design a translation gait (or run an explicit one, or reach a goal), simulate, record."""
+    _drive("translate", scenario, out, cycles, no_record, json_, open_)
 
 
 def _print_translate(sc, run, payload: dict) -> None:
@@ -542,38 +557,7 @@ def _reshape_recording_data(sc, run, payload: dict):
 def reshape(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
             json_: JsonOpt = False, open_: OpenOpt = False) -> None:
     """Procedure 2 (or the exact method, or an explicit gait): change the shape with the pose unchanged."""
-
-    def body() -> None:
-        from .control.reshape import run_scenario
-        from .scenario import DEFAULT_RESHAPE
-
-        _check_cycles(cycles)
-        sc = _load(scenario, DEFAULT_RESHAPE, "reshape")
-        path = None if no_record else _recording_path(out, sc.name)
-        prog = _Progress(not json_, "reshape")
-        try:
-            run = run_scenario(sc, cycles=cycles, progress=prog)
-        finally:
-            prog.close()
-        payload = _reshape_payload(sc, run, None)
-        written = None
-        if path is not None:
-            try:
-                written = _write_recording(path, _reshape_recording_data(sc, run, payload))
-            except (OSError, ValueError, RuntimeError) as e:
-                raise CliFailure("invalid_input", f"--out {path}: could not write the recording ({e}).",
-                                 payload) from None
-            payload["recording"] = str(written)
-        msg = run.message
-        if written is not None and run.status != "ok":
-            msg += f" The recording {written} holds the run up to there."
-        if not json_:
-            _print_reshape(sc, run, payload)
-        if open_ and written is not None:
-            _open_viewer(written)
-        _finish(run.status, msg, json_, payload)
-
-    _guard(json_, body)
+    _drive("reshape", scenario, out, cycles, no_record, json_, open_)
 
 
 def _print_reshape(sc, run, payload: dict) -> None:
