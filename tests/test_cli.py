@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from trident_cli import __version__, kinematics
-from trident_cli.cli import app
 from trident_cli.geometry import PAPER_GEOMETRY
+
+from cli_helpers import assert_clean, assert_failure, invoke, json_of, scenario_file  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -44,55 +44,6 @@ ANALYZE_KEYS = {"status", "larc_rank", "larc_singular_values", "larc_rank_case2"
 
 # ---------------------------------------------------------------------------------------------
 # helpers
-
-
-def _no_nan(token: str):
-    raise AssertionError(f"non-standard JSON constant {token} on stdout")
-
-
-def invoke(args: list[str]):
-    """Run the app in process; a Python exception escaping the command is a failure in itself."""
-    return CliRunner().invoke(app, [str(a) for a in args])
-
-
-def assert_clean(result) -> None:
-    """No traceback and no exception escaping the command (CliRunner catches them, so look)."""
-    assert "Traceback" not in result.output, result.output
-    assert result.exception is None or isinstance(result.exception, SystemExit), \
-        f"uncaught {type(result.exception).__name__}: {result.exception}"
-
-
-def json_of(result) -> dict:
-    """stdout as exactly one strict JSON object (no NaN/Infinity)."""
-    assert_clean(result)
-    out = result.stdout.strip()
-    assert out, f"no JSON on stdout; stderr: {result.stderr}"
-    assert len(out.splitlines()) == 1, "stdout must hold one JSON object and nothing else"
-    obj = json.loads(out, parse_constant=_no_nan)
-    assert isinstance(obj, dict)
-    return obj
-
-
-def assert_failure(result, code: int, status: str, json_mode: bool = True) -> dict | None:
-    """Exit ``code``, one clear message on stderr, and with --json the status on stdout."""
-    assert_clean(result)
-    assert result.exit_code == code, (result.exit_code, result.stdout[-2000:], result.stderr)
-    err = result.stderr.strip()
-    assert err.startswith("trident: "), err
-    assert len(err.splitlines()) == 1, f"one paragraph on stderr: {err!r}"
-    if not json_mode:
-        return None
-    d = json_of(result)
-    assert d["status"] == status, d["status"]
-    assert isinstance(d["message"], str) and d["message"]
-    assert d["message"] in err
-    return d
-
-
-def scenario_file(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(textwrap.dedent(text), encoding="utf-8")
-    return p
 
 
 def record_available() -> tuple[bool, str]:

@@ -449,7 +449,7 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
             payload["recording"] = str(written)
         msg = run.message
         if written is not None and run.status != "ok":
-            msg += f" The recording {written} holds the run up to there."
+            msg = msg.rstrip(". ") + f". The recording {written} holds the run up to there."
         if not json_:
             show(sc, run, payload)
         if open_ and written is not None:
@@ -574,8 +574,9 @@ def _print_reshape(sc, run, payload: dict) -> None:
     t.add_row("cycles completed", str(res.cycles))
     t.add_row("initial shape", _fmt_vec(res.poincare[0, : sc.geometry().n_shape]))
     t.add_row("final shape", _fmt_vec(res.xi_end[: sc.geometry().n_shape]))
-    t.add_row("target shape", _fmt_vec(run.target))
-    t.add_row("final shape error (max, rad)", f"{run.final_shape_error:.3e}")
+    if run.method != "open loop":
+        t.add_row("target shape", _fmt_vec(run.target))
+        t.add_row("final shape error (max, rad)", f"{run.final_shape_error:.3e}")
     t.add_row("pose drift", f"{run.pose_drift:.1e}")
     t.add_row("time: design, integration", f"{run.design_s:.2f} s, {run.simulate_s:.3f} s")
     t.add_row("recording", payload["recording"] or "(none)")

@@ -366,22 +366,23 @@ def exact_reshape(
     rng = np.random.default_rng(12345)  # a fixed, generic first guess: reproducible runs
     p = rng.normal(scale=0.5, size=6 * block)
     reached = dist["ref"][-1] <= tolerance
-    while not reached and len(schedule) + block <= max_cycles:
+    while not reached and len(schedule) < max_cycles:
+        m = min(block, max_cycles - len(schedule))  # the last block may be shorter
         err = wrap(target - x[:n])
-        scale = min(1.0, max_block_step / float(np.max(np.abs(err))))
+        scale = min(1.0, max_block_step * m / block / float(np.max(np.abs(err))))
         goal = x[:n] + scale * err
-        p, xs, ok = _shoot(geom, x, goal, p, epsilon, omega, block, steps, max_gain)
+        p, xs, ok = _shoot(geom, x, goal, p[: 6 * m], epsilon, omega, m, steps, max_gain)
         if not ok:
             warnings.append(f"shooting did not converge in the block starting at cycle {len(schedule)}")
         th = float(x[n + 2])
-        for c in range(block):
+        for c in range(m):
             schedule.append(world_gait(Gait(p[6 * c : 6 * c + 3], p[6 * c + 3 : 6 * c + 6], epsilon, omega), th))
             dist["ref"].append(_shape_error(geom, xs[c + 1], target))
         x = xs[-1]
         reached = dist["ref"][-1] <= tolerance
         if progress is not None:
             progress(len(schedule), max_cycles)
-        if not ok and scale == 1.0:
+        if (not ok and scale == 1.0) or p.size < 6 * block:
             p = rng.normal(scale=0.5, size=6 * block)
     return schedule, dist, reached, warnings
 
@@ -520,6 +521,11 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     else:
         target = np.array(r.target_shape, dtype=float)
         method = r.method
+        if method == "paper" and max_cycles < 2:
+            from ..scenario import ScenarioError
+
+            raise ScenarioError(f"gait.cycles (or --cycles) = {max_cycles}: Procedure 2 needs at least 2 cycles, one "
+                                "for each phase (M1 approach, M2 transfer); give more, e.g. the paper's 120.")
         phases = {"M1 approach": 0, "M2 transfer": max_cycles // 2} if method == "paper" else {"exact": 0}
         try:
             if method == "paper":
@@ -551,18 +557,21 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
         msg = f"interrupted while designing, after {res.cycles} designed cycles (shape error {err:.2e} rad)"
     elif method == "open loop":
         reached, status = True, res.status
-        msg = f"ran the gait open loop for {res.cycles} cycles"
+        msg = f"ran the gait open loop for {res.cycles} cycles."
     elif method == "paper":
         reached = err <= r.tolerance
         status = "ok" if res.status == "ok" else res.status
         msg = (f"Procedure 2 completed in {res.cycles} cycles ({phases['M2 transfer']} + "
-               f"{res.cycles - phases['M2 transfer']}): final shape error {err:.2e} rad")
+               f"{res.cycles - phases['M2 transfer']}): final shape error {err:.2e} rad.")
+        if err > r.tolerance:
+            warnings.append(f"Procedure 2 ended {err:.2e} rad from the target shape (more than tolerance "
+                            f"{r.tolerance:g}); method = \"exact\" reaches it exactly")
     else:
         reached = err <= r.tolerance
         status = ("ok" if reached else "not_reached") if res.status == "ok" else res.status
-        msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad" if reached else
+        msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad." if reached else
                f"target not reached within {max_cycles} cycles: best shape error {min(dist['ref']):.2e} rad "
-               f"(final {err:.2e})")
+               f"(final {err:.2e}).")
     if method == "open loop":
         # how the hinges gather: their spread, and their distance to the folded posture -pi (Fig. 5)
         h = P[:, 3:n]
