@@ -11,7 +11,7 @@ be the body twist, ``v = R(theta0)^T [xdot, ydot]``, ``omega = theta0dot``.  Whe
 Stacking the 3N wheels in the order of the joints gives ``A(phi) R^T wdot = B(phi) phidot`` with
 row (i, j) of A equal to ``[n_ij, e_ij . W_ij]`` and ``B`` lower-triangular within each branch,
 diagonal ``-d`` (eq. (1)).  Case 1 (u = wdot) solves the rows branch by branch from the root
-outwards; it is never singular.  Case 2 (u = phidot_.1): the N=... proximal rows alone,
+outwards; it is never singular.  Case 2 (u = phidot_.1): the three proximal rows alone,
 ``A_prox [v, omega] = -d u``, fix the body twist, which therefore depends on phi_.1 only; they are
 singular exactly where the three proximal wheels' axles (the lines through W_i1 along n_i1) meet
 in one point or are parallel.
@@ -79,7 +79,6 @@ def xi_dot(geom: Geometry, xi: list[Any], u: list[Any], case: int) -> list[Any]:
     c = [[None] * N for _ in range(3)]
     s = [[None] * N for _ in range(3)]
     ew = [[None] * N for _ in range(3)]  # e_ij . W_ij
-    nw = [[None] * N for _ in range(3)]  # not used by the rates, kept for symmetry of the derivation
     for i in range(3):
         psi: Any = float(VERTEX_ANGLES[i])
         px: Any = rb * np.cos(VERTEX_ANGLES[i])
@@ -90,7 +89,6 @@ def xi_dot(geom: Geometry, xi: list[Any], u: list[Any], case: int) -> list[Any]:
             wx, wy = px + d * cc, py + d * ss
             c[i][j], s[i][j] = cc, ss
             ew[i][j] = cc * wx + ss * wy
-            nw[i][j] = -ss * wx + cc * wy
             px, py = px + L * cc, py + L * ss
     ct, st = ad.cos(th), ad.sin(th)
     if _check_case(case) == CASE_BASE:
