@@ -348,7 +348,7 @@ def test_simulate_stops_at_a_singular_posture(paper_geom, paper_gait):
     np.testing.assert_allclose(r.margin_end, K.singularity_margin(paper_geom, r.xi_end[:6]), rtol=1e-10)
     np.testing.assert_array_equal(r.xi[-1], r.xi_end)
     assert np.all([K.singularity_margin(paper_geom, x[:6]) > thr for x in r.xi[:-1]])
-    assert "singular" in r.message and "cycle 2" in r.message
+    assert "singular" in r.message and "during cycle 3 of 4" in r.message  # 1-based: 2 cycles completed
     clean = S.simulate(paper_geom, xi0, [paper_gait, paper_gait], case=2, steps_per_cycle=256)
     np.testing.assert_allclose(r.poincare, clean.poincare, atol=0)
 

@@ -222,13 +222,13 @@ def simulate(
     k.integrate_gait(xi0, K1s[:0], K2s[:0], eps[:0], om[:0], int(case), *g_args, int(steps), int(sample_every),
                      0.0, *tab, np.empty((1, n)), tt[:0], tx[:0], tu[:0], float(t0))
     t_int = 0.0
-    try:
-        while done < cycles:
+    with _InterruptFlag() as stop:
+        while done < cycles and not stop.raised:
             m = min(chunk_cycles, cycles - done)
             sl = slice(done, done + m)
             Pc = np.empty((m + 1, n))
             Pc[0] = xi
-            # the first sample of every chunk after the first repeats the previous chunk's last
+            # every chunk after the first starts on the previous one's last sample (its end): overwrite it
             first = nt if done == 0 else nt - 1
             tic = time.perf_counter()
             status, c_done, w, t = k.integrate_gait(
@@ -240,14 +240,18 @@ def simulate(
             nt = first + w
             P[done + 1 : done + 1 + c_done] = Pc[1 : c_done + 1]
             done += c_done
-            xi = tx[nt - 1].copy()
+            xi = Pc[c_done].copy() if status == k.STATUS_OK else tx[nt - 1].copy()
             if progress is not None:
                 progress(done, cycles)
             if status != k.STATUS_OK:
                 break
-    except KeyboardInterrupt:
-        interrupted = True
-    xi_end = tx[nt - 1].copy()
+    interrupted = stop.raised
+    if status == k.STATUS_OK and tt[nt - 1] != t:
+        # a thinned trajectory need not end on a sample: the end state is the last Poincare sample
+        g_last = gait if isinstance(gait, Gait) else schedule[done - 1]
+        tt[nt], tx[nt], tu[nt] = t, P[done], g_last.input(g_last.period)
+        nt += 1
+    xi_end = P[done].copy() if status == k.STATUS_OK else tx[nt - 1].copy()
     m_end = float(k.margin(xi_end, *g_args))
 
     def tc_of(c: int) -> float:
@@ -268,7 +272,7 @@ def simulate(
             m_end = float(k.margin(xi_end, *g_args))
         else:
             tt_, tx_, tu_ = tt[:nt], tx[:nt], tu[:nt]
-        msg = (f"stopped at t = {t:.6g} in cycle {done} of {cycles}: singularity margin {m_end:.3e} "
+        msg = (f"stopped at t = {t:.6g} during cycle {done + 1} of {cycles}: singularity margin {m_end:.3e} "
                f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
         return SimulationResult(tt_.copy(), tx_.copy(), tu_.copy(), P[: done + 1].copy(), done, st, msg, xi_end.copy(),
                                 float(t), case, steps, m_end, t_int)
@@ -276,6 +280,35 @@ def simulate(
         st, msg = "ok", f"completed {cycles} cycles"
     return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), P[: done + 1].copy(), done, st, msg,
                             xi_end, float(t), case, steps, m_end, t_int)
+
+
+class _InterruptFlag:
+    """Ctrl-C during a run sets a flag that the chunk loop reads between chunks (so that the
+    trajectory and the Poincare samples stay consistent), instead of raising somewhere in between.
+    Outside the main thread (where signal handlers cannot be set) it does nothing."""
+
+    def __enter__(self) -> _InterruptFlag:
+        import signal
+        import threading
+
+        self.raised = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.raised = True
+
+    def __exit__(self, *exc) -> bool:
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        if exc[0] is KeyboardInterrupt:  # raised by other code in the loop (e.g. a progress callback)
+            self.raised = True
+            return True
+        return False
 
 
 def _first_hit(geom: Geometry, xi_cycle: np.ndarray, gait: Gait, tau: float, h: float, threshold: float
