@@ -13,13 +13,21 @@ import numpy as np
 
 from . import lie
 from .gait import Gait, Kappa, area_rule
-from .kinematics import CASE_BASE, CASE_ROOT, SingularPostureError, explain_singularity, singularity_margin
+from .kinematics import (
+    CASE_BASE,
+    CASE_ROOT,
+    SINGULAR_EPS,
+    SingularPostureError,
+    explain_singularity,
+    singularity_margin,
+)
 from .scenario import Scenario
 from .stability import (
     Equilibrium,
     PeriodicOrbit,
     exact_periodic_orbit,
     exact_unavailable_reason,
+    MAX_N_EQUILIBRIA,
     first_order_equilibria,
     nearest_stable,
 )
@@ -106,12 +114,7 @@ def scenario_gait(sc: Scenario) -> tuple[Gait, str, np.ndarray, list[str]]:
         if t.direction is not None:
             req = np.array(t.direction)
         else:
-            goal = np.array(t.goal)
-            n = geom.n_shape
-            e = goal[:2] - xi0[n : n + 2]
-            dist = float(np.linalg.norm(e))
-            req = np.zeros(3)
-            req[:2] = e * min(1.0, t.max_step / dist) if dist > 0 else 0.0
+            req = tr.goal_request(np.array(t.goal), xi0, geom.n_shape, t.max_step, t.max_turn)
         d = tr.design(geom, xi0, req, sc.gait.epsilon, sc.gait.omega, centered=sc.gait.centered,
                       threshold=sc.robot.singularity_threshold, with_equilibria=False)
         src = "procedure 1 (exact correction)" + (" for the goal's first cycle" if t.goal is not None else "")
@@ -140,7 +143,7 @@ def analyze(sc: Scenario) -> AnalysisReport:
     note = (f"regular: margin {margin:.3e} above the stop threshold {thr:.1e}" if margin > thr
             else explain_singularity(geom, xi0[:n]).message)
     larc1 = lie.larc(geom, xi0, CASE_BASE)
-    larc2 = lie.larc(geom, xi0, CASE_ROOT) if margin > 0 else None
+    larc2 = lie.larc(geom, xi0, CASE_ROOT) if margin > SINGULAR_EPS else None
     gait, src, start, warnings = scenario_gait(sc)
     predicted = area_rule(geom, start, gait, sc.case)[n:]
     eqs = first_order_equilibria(geom, start[:3], gait, sc.case, float(start[n + 2]))
@@ -149,6 +152,9 @@ def analyze(sc: Scenario) -> AnalysisReport:
         exact_d = np.zeros(3)  # int u dt = 0 over a cycle: the pose returns exactly
     elif geom.N < 2:
         reason = "no hinges (one link per branch)"
+    elif geom.N > MAX_N_EQUILIBRIA:
+        reason = f"first-order equilibria (the exact orbit's starting point) are searched for N <= {MAX_N_EQUILIBRIA} only"
+        warnings.append(reason)
     else:
         near = nearest_stable(eqs, start[3:n])
         if near is None:
@@ -161,7 +167,8 @@ def analyze(sc: Scenario) -> AnalysisReport:
                 exact_d = orbit.displacement_per_cycle.copy()
                 c, s = np.cos(start[n + 2]), np.sin(start[n + 2])
                 exact_d[:2] = [c * exact_d[0] - s * exact_d[1], s * exact_d[0] + c * exact_d[1]]
-    if sc.case == CASE_ROOT and not any(e.stable for e in eqs):
+    moving = np.linalg.norm(gait.kappa.pairs) > 0
+    if sc.case == CASE_ROOT and 2 <= geom.N <= MAX_N_EQUILIBRIA and moving and not any(e.stable for e in eqs):
         warnings.append("no stable first-order hinge equilibrium: the hinges are not expected to settle")
     warnings.extend(hinge_warnings(eqs, start[3:n]))
     loop_margin, loop_t = (None, None)
@@ -178,18 +185,30 @@ def loop_min_margin(geom, xi: np.ndarray, gait: Gait, samples: int = 721) -> tup
     """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when.
 
     In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly, and the margin depends on
-    the roots alone, so this needs no simulation.
+    the roots alone, so this needs no simulation.  A change of sign of the proximal determinant between
+    two samples is a crossing of a singular posture (margin 0), located by bisection.
     """
-    from .simulate import margin
+    from .simulate import _kernels, _geom_args
 
+    k, _ = _kernels()
+    g_args = _geom_args(geom)
     ts = np.linspace(0.0, gait.period, samples)
     x = np.array(xi, dtype=float)
-    vals = []
-    for t in ts:
+
+    def at(t: float) -> tuple[float, float]:
         x[:3] = xi[:3] + gait.integral(t)
-        vals.append(margin(geom, x))
-    i = int(np.argmin(vals))
-    return float(vals[i]), float(ts[i])
+        return float(k.prox_det_bound(x, *g_args)[0]), float(k.margin(x, *g_args))
+
+    vals = [at(t) for t in ts]
+    for (a, (da, _)), (b, (db, _)) in zip(zip(ts[:-1], vals[:-1]), zip(ts[1:], vals[1:])):
+        if da * db <= 0:
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                dm = at(m)[0]
+                a, b, da = (a, m, da) if da * dm <= 0 else (m, b, dm)
+            return 0.0, float(0.5 * (a + b))
+    i = int(np.argmin([v[1] for v in vals]))
+    return vals[i][1], float(ts[i])
 
 
 #: Hinge angles beyond this (rad) count as folded: the links lie back along each other.

@@ -81,6 +81,8 @@ def _err(message: str) -> None:
 
 
 def _finish(status: str, message: str, json_mode: bool, payload: dict | None = None) -> NoReturn:
+    if status not in _EXIT_OF_STATUS:  # e.g. an integrator failure: not anticipated, so reported as an error
+        status, message = "error", f"internal error ({status}): {message}"
     code = _EXIT_OF_STATUS[status]
     if json_mode:
         base = {"status": status, "message": message}
@@ -394,12 +396,22 @@ def _translate_recording_data(sc, run, payload: dict):
     rho = None
     if run.orbit is not None:
         rho = run.orbit.spectral_radius
+    n = sc.geometry().n_shape
+    P = res.poincare
+    if run.predicted_per_cycle is not None:
+        predicted = run.predicted_per_cycle  # goal mode: every cycle has its own design and prediction
+    else:
+        # one gait: the body-frame prediction turns with the heading each cycle starts at
+        th = P[:-1, n + 2] - P[0, n + 2]
+        c, s_ = np.cos(th), np.sin(th)
+        p = run.predicted
+        predicted = np.stack([c * p[0] - s_ * p[1], s_ * p[0] + c * p[1], np.full_like(th, p[2])], axis=1)
     return RecordingData(
         name=sc.name, geometry=sc.geometry(), case=2, times=full.t, states=full.xi, inputs=full.u,
         poincare=res.poincare,
         hinge_fixed_point=None if run.orbit is None else np.asarray(run.orbit.hinge),
         contraction_rate=rho,
-        predicted_displacement=run.predicted,
+        predicted_displacement=predicted,
         requested_displacement=run.requested,
         goal=run.goal,
         design_log=_design_log(sc, run, payload),

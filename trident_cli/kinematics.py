@@ -244,30 +244,24 @@ def explain_singularity(geom: Geometry, phi: np.ndarray) -> SingularityReport:
     in one point or are all parallel.
     """
     phi = np.asarray(phi, dtype=float)
-    margin = singularity_margin(geom, phi)
-    pts = body_points(geom, phi)
-    W = pts["wheels"][:, 0, :]
-    psi = pts["headings"][:, 0]
-    # Axle k: points q with e_k . (q - W_k) = 0.  Least-squares common point of the three lines.
-    E = np.stack([np.cos(psi), np.sin(psi)], axis=-1)
-    rhs = np.einsum("kd,kd->k", E, W)
+    block = proximal_block(geom, phi)
+    _, sv, vt = np.linalg.svd(block)
+    margin = float(sv[-1])
     shape = ", ".join(f"{a:.4f}" for a in phi)
-    q, *_ = np.linalg.lstsq(E, rhs, rcond=None)
-    spread = float(np.max(np.abs(E @ q - rhs)))
+    # The twist the proximal wheels resist least is the block's last right singular vector (v, omega):
+    # a rotation about the point q = J v / omega, or, when omega vanishes against |v| / size, a
+    # translation (the centre at infinity: parallel axles).
+    vx, vy, om = vt[-1]
     size = geom.body_radius + geom.N * geom.link_length
-    sv = np.linalg.svd(E, compute_uv=False)
-    # parallel axles meet "at infinity": no finite point lies on all three
-    if sv[-1] < 1e-6 * max(sv[0], 1.0) or spread > 1e-3 * size or np.linalg.norm(q) > 1e3 * size:
+    if abs(om) * 1e3 * size <= np.hypot(vx, vy):
         kind, point = "parallel", None
         why = ("the three proximal wheel axles are (nearly) parallel, so a translation of the body along the "
                "wheels' common rolling direction is not resisted")
     else:
+        q = np.array([-vy, vx]) / om
         kind, point = "concurrent", (float(q[0]), float(q[1]))
-        why = (
-            f"the three proximal wheel axles (nearly) meet in one point, body frame "
-            f"({q[0]:.4f}, {q[1]:.4f}) (largest miss {spread:.2e}), so a rotation of the body about "
-            "that point is not resisted"
-        )
+        why = (f"the three proximal wheel axles (nearly) meet in one point, body frame ({q[0]:.4f}, {q[1]:.4f}), "
+               "so a rotation of the body about that point is not resisted")
     message = (
         f"posture phi = [{shape}] is singular for root-joint control (Case 2): {why}; the smallest "
         f"singular value of the proximal-wheel block is {margin:.3e}. Choose root angles that spread "

@@ -670,7 +670,6 @@ def _log_text(ctx: _Context) -> None:
     level = _LEVELS.get(d.status, "ERROR")
     text = f"status {d.status}" + (f": {d.message}" if d.message else "")
     index = [rr.TimeColumn(TIMELINE, duration=ctx.times[-1:])]
-    if ctx.K >= 0:
-        last = ctx.K if ctx.sample_cycle is None else max(ctx.K, int(ctx.sample_cycle[-1]))
-        index.append(rr.TimeColumn(CYCLE_TIMELINE, sequence=[last]))
+    last = ctx.K if ctx.sample_cycle is None else max(ctx.K, int(ctx.sample_cycle[-1]))
+    index.append(rr.TimeColumn(CYCLE_TIMELINE, sequence=[last]))
     rec.send_columns("log/status", indexes=index, columns=rr.TextLog.columns(text=[text], level=[level]))

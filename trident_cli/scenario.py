@@ -123,7 +123,7 @@ class Robot(_Strict):
     link_length: float = Field(2.0, gt=0, description="length L of every link (length)")
     wheel_offset: float = Field(1.0, gt=0, description="distance d of a link's wheel from its proximal joint (length), 0 < d <= L")
     links_per_branch: int = Field(2, ge=1, le=8, description="links N per branch (2: the paper's robot; 1: single-linked)")
-    singularity_threshold: float = Field(1e-3, ge=0, description="stop a Case-2 run when the smallest singular value of the proximal-wheel block falls to this (dimensionless)")
+    singularity_threshold: float = Field(1e-3, gt=0, description="stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a run pass through a singular posture)")
 
     @model_validator(mode="after")
     def _d_le_L(self) -> Robot:
@@ -188,6 +188,7 @@ class TranslateTable(_Strict):
     tolerance: float = Field(1e-3, gt=0, description="goal: position tolerance (length)")
     heading_tolerance: float = Field(1e-3, gt=0, description="goal: heading tolerance when theta0 is given (rad)")
     max_step: float = Field(0.05, gt=0, description="goal: the largest displacement asked of one cycle (length), so that small-amplitude design stays valid")
+    max_turn: float = Field(0.05, gt=0, description="goal with a heading: the largest turn asked of one cycle (rad)")
 
     @model_validator(mode="after")
     def _one_request(self) -> TranslateTable:
@@ -202,7 +203,7 @@ class ReshapeTable(_Strict):
     """A reshaping request (Procedure 2 or the exact method): reach a shape with the pose unchanged."""
 
     target_shape: list[Angle] = Field(default_factory=lambda: [0.0] * 6, description="phi_ref, 3N joint angles (rad)")
-    hinge_vicinity: Angle = Field(-2.7, description="phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad)")
+    hinge_vicinity: Angle = Field(-2.7, description="phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad); not +-pi, where a folded hinge cannot move")
     method: Literal["paper", "exact"] = Field("paper", description="\"paper\": Procedure 2; \"exact\": closed-loop shooting on the exact per-cycle map")
     tolerance: float = Field(1e-3, gt=0, description="\"exact\": max joint error to stop at (rad)")
 
@@ -231,6 +232,13 @@ class Scenario(_Strict):
         if self.translate is not None and self.gait.explicit:
             raise ValueError("with a [translate] request the gait is designed: remove gait.K1/K2/kappa")
         if self.reshape is not None:
+            if self.reshape.method == "paper" and self.robot.links_per_branch != 2:
+                raise ValueError("reshape.method = \"paper\" (Procedure 2) is defined for two links per branch "
+                                 "(roots and hinges); use method = \"exact\" for this robot")
+            if self.reshape.method == "paper" and abs(abs(self.reshape.hinge_vicinity) - math.pi) < 0.05:
+                raise ValueError(f"reshape.hinge_vicinity = {self.reshape.hinge_vicinity:.4g} is (nearly) folded: "
+                                 "at +-pi a hinge cannot move (the paper uses -2.7); choose a value at least 0.05 from "
+                                 "+-pi")
             if self.gait.explicit:
                 raise ValueError("with a [reshape] request the gait is designed: remove gait.K1/K2/kappa")
             if len(self.reshape.target_shape) != n:

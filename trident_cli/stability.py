@@ -33,8 +33,11 @@ from .kinematics import CASE_BASE, CASE_ROOT
 
 #: |rho - 1| at or below this is "marginal".
 MARGINAL_TOL = 1e-9
-#: A root is reported when |Delta phi_i2| there is below this.
+#: A root is reported when |Delta phi_i2| there is below this (times the gait's scale when that exceeds 1).
 ROOT_RESIDUAL_TOL = 1e-12
+#: Equilibria are searched for up to this many links per branch (N >= 4 is a 3(N-1)-dimensional
+#: multistart search, too slow to run by default); beyond it none are reported.
+MAX_N_EQUILIBRIA = 3
 
 
 def wrap(a: np.ndarray) -> np.ndarray:
@@ -54,7 +57,7 @@ def _state(geom: Geometry, phi1: np.ndarray, hinge: np.ndarray, theta0: float) -
     n = geom.n_shape
     comps = [float(a) for a in phi1] + list(hinge)
     if len(comps) != n:
-        raise ValueError(f"expected {3} root and {n - 3} hinge angles")
+        raise ValueError(f"expected 3 root and {n - 3} hinge angles")
     return comps + [0.0, 0.0, float(theta0)]
 
 
@@ -169,11 +172,12 @@ def first_order_equilibria(
     """
     phi1 = np.asarray(phi1, dtype=float)
     delta = hinge_increment_function(geom, phi1, gait, case, theta0)
-    if geom.N == 1:
+    if geom.N == 1 or geom.N > MAX_N_EQUILIBRIA:
         return []
+    # the size of Delta: pi eps^2 |K1| |K2| (tolerances follow it, so that the roots do not depend on eps)
+    scale = np.pi * gait.epsilon**2 * (np.linalg.norm(gait.K1) * np.linalg.norm(gait.K2) + 1e-300)
     if geom.N == 2:
         samples = _branch_samples(delta, n_samples)
-        scale = np.pi * gait.epsilon**2 * (np.linalg.norm(gait.K1) * np.linalg.norm(gait.K2) + 1e-300)
         per_branch = [_trig_roots(samples[i], scale) for i in range(3)]
     else:
         per_branch = _multistart_branch_roots(geom, delta)
@@ -181,12 +185,15 @@ def first_order_equilibria(
     for combo in itertools.product(*per_branch):
         hinge = np.array([c[0] for c in combo]) if geom.N == 2 else _assemble(geom, [c[0] for c in combo])
         res = float(np.max(np.abs(np.array(delta(list(hinge)), dtype=float))))
-        if not res < residual_tol:
+        if not res < residual_tol * max(1.0, scale):
             continue
         J = ad.jacobian(delta, hinge)
         eig = np.linalg.eigvals(np.eye(hinge.size) + J)
         rho = float(np.max(np.abs(eig)))
-        out.append(Equilibrium(hinge=wrap(hinge), eigenvalues=eig, spectral_radius=rho, verdict=verdict(rho),
+        # a double root is marginal whatever the rounding; otherwise |rho - 1| <= 1e-9 is, except for tiny
+        # gaits, where rho - 1 (proportional to the gait's scale) is below 1e-9 for every root
+        v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
+        out.append(Equilibrium(hinge=wrap(hinge), eigenvalues=eig, spectral_radius=rho, verdict=v,
                                residual=res, multiplicity=tuple(int(c[1]) for c in combo)))
     return out
 
@@ -199,14 +206,21 @@ def _assemble(geom: Geometry, branch_vectors: list[np.ndarray]) -> np.ndarray:
 
 def _multistart_branch_roots(geom: Geometry, delta) -> list[list[tuple[np.ndarray, int]]]:
     m = geom.N - 1
-    grid = np.linspace(-np.pi, np.pi, 8, endpoint=False)
+    grid = np.linspace(-np.pi, np.pi, 6, endpoint=False)
     starts = np.array(list(itertools.product(grid, repeat=m)))
     per_branch: list[list[tuple[np.ndarray, int]]] = [[], [], []]
     for x0 in starts:
         # the same start for all branches: they are decoupled, so one Newton run solves all three
         hinge = np.array([x0[j] for j in range(m) for _ in range(3)])
-        for _ in range(60):
+        best = np.inf
+        stall = 0
+        for _ in range(40):
             F = np.array(delta(list(hinge)), dtype=float)
+            f = float(np.max(np.abs(F)))
+            stall = stall + 1 if f >= 0.5 * best else 0
+            best = min(best, f)
+            if stall >= 5 or f < 1e-15:
+                break  # not converging from this start (or converged)
             J = ad.jacobian(delta, hinge)
             try:
                 step = np.linalg.solve(J, F)
@@ -280,7 +294,7 @@ class PeriodicOrbit:
     hinge: np.ndarray  #: (3N-3,) fixed point of the hinge Poincare map, wrapped
     multipliers: np.ndarray  #: eigenvalues of the hinge block of the monodromy matrix
     monodromy: np.ndarray  #: (3N-3, 3N-3) that block
-    residual: float  #: max |P(hinge) - hinge| (wrapped)
+    residual: float  #: max |P(hinge) - hinge|
     iterations: int
     displacement_per_cycle: np.ndarray  #: (3,) [dx, dy, dtheta0] of one cycle on the orbit, from pose 0
     message: str

@@ -75,6 +75,11 @@ class DesignError(RuntimeError):
     """A per-cycle design could not be made (the loops it needs diverge): too few cycles for the move."""
 
 
+#: The largest loop a per-cycle design may use, eps |K| (rad for the roots' loop in Case 1 inputs' units):
+#: beyond it the small-amplitude design has no meaning.
+MAX_LOOP = np.pi
+
+
 @dataclass
 class CycleDesign:
     gait: Gait  #: world-frame gait actually run
@@ -111,6 +116,9 @@ class _Solver:
         n = self.geom.n_shape
         th = float(xi[n + 2])
         kappa = Kappa.from_pairs(kap)
+        loop = self.eps * np.sqrt(np.linalg.norm(kap))  # eps |K|: the loop's size in the inputs' units
+        if not loop <= MAX_LOOP:
+            raise DesignError(f"the cycle would need a loop of size eps |K| = {loop:.3g} > {MAX_LOOP:g}")
         g = world_gait(Gait.from_kappa(kappa, self.eps, self.om), th)
         if not jac:
             return g, _one_cycle(self.geom, xi, g, CASE_BASE, self.steps), None
@@ -155,7 +163,11 @@ class _Solver:
             lam, improved = 1.0, False
             while lam > 1e-4:
                 kq = kap + lam * step
-                gq, nq, _ = self._evaluate(xi, kq, sl, False)
+                try:
+                    gq, nq, _ = self._evaluate(xi, kq, sl, False)
+                except DesignError:
+                    lam *= 0.5
+                    continue
                 eq = want - (nq[sl] - xi[sl])
                 rq = float(np.max(np.abs(eq)))
                 if np.all(np.isfinite(eq)) and rq < res:
@@ -483,7 +495,9 @@ def first_gait(sc) -> tuple[Gait, str]:
     target = np.array(r.target_shape, dtype=float)
     th = float(xi0[geom.n_shape + 2])
     if r.method == "exact":
-        sched, _, _, _ = exact_reshape(geom, xi0, target, sc.gait.epsilon, sc.gait.omega, 4, tolerance=0.0)
+        sched, _, _, _ = exact_reshape(geom, xi0, target, sc.gait.epsilon, sc.gait.omega, 4, tolerance=r.tolerance)
+        if not sched:
+            return Gait(np.zeros(3), np.zeros(3), sc.gait.epsilon, sc.gait.omega), "exact reshape: already at the target"
         return sched[0], "exact reshape (first shooting block)"
     k_a = sc.gait.cycles // 2
     _, kap = first_order_plan(geom, xi0, target, r.hinge_vicinity, sc.gait.epsilon, max(k_a, 1),
@@ -510,7 +524,10 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     g = explicit_gait(sc)
     summary: dict = {}
     interrupted = False
+    already = False
     failed = ""
+    if sc.gait.centered:
+        warnings.append("gait.centered applies to translation (Case 2) only; it is ignored here")
     schedule: list[Gait] = []
     dist: dict[str, list[float]] = {}
     if g is not None:
@@ -528,14 +545,17 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
                                 "for each phase (M1 approach, M2 transfer); give more, e.g. the paper's 120.")
         phases = {"M1 approach": 0, "M2 transfer": max_cycles // 2} if method == "paper" else {"exact": 0}
         try:
-            if method == "paper":
+            if _shape_error(geom, xi0, target) <= r.tolerance:
+                already = True  # nothing to design: a round trip would only lose accuracy
+            elif method == "paper":
                 k_a = max_cycles // 2
-                schedule, phases, dist, warnings, summary = procedure2(
+                schedule, phases, dist, w, summary = procedure2(
                     geom, xi0, target, r.hinge_vicinity, eps, om, k_a=k_a, k_b=max_cycles - k_a, progress=progress)
+                warnings += w
             else:
-                schedule, dist, _, warnings = exact_reshape(geom, xi0, target, eps, om, max_cycles,
-                                                            tolerance=r.tolerance, progress=progress,
-                                                            partial=schedule)
+                schedule, dist, _, w = exact_reshape(geom, xi0, target, eps, om, max_cycles, tolerance=r.tolerance,
+                                                     progress=progress, partial=schedule)
+                warnings += w
         except KeyboardInterrupt:
             interrupted = True  # keep what was designed (the exact method designs block by block)
         except DesignError as e:
@@ -548,7 +568,10 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     P = res.poincare
     err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
     drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))
-    if failed:
+    if already:
+        reached, status = True, "ok"
+        msg = f"the shape is already within tolerance {r.tolerance:g} of the target (error {err:.2e} rad): nothing to do."
+    elif failed:
         reached, status = False, "not_reached"
         msg = (f"{'Procedure 2' if method == 'paper' else 'the exact reshape'} could not be planned in {max_cycles} "
                f"cycles: {failed}; give more cycles (gait.cycles or --cycles)")
@@ -572,7 +595,7 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
         msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad." if reached else
                f"target not reached within {max_cycles} cycles: best shape error {min(dist['ref']):.2e} rad "
                f"(final {err:.2e}).")
-    if method == "open loop":
+    if method == "open loop" and geom.N >= 2:
         # how the hinges gather: their spread, and their distance to the folded posture -pi (Fig. 5)
         h = P[:, 3:n]
         dist = {"hinge_spread": list(np.max(h, axis=1) - np.min(h, axis=1)),

@@ -30,6 +30,24 @@ from ..simulate import SimulationResult, choose_steps, concatenate, simulate, si
 from ..stability import Equilibrium, PeriodicOrbit, exact_periodic_orbit, first_order_equilibria, nearest_stable, wrap
 
 
+#: The largest loop a design may use, eps |K| (rad of the root joints): beyond it small-amplitude design
+#: has no meaning.
+MAX_LOOP = np.pi
+
+
+def goal_request(goal: np.ndarray, xi: np.ndarray, n: int, max_step: float, max_turn: float) -> np.ndarray:
+    """The goal mode's request for the next cycle: the pose error, at most ``max_step`` (length) and
+    ``max_turn`` (rad, only when the goal has a heading)."""
+    goal = np.asarray(goal, dtype=float)
+    e = goal[:2] - xi[n : n + 2]
+    dist = float(np.linalg.norm(e))
+    req = np.zeros(3)
+    req[:2] = e * min(1.0, max_step / dist) if dist > 0 else 0.0
+    if goal.size > 2:
+        req[2] = np.clip(float(wrap(goal[2] - xi[n + 2])), -max_turn, max_turn)
+    return req
+
+
 def _body_request(alpha_world: np.ndarray, theta0: float) -> np.ndarray:
     a = np.zeros(3)
     a[: alpha_world.size] = alpha_world
@@ -131,15 +149,22 @@ def design(
     steps = choose_steps(geom, start.xi, gait, CASE_ROOT)
     M = eq24_matrix(geom, start.xi[:3], epsilon)
     if exact:
+        from ..analysis import loop_min_margin
+
+        best = None  # (error, kappa): the iteration keeps its best iterate and never runs away
         for it in range(1, max_iter + 1):
+            # an iterate whose root loop reaches a singular posture, or too large a loop, ends the correction
+            loop = epsilon * np.sqrt(np.linalg.norm(kap.pairs))
+            if not loop <= MAX_LOOP or loop_min_margin(geom, start.xi, gait, 181)[0] <= threshold:
+                break
             d = exact_displacement(geom, start.xi, gait, steps)
             err = req - d
-            if not np.all(np.isfinite(err)):
-                warnings.append("the exact correction met a singular posture; using the first-order design")
-                kap, gait = k0, Gait.from_kappa(k0, epsilon, omega)
-                start = start_of_cycles(geom, xi, gait, centered, threshold)
-                break
-            if np.max(np.abs(err)) < tol:
+            e = float(np.max(np.abs(err))) if np.all(np.isfinite(err)) else np.inf
+            if best is not None and not e < 2.0 * best[0]:
+                break  # diverging
+            if best is None or e < best[0]:
+                best = (e, kap)
+            if e < tol:
                 converged = True
                 break
             dk = np.linalg.solve(M, _body_request(err, float(start.xi[n + 2])))
@@ -149,8 +174,16 @@ def design(
                 # the lead-in depends on K1, so the cycles' start (and eq. (24) there) moves with kappa
                 start = start_of_cycles(geom, xi, gait, centered, threshold)
                 M = eq24_matrix(geom, start.xi[:3], epsilon)
-        if not converged:
-            warnings.append(f"the exact correction did not converge in {max_iter} iterations")
+        if best is None:
+            warnings.append("the first-order design already reaches a singular posture or needs too large a loop: "
+                            "the request is too large for one cycle (ask less per cycle, or a larger epsilon)")
+        elif not converged:
+            warnings.append(f"the exact correction stopped at a displacement error of {best[0]:.2e} (a singular "
+                            "posture, too large a loop or divergence ahead); the best iterate is used")
+        if best is not None and best[1] is not kap:
+            kap = best[1]
+            gait = Gait.from_kappa(kap, epsilon, omega)
+            start = start_of_cycles(geom, xi, gait, centered, threshold)
     predicted = area_rule(geom, start.xi, gait, CASE_ROOT)[n:]
     exact_d = exact_displacement(geom, start.xi, gait, steps)
     eqs = first_order_equilibria(geom, start.xi[:3], gait, CASE_ROOT) if with_equilibria else []
@@ -214,10 +247,7 @@ def run_goal(
                 break
             if k == max_cycles:
                 break
-            e = goal[:2] - xi[n : n + 2]
-            req = np.zeros(3)
-            req[:2] = e * min(1.0, max_step / dist) if dist > 0 else 0.0
-            req[2] = np.clip(herr, -max_turn, max_turn) if goal.size > 2 else 0.0
+            req = goal_request(goal, xi, n, max_step, max_turn)
             d = design(geom, xi, req, epsilon, omega, threshold=threshold, with_equilibria=(k == 0))
             if steps is None:
                 steps = choose_steps(geom, xi, d.gait, CASE_ROOT)
@@ -270,6 +300,7 @@ class TranslateRun:
     warnings: list[str] = field(default_factory=list)
     orbit: PeriodicOrbit | None = None  #: exact hinge periodic orbit of an open-loop gait (None in goal mode)
     run_s: float = 0.0  #: wall time of the whole run: start-up, design, simulation and analysis
+    predicted_per_cycle: np.ndarray | None = None  #: (K, 3) goal mode: each cycle's first-order prediction
 
 
 def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
@@ -295,7 +326,8 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
         if centered:
             warnings.append("gait.centered is ignored in goal mode (the gait changes every cycle)")
         run = run_goal(geom, xi0, goal, eps, om, ncyc, tolerance=t.tolerance, heading_tolerance=t.heading_tolerance,
-                       max_step=t.max_step, threshold=thr, samples_per_cycle=samples_per_cycle, progress=progress)
+                       max_step=t.max_step, max_turn=t.max_turn, threshold=thr, samples_per_cycle=samples_per_cycle,
+                       progress=progress)
         res = run.result
         d0 = run.designs[0] if run.designs else None
         if res.status == "ok":
@@ -310,9 +342,10 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
             from ..analysis import hinge_warnings
 
             warnings.extend(hinge_warnings(d0.equilibria, xi0[3:n]))
+        per_cycle = np.array([d.predicted for d in run.designs[: res.cycles]]).reshape(-1, 3)
         return TranslateRun(res, None, None, run.schedule, "goal mode: procedure 1 (exact) every cycle", d0,
                             d0.equilibria if d0 else [], None, predicted, goal, run.reached, run.errors, status,
-                            res.message, res.integrate_s, warnings, None, time.perf_counter() - t_start)
+                            res.message, res.integrate_s, warnings, None, time.perf_counter() - t_start, per_cycle)
     design_ = None
     requested = None
     g = explicit_gait(sc)
