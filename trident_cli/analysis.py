@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import lie
-from .gait import Gait, Kappa, area_rule
+from .gait import Gait, area_rule
 from .kinematics import (
     CASE_BASE,
     CASE_ROOT,
@@ -22,6 +22,7 @@ from .kinematics import (
     singularity_margin,
 )
 from .scenario import Scenario
+from .simulate import loop_min_margin
 from .stability import (
     Equilibrium,
     PeriodicOrbit,
@@ -29,18 +30,9 @@ from .stability import (
     exact_unavailable_reason,
     MAX_N_EQUILIBRIA,
     first_order_equilibria,
+    hinge_warnings,
     nearest_stable,
 )
-
-
-def explicit_gait(sc: Scenario) -> Gait | None:
-    """The scenario's explicit gait (K1, K2 as given, or the canonical pair of kappa), or None."""
-    g = sc.gait
-    if g.K1 is not None:
-        return Gait(np.array(g.K1), np.array(g.K2), g.epsilon, g.omega)
-    if g.kappa is not None:
-        return Gait.from_kappa(Kappa(g.kappa.k12, g.kappa.k23, g.kappa.k31), g.epsilon, g.omega)
-    return None
 
 
 @dataclass
@@ -104,7 +96,7 @@ def scenario_gait(sc: Scenario) -> tuple[Gait, str, np.ndarray, list[str]]:
 
     geom = sc.geometry()
     xi0 = sc.xi0()
-    g = explicit_gait(sc)
+    g = sc.explicit_gait()
     if g is not None:
         start = tr.start_of_cycles(geom, xi0, g, sc.gait.centered and sc.case == CASE_ROOT,
                                    sc.robot.singularity_threshold)
@@ -179,46 +171,3 @@ def analyze(sc: Scenario) -> AnalysisReport:
                             f"<= threshold {thr:g}) at t = {loop_t:.4g} into the first cycle: a run stops there")
     return AnalysisReport(sc.name, sc.case, xi0, larc1, larc2, margin, note, gait, src, start, predicted, exact_d,
                           eqs, orbit, reason, warnings, loop_margin)
-
-
-def loop_min_margin(geom, xi: np.ndarray, gait: Gait, samples: int = 721) -> tuple[float, float]:
-    """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when.
-
-    In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly, and the margin depends on
-    the roots alone, so this needs no simulation.  A change of sign of the proximal determinant between
-    two samples is a crossing of a singular posture (margin 0), located by bisection.
-    """
-    from .simulate import _kernels, _geom_args
-
-    k, _ = _kernels()
-    g_args = _geom_args(geom)
-    ts = np.linspace(0.0, gait.period, samples)
-    x = np.array(xi, dtype=float)
-
-    def at(t: float) -> tuple[float, float]:
-        x[:3] = xi[:3] + gait.integral(t)
-        return float(k.prox_det_bound(x, *g_args)[0]), float(k.margin(x, *g_args))
-
-    vals = [at(t) for t in ts]
-    for (a, (da, _)), (b, (db, _)) in zip(zip(ts[:-1], vals[:-1]), zip(ts[1:], vals[1:])):
-        if da * db <= 0:
-            for _ in range(60):
-                m = 0.5 * (a + b)
-                dm = at(m)[0]
-                a, b, da = (a, m, da) if da * dm <= 0 else (m, b, dm)
-            return 0.0, float(0.5 * (a + b))
-    i = int(np.argmin([v[1] for v in vals]))
-    return vals[i][1], float(ts[i])
-
-
-#: Hinge angles beyond this (rad) count as folded: the links lie back along each other.
-FOLDED = 2.8
-
-
-def hinge_warnings(eqs: list[Equilibrium], hinge0: np.ndarray) -> list[str]:
-    """Warnings about where the hinges are expected to settle."""
-    near = nearest_stable(eqs, hinge0)
-    if near is not None and np.any(np.abs(near.hinge) > FOLDED):
-        return [f"the stable hinge equilibrium nearest the start, {np.round(near.hinge, 3).tolist()}, is folded "
-                "(links back onto each other): the hinges are expected to fold up"]
-    return []

@@ -72,12 +72,13 @@ def _canonical_components(k: list) -> list:
 
     nk = ad.sqrt(k[0] * k[0] + k[1] * k[1] + k[2] * k[2])
     kh = [c / nk for c in k]
-    ref = [0.0, 1.0, 0.0]
-    if abs(_real(kh[1])) > 1.0 - 1e-12:
-        ref = [1.0, 0.0, 0.0]
-    dot = kh[0] * ref[0] + kh[1] * ref[1] + kh[2] * ref[2]
-    r = [ref[i] - dot * kh[i] for i in range(3)]
-    nr = ad.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    for ref in ([0.0, 1.0, 0.0], [1.0, 0.0, 0.0]):
+        # r = P ref, the reference projected onto the plane orthogonal to kappa; e_x when P e_y vanishes
+        dot = kh[0] * ref[0] + kh[1] * ref[1] + kh[2] * ref[2]
+        r = [ref[i] - dot * kh[i] for i in range(3)]
+        nr = ad.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        if _real(nr) >= 1e-12:
+            break
     s = ad.sqrt(nk)
     K1 = [-(s * ri) / nr for ri in r]
     K11 = K1[0] * K1[0] + K1[1] * K1[1] + K1[2] * K1[2]
@@ -110,17 +111,10 @@ def canonical_K(kappa: Kappa) -> tuple[np.ndarray, np.ndarray]:
     K2 = [0.49, 0, 0.49].  kappa = 0 gives K1 = K2 = 0 (no motion).
     """
     k = kappa.cross
-    norm = float(np.linalg.norm(k))
-    if norm == 0.0:
+    if not np.any(k):
         return np.zeros(3), np.zeros(3)
-    khat = k / norm
-    P = np.eye(3) - np.outer(khat, khat)
-    ref = P @ np.array([0.0, 1.0, 0.0])
-    if np.linalg.norm(ref) < 1e-12:
-        ref = P @ np.array([1.0, 0.0, 0.0])
-    K1 = -np.sqrt(norm) * ref / np.linalg.norm(ref)
-    K2 = np.cross(k, K1) / (K1 @ K1)
-    return K1, K2
+    c = np.array(_canonical_components([float(v) for v in k]), dtype=float)
+    return c[:3], c[3:]
 
 
 @dataclass(frozen=True, eq=False)

@@ -257,6 +257,17 @@ class Scenario(_Strict):
     def geometry(self) -> Geometry:
         return self.robot.geometry()
 
+    def explicit_gait(self):
+        """The explicit gait (K1, K2 as given, or the canonical pair of kappa), or None for a request."""
+        from .gait import Gait, Kappa
+
+        g = self.gait
+        if g.K1 is not None:
+            return Gait(np.array(g.K1), np.array(g.K2), g.epsilon, g.omega)
+        if g.kappa is not None:
+            return Gait.from_kappa(Kappa(g.kappa.k12, g.kappa.k23, g.kappa.k31), g.epsilon, g.omega)
+        return None
+
     def xi0(self) -> np.ndarray:
         return np.array(list(self.initial.shape) + list(self.initial.pose), dtype=float)
 

@@ -452,3 +452,31 @@ def concatenate(parts: Sequence[SimulationResult]) -> SimulationResult:
     return SimulationResult(t, xi, u, P, sum(p.cycles for p in parts), last.status, last.message,
                             last.xi_end.copy(), last.t_end, last.case, max(p.steps_per_cycle for p in parts),
                             last.margin_end, sum(p.integrate_s for p in parts))
+
+
+def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait, samples: int = 721) -> tuple[float, float]:
+    """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when.
+
+    In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly, and the margin depends on
+    the roots alone, so this needs no simulation.  A change of sign of the proximal determinant between
+    two samples is a crossing of a singular posture (margin 0), located by bisection.
+    """
+    k, _ = _kernels()
+    g_args = _geom_args(geom)
+    ts = np.linspace(0.0, gait.period, samples)
+    x = np.array(xi, dtype=float)
+
+    def at(t: float) -> tuple[float, float]:
+        x[:3] = xi[:3] + gait.integral(t)
+        return float(k.prox_det_bound(x, *g_args)[0]), float(k.margin(x, *g_args))
+
+    vals = [at(t) for t in ts]
+    for (a, (da, _)), (b, (db, _)) in zip(zip(ts[:-1], vals[:-1]), zip(ts[1:], vals[1:])):
+        if da * db <= 0:
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                dm = at(m)[0]
+                a, b, da = (a, m, da) if da * dm <= 0 else (m, b, dm)
+            return 0.0, float(0.5 * (a + b))
+    i = int(np.argmin([v[1] for v in vals]))
+    return vals[i][1], float(ts[i])

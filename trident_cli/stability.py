@@ -386,3 +386,16 @@ def exact_unavailable_reason(case: int) -> str | None:
         return ("Case 1 (u = base velocity): the root joints are not periodic (they drift every cycle: that is how "
                 "the gait reshapes the robot), so the hinges have no exact periodic orbit to compute")
     return None
+
+
+#: Hinge angles beyond this (rad) count as folded: the links lie back along each other.
+FOLDED = 2.8
+
+
+def hinge_warnings(eqs: list[Equilibrium], hinge0: np.ndarray) -> list[str]:
+    """Warnings about where the hinges are expected to settle."""
+    near = nearest_stable(eqs, hinge0)
+    if near is not None and np.any(np.abs(near.hinge) > FOLDED):
+        return [f"the stable hinge equilibrium nearest the start, {np.round(near.hinge, 3).tolist()}, is folded "
+                "(links back onto each other): the hinges are expected to fold up"]
+    return []

@@ -511,8 +511,6 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     """Run a reshape scenario: an explicit gait open loop (no [reshape] table), Procedure 2, or the exact method."""
     import time
 
-    from ..analysis import explicit_gait
-
     geom = sc.geometry()
     xi0 = sc.xi0()
     n = geom.n_shape
@@ -521,7 +519,7 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     t0 = time.perf_counter()
     warnings: list[str] = []
     r = sc.reshape
-    g = explicit_gait(sc)
+    g = sc.explicit_gait()
     summary: dict = {}
     interrupted = False
     already = False

@@ -26,8 +26,16 @@ from .. import lie
 from ..gait import Gait, Kappa, area_rule, lead_in
 from ..geometry import Geometry, rotation
 from ..kinematics import CASE_ROOT
-from ..simulate import SimulationResult, choose_steps, concatenate, simulate, simulate_input
-from ..stability import Equilibrium, PeriodicOrbit, exact_periodic_orbit, first_order_equilibria, nearest_stable, wrap
+from ..simulate import SimulationResult, choose_steps, concatenate, loop_min_margin, simulate, simulate_input
+from ..stability import (
+    Equilibrium,
+    PeriodicOrbit,
+    exact_periodic_orbit,
+    first_order_equilibria,
+    hinge_warnings,
+    nearest_stable,
+    wrap,
+)
 
 
 #: The largest loop a design may use, eps |K| (rad of the root joints): beyond it small-amplitude design
@@ -149,8 +157,6 @@ def design(
     steps = choose_steps(geom, start.xi, gait, CASE_ROOT)
     M = eq24_matrix(geom, start.xi[:3], epsilon)
     if exact:
-        from ..analysis import loop_min_margin
-
         best = None  # (error, kappa): the iteration keeps its best iterate and never runs away
         for it in range(1, max_iter + 1):
             # an iterate whose root loop reaches a singular posture, or too large a loop, ends the correction
@@ -309,8 +315,6 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     in closed loop.  ``cycles`` overrides ``gait.cycles``."""
     import time
 
-    from ..analysis import explicit_gait
-
     geom = sc.geometry()
     xi0 = sc.xi0()
     n = geom.n_shape
@@ -339,8 +343,6 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
         for d in run.designs:
             warnings.extend(w for w in d.warnings if w not in warnings)
         if d0 is not None:
-            from ..analysis import hinge_warnings
-
             warnings.extend(hinge_warnings(d0.equilibria, xi0[3:n]))
         per_cycle = np.array([d.predicted for d in run.designs[: res.cycles]]).reshape(-1, 3)
         return TranslateRun(res, None, None, run.schedule, "goal mode: procedure 1 (exact) every cycle", d0,
@@ -348,7 +350,7 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
                             res.message, res.integrate_s, warnings, None, time.perf_counter() - t_start, per_cycle)
     design_ = None
     requested = None
-    g = explicit_gait(sc)
+    g = sc.explicit_gait()
     if g is None:
         requested = np.zeros(3)
         requested[: len(sc.translate.direction)] = sc.translate.direction
@@ -370,8 +372,6 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     sim_s = res.integrate_s + (lead.integrate_s if lead is not None else 0.0)
     eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, start.xi[:3], g, CASE_ROOT)
     predicted = area_rule(geom, start.xi, g, CASE_ROOT)[n:]
-    from ..analysis import hinge_warnings
-
     warnings.extend(hinge_warnings(eqs, start.xi[3:n]))
     orbit = None
     near = nearest_stable(eqs, start.xi[3:n]) if geom.N >= 2 else None
