@@ -111,7 +111,8 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
     except SingularPostureError as e:
         _finish("invalid_input", f"the initial posture cannot be used: {e}", json_mode, failure_payload)
     except KeyboardInterrupt:
-        _finish("interrupted", "interrupted before anything was computed", json_mode, failure_payload)
+        _finish("interrupted", "interrupted (Ctrl-C) outside the simulation, so no results or recording were kept",
+                json_mode, failure_payload)
     except Exception as e:  # noqa: BLE001 - the last line of defence: no traceback for the user
         _finish("error", f"internal error, a bug in trident ({type(e).__name__}: {e}); please report it with the "
                          "scenario file", json_mode, failure_payload)

@@ -328,7 +328,9 @@ def procedure2(
     schedule: list[Gait] = []
     state = x0
     for j, d in enumerate(A + B):
-        # phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref
+        # phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref.
+        # Through phase B that distance stays the switch's residual: M2 is invariant under the transfer law
+        # (as the paper says of (34)), so it is constant there, and 0 only when the switch was solved exactly.
         m2 = M if j < k_a else phi1_ref - (end[:3] - state[:3])
         dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
         dist["M2"].append(float(np.max(np.abs(state[:3] - m2))))
