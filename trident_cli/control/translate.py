@@ -241,7 +241,7 @@ def run_goal(
     designs: list[TranslateDesign] = []
     errs, herrs = [], []
     reached = False
-    steps: int | None = None
+    steps = 0
     status_stop = None
     try:
         for k in range(max_cycles + 1):
@@ -255,8 +255,9 @@ def run_goal(
                 break
             req = goal_request(goal, xi, n, max_step, max_turn)
             d = design(geom, xi, req, epsilon, omega, threshold=threshold, with_equilibria=(k == 0))
-            if steps is None:
-                steps = choose_steps(geom, xi, d.gait, CASE_ROOT)
+            # every cycle's loop differs: its own step count (never fewer than the first cycle's, so that the
+            # trajectory's sampling stays at least as fine)
+            steps = max(steps or 0, choose_steps(geom, xi, d.gait, CASE_ROOT))
             part = simulate(geom, xi, d.gait, 1, CASE_ROOT, steps_per_cycle=steps,
                             samples_per_cycle=samples_per_cycle, threshold=threshold,
                             t0=parts[-1].t_end if parts else 0.0)
