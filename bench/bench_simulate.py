@@ -46,6 +46,7 @@ from trident_cli.simulate import choose_steps, simulate
 
 # The workload and the baseline (eq. (7) by the matrix route), shared with bench_translate.py.
 from _baseline import BASELINE_TOL, EPS, GEOM, K1, K2, OMEGA, REFERENCE_TOL, T, XI0, solve_matrix
+from _report import fmt_t, table  # noqa: E402
 
 GAIT = Gait(K1, K2, EPS, OMEGA)
 CASE = 2
@@ -94,25 +95,6 @@ def timed(fn, runs: int) -> tuple[float, list[float], object]:
         out = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times, out
-
-
-def fmt_t(sec: float) -> str:
-    if sec >= 1.0:
-        return f"{sec:.2f} s"
-    if sec >= 1e-3:
-        return f"{sec * 1e3:.2f} ms"
-    return f"{sec * 1e6:.1f} us"
-
-
-def table(title: str, header: list[str], rows: list[list[str]]) -> None:
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    print(f"\n{title}")
-    line = "  ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(header, widths)))
-    print("  " + line)
-    print("  " + "-" * len(line))
-    for r in rows:
-        print("  " + "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w)
-                               for i, (c, w) in enumerate(zip(r, widths))))
 
 
 def run_python(args: list[str], env: dict | None = None) -> tuple[float, str]:

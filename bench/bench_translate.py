@@ -44,6 +44,7 @@ from importlib.metadata import version  # not `import numba`: the first simulate
 from pathlib import Path
 
 import numpy as np
+from _report import fmt_t, table
 
 BENCH_DIR = Path(__file__).resolve().parent
 CYCLES = 2000
@@ -68,25 +69,6 @@ print(json.dumps({"imports": t1 - t0, "integration": t2 - t1, "nfev": nfev, "xi"
 
 # --------------------------------------------------------------------------------------------
 # Helpers
-
-
-def fmt_t(sec: float) -> str:
-    if sec >= 1.0:
-        return f"{sec:.2f} s"
-    if sec >= 1e-3:
-        return f"{sec * 1e3:.1f} ms"
-    return f"{sec * 1e6:.1f} us"
-
-
-def table(title: str, header: list[str], rows: list[list[str]]) -> None:
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    print(f"\n{title}")
-    line = "  ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(header, widths)))
-    print("  " + line)
-    print("  " + "-" * len(line))
-    for r in rows:
-        print("  " + "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w)
-                               for i, (c, w) in enumerate(zip(r, widths))))
 
 
 def spread(times) -> str:
@@ -156,13 +138,12 @@ def main() -> None:
 
     # 1. In-process simulate() on exactly the command's inputs (the default scenario's).  Nothing has
     #    touched numba yet, so the first call pays its import and the load of the cached kernels.
-    from trident_cli.analysis import explicit_gait
     from trident_cli.kinematics import CASE_ROOT
     from trident_cli.scenario import DEFAULT_TRANSLATE, default_scenario_path, load_scenario
     from trident_cli.simulate import simulate
 
     sc = load_scenario(default_scenario_path(DEFAULT_TRANSLATE))
-    geom, xi0, gait = sc.geometry(), sc.xi0(), explicit_gait(sc)
+    geom, xi0, gait = sc.geometry(), sc.xi0(), sc.explicit_gait()
     numba_before = "numba" in sys.modules
 
     def sim():
