@@ -130,7 +130,7 @@ def test_default_json_contract(paper_run):
         assert s["cycle"] == k
         assert len(s["K1"]) == 3 and len(s["K2"]) == 3
         assert (s["epsilon"], s["omega"]) == (0.1, 1.0)
-    assert d["phases"] == {"M1 approach": 0, "M2 transfer": 60}
+    assert d["phases"] == {"M1 approach": 0, "M2 transfer": 20}
 
 
 def test_default_reported_numbers_are_the_states(paper_run):
@@ -139,12 +139,12 @@ def test_default_reported_numbers_are_the_states(paper_run):
     target = np.zeros(6)
     np.testing.assert_allclose(d["target_shape"], target)
     assert d["final_shape_error"] == pytest.approx(shape_error(d["final_state"], target), abs=1e-12)
-    assert d["final_shape_error"] <= 0.25  # Procedure 2 cannot be exact (first-order slaving); about 0.22
+    assert d["final_shape_error"] <= 5e-3  # not exact (first-order slaving), about 0.0017 with the default split
     assert d["pose_drift"] == pytest.approx(float(np.max(np.abs(P[:, 6:] - P[0, 6:]))), abs=1e-15)
     assert d["pose_drift"] < 1e-9
     # the hinges land on phi_.2^ref; at the switch they were near phi_.2^# = -2.7
     assert np.max(np.abs(wrap(P[-1, 3:6]))) < 1e-6
-    assert np.max(np.abs(wrap(P[60, 3:6] + 2.7))) < 0.3
+    assert np.max(np.abs(wrap(P[20, 3:6] + 2.7))) < 0.3
 
 
 def test_default_replays_from_the_json_alone(paper_run):

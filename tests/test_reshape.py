@@ -242,7 +242,8 @@ def paper_p2():
     target = np.array(sc.reshape.target_shape, dtype=float)
     np.testing.assert_array_equal(xi0, XI0)  # the scenario is the paper's problem
     assert (sc.gait.epsilon, sc.gait.omega, sc.gait.cycles, sc.reshape.hinge_vicinity) == (EPS, OMEGA, 120, SHARP)
-    k_a = sc.gait.cycles // 2
+    k_a = reshape.approach_cycles(sc.reshape.approach_cycles, sc.gait.cycles)
+    assert k_a == 20  # the default split: a short M1 approach, a long M2 transfer
     sched, phases, dist, warns, plan = reshape.procedure2(geom, xi0, target, sc.reshape.hinge_vicinity, EPS, OMEGA,
                                                           k_a=k_a, k_b=sc.gait.cycles - k_a)
     res = simulate(geom, xi0, sched, case=CASE1)
@@ -254,9 +255,10 @@ def test_procedure2_final_shape(paper_p2):
     p = paper_p2
     assert len(p.schedule) == 120 and p.res.status == "ok" and p.res.cycles == 120
     P = p.res.poincare
-    # not exact (first-order slaving, see the module docstring), but close: about 0.22 rad
+    # not exact (first-order slaving, see the module docstring), but the long transfer's O(eps^3) drift
+    # brings it close: about 0.0017 rad (the issue's aim was under 0.1 rad)
     err = shape_error(P[-1], p.target)
-    assert err <= 0.25
+    assert err <= 5e-3
     # the hinges land on phi_.2^ref
     assert np.max(np.abs(wrap(P[-1, 3:6] - p.target[3:6]))) < 1e-6
     # the pose never moves
@@ -265,7 +267,7 @@ def test_procedure2_final_shape(paper_p2):
 
 def test_procedure2_phases_and_switch(paper_p2):
     p = paper_p2
-    assert p.phases == {"M1 approach": 0, "M2 transfer": 60}
+    assert p.phases == {"M1 approach": 0, "M2 transfer": 20}
     P = p.res.poincare
     # at the switch the hinges are near phi_.2^# (M1 reached)
     assert np.max(np.abs(wrap(P[p.k_a, 3:6] - SHARP))) < 0.3
@@ -304,7 +306,7 @@ def test_procedure2_replay(paper_p2):
 
 
 def test_run_scenario_paper_matches_procedure2(paper_p2, monkeypatch):
-    """run_scenario hands the scenario to procedure2 (k_a = cycles // 2) and simulates its schedule."""
+    """run_scenario hands the scenario to procedure2 (k_a = cycles // 6 by default) and simulates its schedule."""
     p = paper_p2
     calls = {}
 
@@ -314,11 +316,11 @@ def test_run_scenario_paper_matches_procedure2(paper_p2, monkeypatch):
 
     monkeypatch.setattr(reshape, "procedure2", fake)
     run = reshape.run_scenario(load_scenario(PAPER_RESHAPE))
-    assert calls == {"k_a": 60, "k_b": 60, "sharp": SHARP, "eps": EPS, "om": OMEGA}
+    assert calls == {"k_a": 20, "k_b": 100, "sharp": SHARP, "eps": EPS, "om": OMEGA}
     np.testing.assert_allclose(run.result.xi_end, p.res.xi_end, rtol=0, atol=1e-12)
     assert run.final_shape_error == pytest.approx(shape_error(p.res.xi_end, p.target), abs=1e-12)
     assert run.pose_drift < 1e-9 and run.status == "ok" and run.method == "paper"
-    assert run.phases == {"M1 approach": 0, "M2 transfer": 60}
+    assert run.phases == {"M1 approach": 0, "M2 transfer": 20}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -391,3 +393,13 @@ def test_fig5_follows_the_first_order_invariant(fig5_runs):
         e = np.abs(wrap(pred - P[:, 3:6]))
         assert np.max(e) < 0.15
         assert np.max(e[-1]) < 0.03
+
+
+def test_an_even_split_shows_the_first_order_limit():
+    """With the phases split evenly (60 + 60) the transfer has too few cycles near phi_.2^# for its O(eps^3)
+    drift to carry the roots onto phi_ref: the exact plan stays about 0.2 rad off (the README's table),
+    against 0.0017 rad for the default 20 + 100."""
+    _, _, dist, warns, plan = reshape.procedure2(Geometry(), XI0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
+    assert 0.1 < dist["ref"][-1] < 0.3
+    assert plan["switch_residual"] < plan["switch_residual_first_order_plan"]
+    assert any("solved only to" in w for w in warns)

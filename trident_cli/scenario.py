@@ -206,6 +206,7 @@ class ReshapeTable(_Strict):
     hinge_vicinity: Angle = Field(-2.7, description="phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad); not +-pi, where a folded hinge cannot move")
     method: Literal["paper", "exact"] = Field("paper", description="\"paper\": Procedure 2; \"exact\": closed-loop shooting on the exact per-cycle map")
     tolerance: float = Field(1e-3, gt=0, description="\"exact\": max joint error to stop at (rad)")
+    approach_cycles: int | None = Field(None, ge=1, description="\"paper\": cycles of the M1 approach (phase A); the rest of gait.cycles is the M2 transfer. Default gait.cycles // 6: a short approach leaves the transfer enough cycles near phi_.2^# for its O(eps^3) drift to reach phi_ref")
 
 
 class Scenario(_Strict):
@@ -241,6 +242,9 @@ class Scenario(_Strict):
                                  "+-pi")
             if self.gait.explicit:
                 raise ValueError("with a [reshape] request the gait is designed: remove gait.K1/K2/kappa")
+            if self.reshape.approach_cycles is not None and self.reshape.approach_cycles >= self.gait.cycles:
+                raise ValueError(f"reshape.approach_cycles ({self.reshape.approach_cycles}) must be smaller than "
+                                 f"gait.cycles ({self.gait.cycles}): the M2 transfer needs cycles too")
             if len(self.reshape.target_shape) != n:
                 raise ValueError(f"reshape.target_shape has {len(self.reshape.target_shape)} angles; it needs 3N = {n}")
         if self.translate is None and self.reshape is None and not self.gait.explicit:

@@ -11,8 +11,8 @@ Procedure 2 (Sec. V), as implemented here (``method = "paper"``):
 * Steps 1-2 to first order, as the paper plans them: kappa[l] of eq. (34) along a straight hinge
   path from phi_.2^# to phi_.2^ref, D_k of eq. (33), and phi_.1^M = phi_.1^ref - D_k (a fixed point:
   the hinge matrix of (34) depends on the roots too).
-* Phase A, the M1 approach (Step 3): ``k_A`` cycles move phi_.1 from phi_.1[0] to phi_.1^M in equal
-  steps, with kappa from eq. (28) solved every cycle on the exact per-cycle map, while the hinges
+* Phase A, the M1 approach (Step 3): ``k_A`` cycles (default a sixth of them, see
+  :func:`approach_cycles`) move phi_.1 from phi_.1[0] to phi_.1^M in equal steps, with kappa from eq. (28) solved every cycle on the exact per-cycle map, while the hinges
   settle towards phi_.2^# (eq. (30), (31)).
 * Phase B, the M2 transfer (Step 4): ``k_B`` cycles in which kappa[l] moves the hinges by the
   remaining distance to phi_.2^ref over the remaining cycles (eq. (34) in closed loop: equal steps
@@ -28,8 +28,9 @@ dphi_i2 = c_i(phi_i1, phi_i2) dphi_i1 whatever the gait: every branch moves alon
 (root, hinge) plane.  The transfer then retraces, to first order, the curve that the approach came
 along, and where it ends does not depend on phi_.1^M: only the O(eps^3) drift, largest where the hinges
 creep near -pi (c -> 0 there: the double root), moves a branch onto another curve.  That is why the
-paper's D_k (first order) misses, and why even the exact plan reaches phi_ref only to the accuracy
-that drift allows (see the README for the numbers).
+paper's D_k (first order) misses, and why the transfer needs many cycles near phi_.2^#: with an even
+split of 120 cycles the exact plan ends 0.22 rad off, with a short approach (20 + 100) 0.0017 rad
+(see the README for the numbers).
 
 The exact method (``method = "exact"``) runs blocks of ``block`` cycles; in each it solves, by
 Gauss-Newton with minimal-norm steps, for all 6 * block gait parameters (K1, K2 of every cycle) that
@@ -501,11 +502,24 @@ def first_gait(sc) -> tuple[Gait, str]:
         if not sched:
             return Gait(np.zeros(3), np.zeros(3), sc.gait.epsilon, sc.gait.omega), "exact reshape: already at the target"
         return sched[0], "exact reshape (first shooting block)"
-    k_a = sc.gait.cycles // 2
-    _, kap = first_order_plan(geom, xi0, target, r.hinge_vicinity, sc.gait.epsilon, max(k_a, 1),
+    k_a = approach_cycles(r.approach_cycles, sc.gait.cycles)
+    _, kap = first_order_plan(geom, xi0, target, r.hinge_vicinity, sc.gait.epsilon, k_a,
                               max(sc.gait.cycles - k_a, 1))
     return world_gait(Gait.from_kappa(kap, sc.gait.epsilon, sc.gait.omega), th), \
         "procedure 2, Step 3 to first order (eq. (28), (33), (34))"
+
+
+def approach_cycles(given: int | None, cycles: int) -> int:
+    """Cycles of Procedure 2's M1 approach: as given (capped so that the transfer keeps one), else cycles // 6.
+
+    Why a short approach: to first order the transfer retraces the approach's curve (see the module
+    docstring), so what brings the end onto phi_ref is the O(eps^3) drift of the transfer's cycles near
+    phi_.2^#. Measured on the paper's problem (eps = 0.1, 120 cycles): an even split 60 + 60 ends 0.22 rad
+    off, 40 + 80 0.034 rad, 20 + 100 0.0017 rad, with the hinges still within 0.3 rad of phi_.2^# at the switch.
+    """
+    if given is not None:
+        return max(1, min(int(given), cycles - 1))
+    return max(1, cycles // 6)
 
 
 def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
@@ -543,12 +557,12 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
 
             raise ScenarioError(f"gait.cycles (or --cycles) = {max_cycles}: Procedure 2 needs at least 2 cycles, one "
                                 "for each phase (M1 approach, M2 transfer); give more, e.g. the paper's 120.")
-        phases = {"M1 approach": 0, "M2 transfer": max_cycles // 2} if method == "paper" else {"exact": 0}
+        k_a = approach_cycles(r.approach_cycles, max_cycles)
+        phases = {"M1 approach": 0, "M2 transfer": k_a} if method == "paper" else {"exact": 0}
         try:
             if _shape_error(geom, xi0, target) <= r.tolerance:
                 already = True  # nothing to design: a round trip would only lose accuracy
             elif method == "paper":
-                k_a = max_cycles // 2
                 schedule, phases, dist, w, summary = procedure2(
                     geom, xi0, target, r.hinge_vicinity, eps, om, k_a=k_a, k_b=max_cycles - k_a, progress=progress)
                 warnings += w
