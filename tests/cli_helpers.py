@@ -59,3 +59,15 @@ def scenario_file(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
     p = tmp_path / name
     p.write_text(textwrap.dedent(text), encoding="utf-8")
     return p
+
+
+#: --out paths that cannot be written, as templates (FILE: an existing file, DIR: an existing directory).
+UNWRITABLE_OUT = ["/proc/nonexistent/x.rrd", "/proc/x.rrd", "FILE/x.rrd", "FILE/deeper/x.rrd", "DIR"]
+UNWRITABLE_OUT_IDS = ["proc_missing_dir", "proc_root", "parent_is_a_file", "ancestor_is_a_file", "out_is_a_directory"]
+
+
+def unwritable_out(tmp_path: Path, template: str) -> str:
+    """Make the file and directory that a template of :data:`UNWRITABLE_OUT` refers to; return the path."""
+    (tmp_path / "FILE").write_text("not a folder")
+    (tmp_path / "DIR").mkdir()
+    return template.replace("FILE", str(tmp_path / "FILE")).replace("DIR", str(tmp_path / "DIR"))

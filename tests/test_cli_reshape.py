@@ -22,7 +22,16 @@ from trident_cli.geometry import PAPER_GEOMETRY
 from trident_cli.simulate import simulate
 from trident_cli.stability import wrap
 
-from cli_helpers import assert_clean, assert_failure, invoke, json_of, scenario_file  # noqa: E402
+from cli_helpers import (  # noqa: E402
+    UNWRITABLE_OUT,
+    UNWRITABLE_OUT_IDS,
+    assert_clean,
+    assert_failure,
+    invoke,
+    json_of,
+    scenario_file,
+    unwritable_out,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -309,15 +318,9 @@ def test_reshape_scenario_without_table_is_translate(tmp_path):
     assert "`trident translate`" in d["message"]
 
 
-@pytest.mark.parametrize(
-    "out",
-    ["/proc/nonexistent/x.rrd", "/proc/x.rrd", "FILE/x.rrd", "FILE/deeper/x.rrd", "DIR"],
-    ids=["proc_missing_dir", "proc_root", "parent_is_a_file", "ancestor_is_a_file", "out_is_a_directory"],
-)
+@pytest.mark.parametrize("out", UNWRITABLE_OUT, ids=UNWRITABLE_OUT_IDS)
 def test_unwritable_out(tmp_path, out):
-    (tmp_path / "FILE").write_text("not a folder")
-    (tmp_path / "DIR").mkdir()
-    out = out.replace("FILE", str(tmp_path / "FILE")).replace("DIR", str(tmp_path / "DIR"))
+    out = unwritable_out(tmp_path, out)
     d = assert_failure(invoke(["reshape", FIG5, "--out", out, "--cycles", "1", "--json"]), 2, "invalid_input")
     assert "--out" in d["message"] and out in d["message"]
     assert "poincare" not in d  # checked before the run

@@ -223,6 +223,16 @@ def _fmt_vec(v, digits: int = 4) -> str:
     return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
 
 
+def _kv_table(title: str):
+    """A two-column (quantity, value) rich table, the shape of every report here."""
+    from rich.table import Table
+
+    t = Table(title=title, header_style="bold")
+    t.add_column("quantity")
+    t.add_column("value")
+    return t
+
+
 def _print_analysis(rep) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -231,9 +241,7 @@ def _print_analysis(rep) -> None:
     d = rep.as_json()
     case = "Case 2 (u = root joint rates, eq. (8))" if rep.case == 2 else "Case 1 (u = base velocity, eq. (4))"
     con.print(f"[bold]trident analyze[/bold]  {rep.name}  —  {case}")
-    t = Table(title="Controllability and posture", show_header=True, header_style="bold")
-    t.add_column("quantity")
-    t.add_column("value")
+    t = _kv_table("Controllability and posture")
     t.add_row("LARC rank, g fields of eq. (10)", f"{rep.larc.rank} / {rep.xi0.size}")
     t.add_row("  singular values (unit fields)", " ".join(f"{s:.3g}" for s in rep.larc.singular_values))
     if rep.larc_case2 is not None:
@@ -241,9 +249,7 @@ def _print_analysis(rep) -> None:
         t.add_row("  singular values (unit fields)", " ".join(f"{s:.3g}" for s in rep.larc_case2.singular_values))
     t.add_row("singularity margin (Case 2)", f"{rep.singularity_margin:.4g}  ({rep.singularity_note})")
     con.print(t)
-    g = Table(title="Gait (eq. (11), (14), (18))", header_style="bold")
-    g.add_column("quantity")
-    g.add_column("value")
+    g = _kv_table("Gait (eq. (11), (14), (18))")
     k = rep.gait.kappa
     g.add_row("source", rep.gait_source)
     g.add_row("kappa (k12, k23, k31)", _fmt_vec([k.k12, k.k23, k.k31]))
@@ -264,9 +270,7 @@ def _print_analysis(rep) -> None:
     con.print(e)
     if rep.exact_cycle is not None:
         o = rep.exact_cycle
-        x = Table(title="Exact periodic orbit of the hinges (Poincaré map, Newton)", header_style="bold")
-        x.add_column("quantity")
-        x.add_column("value")
+        x = _kv_table("Exact periodic orbit of the hinges (Poincaré map, Newton)")
         x.add_row("fixed point phi_.2", _fmt_vec(o.hinge, 6))
         x.add_row("Floquet multipliers", ", ".join(f"{z.real:.6f}{z.imag:+.2e}j" for z in o.multipliers))
         x.add_row("|multipliers|", _fmt_vec([abs(z) for z in o.multipliers], 6))
@@ -481,13 +485,10 @@ def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOp
 
 def _print_translate(sc, run, payload: dict) -> None:
     from rich.console import Console
-    from rich.table import Table
 
     con = Console()
     res = run.result
-    t = Table(title=f"trident translate  {sc.name}", header_style="bold")
-    t.add_column("quantity")
-    t.add_column("value")
+    t = _kv_table(f"trident translate  {sc.name}")
     t.add_row("gait", run.gait_source)
     if payload["kappa"] is not None:
         k = payload["kappa"]
@@ -575,13 +576,10 @@ def reshape(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt 
 
 def _print_reshape(sc, run, payload: dict) -> None:
     from rich.console import Console
-    from rich.table import Table
 
     con = Console()
     res = run.result
-    t = Table(title=f"trident reshape  {sc.name}", header_style="bold")
-    t.add_column("quantity")
-    t.add_column("value")
+    t = _kv_table(f"trident reshape  {sc.name}")
     t.add_row("method", run.method)
     t.add_row("phases (first cycle)", ", ".join(f"{k}: {v}" for k, v in run.phases.items()))
     t.add_row("cycles completed", str(res.cycles))

@@ -126,6 +126,7 @@ class TranslateDesign:
     converged: bool
     cycle_start: np.ndarray  #: (n,) the state at which the cycles start
     warnings: list[str] = field(default_factory=list)
+    lead_in: SimulationResult | None = None  #: the centring lead-in that leads to ``cycle_start``, if any
 
 
 def design(
@@ -193,7 +194,8 @@ def design(
     predicted = area_rule(geom, start.xi, gait, CASE_ROOT)[n:]
     exact_d = exact_displacement(geom, start.xi, gait, steps)
     eqs = first_order_equilibria(geom, start.xi[:3], gait, CASE_ROOT) if with_equilibria else []
-    return TranslateDesign(req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings)
+    return TranslateDesign(req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings,
+                           start.lead_in)
 
 
 @dataclass
@@ -362,7 +364,9 @@ def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], N
     else:
         source = "explicit" if sc.gait.K1 is not None else "kappa"
     lead_gait = lead_in(g) if centered else None
-    start = start_of_cycles(geom, xi0, g, centered, thr)
+    # the design already ran the lead-in of its final gait: reuse it
+    start = (CycleStart(design_.cycle_start, design_.lead_in) if design_ is not None
+             else start_of_cycles(geom, xi0, g, centered, thr))
     lead = start.lead_in
     if lead is not None and lead.status != "ok":
         return TranslateRun(lead, lead, lead_gait, [], source, design_, [], requested,
