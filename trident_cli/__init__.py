@@ -10,4 +10,39 @@ that the command line starts fast):
 * :mod:`trident_cli.simulate`   the fast simulator and its named result
 """
 
+import os as _os
+import sys as _sys
+
 __version__ = "0.1.0"
+
+
+def cache_dir() -> str:
+    """Where numba caches trident's compiled code: ``$NUMBA_CACHE_DIR`` when set, else the user's cache
+    directory by the platform's convention (``$XDG_CACHE_HOME`` or ``~/.cache`` on Linux,
+    ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows) under ``trident/numba``.
+
+    Never inside the installed package: a cache there breaks read-only installs, and pip's uninstall
+    leaves the folder behind, where it shadows a later editable install as a namespace package.
+    """
+    if _os.environ.get("NUMBA_CACHE_DIR"):
+        return _os.environ["NUMBA_CACHE_DIR"]
+    home = _os.path.expanduser("~")
+    if _sys.platform == "win32":
+        base = _os.environ.get("LOCALAPPDATA") or _os.path.join(home, "AppData", "Local")
+    elif _sys.platform == "darwin":
+        base = _os.path.join(home, "Library", "Caches")
+    else:
+        base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(home, ".cache")
+    return _os.path.join(base, "trident", "numba")
+
+
+def _use_cache_dir() -> None:
+    # numba reads NUMBA_CACHE_DIR when it is first imported; if it already was, set its config too
+    path = cache_dir()
+    _os.environ["NUMBA_CACHE_DIR"] = path
+    cfg = _sys.modules.get("numba.core.config")
+    if cfg is not None:
+        cfg.CACHE_DIR = path
+
+
+_use_cache_dir()
