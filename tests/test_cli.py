@@ -39,6 +39,8 @@ from cli_helpers import (  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
 PAPER = SCEN / "paper_fig3_translation.toml"
+#: The paper's Fig. 3 taken literally (not centred): the numbers of CONVENTIONS.md
+LITERAL = SCEN / "paper_fig3_literal.toml"
 PLUS_X = SCEN / "translate_plus_x.toml"
 GOAL = SCEN / "translate_goal.toml"
 
@@ -77,14 +79,16 @@ def _in_tmp(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def analyze_default() -> dict:
-    r = invoke(["analyze", "--json"])
+    """The literal Fig. 3 scenario (the numbers of CONVENTIONS.md are made at the initial posture)."""
+    r = invoke(["analyze", LITERAL, "--json"])
     assert r.exit_code == 0, r.output
     return json_of(r)
 
 
 @pytest.fixture(scope="module")
 def translate_default() -> dict:
-    r = invoke(["translate", "--no-record", "--json"])
+    """The literal Fig. 3 scenario (not centred)."""
+    r = invoke(["translate", LITERAL, "--no-record", "--json"])
     assert r.exit_code == 0, r.output
     return json_of(r)
 
@@ -217,10 +221,10 @@ def test_analyze_exact_cycle(analyze_default):
     assert np.max(np.abs(h - [math.pi / 3, 0, -math.pi / 3])) < 0.4
 
 
-def test_analyze_given_scenario_equals_default(analyze_default):
+def test_analyze_given_scenario_equals_default():
     r = invoke(["analyze", PAPER, "--json"])
     assert r.exit_code == 0
-    assert json_of(r) == analyze_default
+    assert json_of(r) == json_of(invoke(["analyze", "--json"]))
 
 
 @pytest.mark.parametrize("path", [PLUS_X, GOAL], ids=["plus_x", "goal"])
@@ -325,6 +329,26 @@ def test_translate_paper_moves_towards_minus_x(translate_default):
     assert eq["stable"] is True and eq["verdict"] == "stable"
 
 
+def test_default_translate_moves_as_the_paper_says():
+    """The default (scenarios/paper_fig3_translation.toml, centred): "y and theta0 after one cycle return to
+    initial value, but x moves along x-axis to the minus direction" (Sec. IV-B), every cycle."""
+    d = json_of(invoke(["translate", "--no-record", "--json"]))
+    assert d["status"] == "ok" and d["name"] == "paper-fig3-translation" and "lead_in" in d
+    P = np.array(d["poincare"])
+    steps = np.diff(P[:, 6:], axis=0)
+    assert np.all(steps[:, 0] < -0.09)  # about 0.098 per cycle towards -x
+    assert np.max(np.abs(steps[:, 1])) < 1e-3 and np.max(np.abs(steps[:, 2])) < 1e-3
+    # the lead-in itself turns the robot before cycle 0 (said in the JSON, and in the recording's design text)
+    np.testing.assert_allclose(P[0, 6:], d["lead_in"]["displacement"], atol=1e-12)
+    assert abs(d["lead_in"]["displacement"][2]) > 0.1
+
+
+def test_literal_scenario_drifts_sideways(translate_default):
+    """Not centred, the same gait turns and drifts every cycle: the wide arc of CONVENTIONS.md."""
+    m = np.array(translate_default["measured_displacement_per_cycle"])
+    assert abs(m[1]) > 0.03 and abs(m[2]) > 0.01
+
+
 def test_translate_root_angles_return_every_cycle(translate_default):
     """Case 2: u = root rates with zero mean, so phi_.1 is periodic: every Poincare row starts at phi_.1(0)."""
     P = np.array(translate_default["poincare"])
@@ -333,7 +357,7 @@ def test_translate_root_angles_return_every_cycle(translate_default):
 
 @pytest.mark.parametrize("n", [1, 5])
 def test_translate_cycles_option(translate_default, n):
-    d = json_of(invoke(["translate", "--no-record", "--json", "--cycles", n]))
+    d = json_of(invoke(["translate", LITERAL, "--no-record", "--json", "--cycles", n]))
     P = np.array(d["poincare"])
     assert P.shape == (n + 1, 9)
     assert len(d["schedule"]) == n
@@ -722,8 +746,8 @@ def test_open_with_no_record_starts_nothing(monkeypatch):
     assert calls == []
 
 
-@pytest.mark.parametrize("cmd, target", [("translate", "trident_cli.control.translate.run_scenario"),
-                                         ("analyze", "trident_cli.analysis.analyze")])
+@pytest.mark.parametrize("cmd, target", [("translate", "trident_cli.runs.run_translate"),
+                                         ("analyze", "trident_cli.runs.run_analyze")])
 def test_interrupted_exits_130(monkeypatch, cmd, target):
     def interrupted(*a, **k):
         raise KeyboardInterrupt

@@ -119,9 +119,12 @@ def test_reshape_help():
 
 def test_default_json_contract(paper_run):
     code, d = paper_run
-    assert code == 0
+    # Procedure 2 ends about 0.0017 rad off, beyond reshape.tolerance = 1e-3: not reached, exit 1, and said so
+    assert code == 1
     assert RESHAPE_KEYS <= set(d), RESHAPE_KEYS - set(d)
-    assert d["status"] == "ok"
+    assert d["status"] == "not_reached"
+    assert d["final_shape_error"] > 1e-3 and f"{d['final_shape_error']:.2e}" in d["message"]
+    assert 'method = "exact"' in d["message"]
     assert isinstance(d["message"], str) and d["message"]
     assert d["recording"] is None
     cycles = 120
@@ -311,11 +314,16 @@ def test_translate_scenario_given_to_reshape():
     assert invoke([m.group(1), "--help"]).exit_code == 0  # the suggested command exists
 
 
-def test_reshape_scenario_without_table_is_translate(tmp_path):
-    """A file with neither [translate] nor [reshape] nor mode is a translate scenario: reshape refuses it."""
-    p = scenario_file(tmp_path, 'name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n')
-    d = assert_failure(invoke(["reshape", p, "--json", "--no-record"]), 2, "invalid_input")
-    assert "`trident translate`" in d["message"]
+def test_reshape_runs_a_file_that_names_no_mode(tmp_path):
+    """A file with an explicit gait and neither [translate] nor [reshape] nor mode runs in the mode of the
+    command typed: Case 1 under `trident reshape` (the pose returns), Case 2 under `trident translate`."""
+    p = scenario_file(tmp_path, 'name = "x"\n[gait]\ncycles = 3\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n')
+    r = invoke(["reshape", p, "--json", "--no-record"])
+    assert r.exit_code == 0, r.output
+    d = json_of(r)
+    assert d["method"] == "open loop" and d["cycles"] == 3 and d["pose_drift"] < 1e-9
+    t = json_of(invoke(["translate", p, "--json", "--no-record"]))
+    assert t["status"] == "ok" and abs(t["measured_displacement_per_cycle"][0]) > 0.05  # Case 2 moves the robot
 
 
 @pytest.mark.parametrize("out", UNWRITABLE_OUT, ids=UNWRITABLE_OUT_IDS)

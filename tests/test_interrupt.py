@@ -1,7 +1,16 @@
-"""Ctrl-C during a run: the command stops between chunks, keeps a valid recording of the run up to
-there, says so, and exits 130."""
+"""Ctrl-C and SIGTERM: a run stops at its next safe point, keeps a valid recording of the run up to there,
+says so, and exits 130 (SIGINT) or 143 (SIGTERM); with --json stdout is one JSON object; no temporary file
+is left behind.  The in-process test drives the cancel flag the signal handler sets; the subprocess tests
+send real signals to the installed command."""
 
 from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -10,9 +19,9 @@ from cli_helpers import assert_failure, invoke
 
 
 @pytest.fixture
-def interrupt_second_chunk(monkeypatch):
-    """Make the integrator raise KeyboardInterrupt on its second 200-cycle chunk (as a Ctrl-C would)."""
-    from trident_cli import _kernels
+def signal_during_second_chunk(monkeypatch):
+    """As if SIGINT arrived while the integrator ran its second 200-cycle chunk."""
+    from trident_cli import _kernels, cli
 
     real = _kernels.integrate_gait
     calls = {"chunks": 0}
@@ -21,25 +30,89 @@ def interrupt_second_chunk(monkeypatch):
         if K1s.shape[0] == 200:
             calls["chunks"] += 1
             if calls["chunks"] == 2:
-                raise KeyboardInterrupt
+                cli._signals._handle(signal.SIGINT, None)  # what the installed handler does
         return real(xi0, K1s, *args)
 
     monkeypatch.setattr(_kernels, "integrate_gait", fake)
+    monkeypatch.setattr(cli._signals, "received", None)
     return calls
 
 
-def test_ctrl_c_keeps_a_valid_recording(tmp_path, interrupt_second_chunk):
+def test_ctrl_c_keeps_a_valid_recording(tmp_path, signal_during_second_chunk):
     from rerun.chunk import RrdReader
 
     out = tmp_path / "cut.rrd"
     r = invoke(["translate", "--cycles", "1000", "--out", out, "--json"])
     d = assert_failure(r, 130, "interrupted")
-    assert d["cycles"] == 200  # the first chunk completed, the second was interrupted
-    assert np.array(d["poincare"]).shape == (201, 9)
-    assert len(d["schedule"]) == 200
+    assert d["cycles"] == 400  # the chunk under way completes; the run stops before the next one
+    assert np.array(d["poincare"]).shape == (401, 9)
+    assert len(d["schedule"]) == 400
     assert d["recording"] == str(out) and out.stat().st_size > 0
-    assert "holds the run up to there" in d["message"]
-    # the file reads back: it is a complete recording, not a half-written one
-    reader = RrdReader(out)
+    assert "holds the run up to there" in d["message"] and "Ctrl-C" in d["message"]
+    reader = RrdReader(out)  # it reads back: a complete recording, not a half-written one
     assert list(reader.recordings())
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def _trident() -> list[str]:
+    exe = os.path.join(os.path.dirname(sys.executable), "trident")
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "trident_cli.cli"]
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """Whether the process catches SIGTERM yet (Linux: the SigCgt mask of /proc/PID/status)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _run_and_signal(args, sig, wait_for: str | None, delay: float, cwd) -> tuple[int, str, str]:
+    """Start the command, wait ``delay`` s (``wait_for="handler"``: until it catches SIGTERM, i.e. trident's
+    own code runs), send ``sig``."""
+    p = subprocess.Popen(_trident() + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        if wait_for == "handler":
+            t_end = time.monotonic() + 60
+            while not _handles_sigterm(p.pid) and p.poll() is None and time.monotonic() < t_end:
+                time.sleep(0.001)
+        time.sleep(delay)
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    return p.returncode, out, err
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_real_signal_mid_run(tmp_path, sig, code, word):
+    out = tmp_path / "sig.rrd"
+    # warm the compiled code's cache so that the run is under way when the signal comes
+    subprocess.run(_trident() + ["translate", "--cycles", "1", "--no-record"], cwd=tmp_path, capture_output=True,
+                   timeout=300)
+    rc, so, se = _run_and_signal(["translate", "--cycles", "1000000", "--out", str(out), "--json"], sig, None, 3.0,
+                                 tmp_path)
+    assert rc == code, (rc, so[-500:], se[-500:])
+    assert "Traceback" not in se
+    d = json.loads(so)  # exactly one JSON object
+    assert d["status"] == "interrupted" and word in d["message"]
+    assert 0 < d["cycles"] < 1_000_000
+    assert d["recording"] == str(out) and out.stat().st_size > 0
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux's /proc to see the handler")
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_during_start_up(tmp_path, sig, code):
+    """A signal as soon as trident's code runs, while it still imports its command line: no traceback, one
+    JSON object.  (Before that Python itself is starting, and nothing of trident's can answer.)"""
+    rc, so, se = _run_and_signal(["translate", "--no-record", "--json"], sig, "handler", 0.0, tmp_path)
+    assert rc == code, (rc, so, se)
+    assert "Traceback" not in se
+    d = json.loads(so)
+    assert d["status"] == "interrupted"

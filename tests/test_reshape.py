@@ -26,7 +26,8 @@ from trident_cli.geometry import PAPER_GEOMETRY, Geometry
 from trident_cli.kinematics import rotation3
 from trident_cli.scenario import load_scenario
 from trident_cli.simulate import simulate
-from trident_cli.stability import wrap
+from trident_cli.geometry import wrap
+from trident_cli import runs
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -171,7 +172,8 @@ def test_world_gait_is_rotation_covariant(rng):
 
 @pytest.fixture(scope="module")
 def exact_paper():
-    sched, dist, reached, warns = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 300)
+    r = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 300)
+    sched, dist, reached, warns = r.schedule, r.distances, r.reached, r.warnings
     res = simulate(PAPER_GEOMETRY, XI0, sched, case=CASE1)
     return types.SimpleNamespace(schedule=sched, dist=dist, reached=reached, warnings=warns, res=res)
 
@@ -203,7 +205,8 @@ def test_exact_reshape_gains_bounded(exact_paper):
 def test_exact_reshape_respects_a_tighter_gain_bound(exact_paper):
     """max_gain = 4 binds here (the unconstrained run goes above 4) and the target is still reached."""
     assert np.max(np.abs([body_frame(g, 0.0) for g in exact_paper.schedule])) > 4.0
-    sched, _, reached, _ = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 300, max_gain=4.0)
+    r = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 300, max_gain=4.0)
+    sched, reached = r.schedule, r.reached
     assert np.max(np.abs([body_frame(g, 0.0) for g in sched])) <= 4.0 + 1e-12
     res = simulate(PAPER_GEOMETRY, XI0, sched, case=CASE1)
     assert reached is True and shape_error(res.xi_end, np.zeros(6)) <= 1e-3
@@ -214,7 +217,8 @@ def test_exact_reshape_second_target_at_a_heading():
     frame and rotated into the world)."""
     target = np.array([0.3, -0.2, 0.5, -0.4, 0.6, 0.1])
     xi0 = np.concatenate([np.zeros(6), [0.3, -0.2, 0.7]])
-    sched, dist, reached, _ = reshape.exact_reshape(PAPER_GEOMETRY, xi0, target, EPS, OMEGA, 300, max_gain=5.0)
+    r = reshape.exact_reshape(PAPER_GEOMETRY, xi0, target, EPS, OMEGA, 300, max_gain=5.0)
+    sched, dist, reached = r.schedule, r.distances, r.reached
     assert reached is True and len(sched) <= 300
     res = simulate(PAPER_GEOMETRY, xi0, sched, case=CASE1)
     assert shape_error(res.xi_end, target) <= 1e-3
@@ -223,7 +227,8 @@ def test_exact_reshape_second_target_at_a_heading():
 
 
 def test_exact_reshape_unreachable_budget():
-    sched, dist, reached, _ = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 4)
+    r = reshape.exact_reshape(PAPER_GEOMETRY, XI0, np.zeros(6), EPS, OMEGA, 4)
+    sched, dist, reached = r.schedule, r.distances, r.reached
     assert reached is False
     assert len(sched) == 4
     res = simulate(PAPER_GEOMETRY, XI0, sched, case=CASE1)
@@ -244,8 +249,8 @@ def paper_p2():
     assert (sc.gait.epsilon, sc.gait.omega, sc.gait.cycles, sc.reshape.hinge_vicinity) == (EPS, OMEGA, 120, SHARP)
     k_a = reshape.approach_cycles(sc.reshape.approach_cycles, sc.gait.cycles)
     assert k_a == 20  # the default split: a short M1 approach, a long M2 transfer
-    sched, phases, dist, warns, plan = reshape.procedure2(geom, xi0, target, sc.reshape.hinge_vicinity, EPS, OMEGA,
-                                                          k_a=k_a, k_b=sc.gait.cycles - k_a)
+    p2 = reshape.procedure2(geom, xi0, target, sc.reshape.hinge_vicinity, EPS, OMEGA, cycles=sc.gait.cycles)
+    sched, phases, dist, warns, plan = p2.schedule, p2.phases, p2.distances, p2.warnings, p2.plan
     res = simulate(geom, xi0, sched, case=CASE1)
     return types.SimpleNamespace(geom=geom, xi0=xi0, target=target, schedule=sched, phases=phases, dist=dist,
                                  warnings=warns, plan=plan, res=res, k_a=k_a)
@@ -312,14 +317,16 @@ def test_run_scenario_paper_matches_procedure2(paper_p2, monkeypatch):
 
     def fake(geom, xi0, target, sharp, eps, om, **kw):
         calls.update(k_a=kw["k_a"], k_b=kw["k_b"], sharp=sharp, eps=eps, om=om)
-        return p.schedule, p.phases, p.dist, list(p.warnings), p.plan
+        return reshape.Procedure2Result(p.schedule, p.phases, p.dist, list(p.warnings), p.plan)
 
     monkeypatch.setattr(reshape, "procedure2", fake)
-    run = reshape.run_scenario(load_scenario(PAPER_RESHAPE))
+    run = runs.run_reshape(load_scenario(PAPER_RESHAPE))
     assert calls == {"k_a": 20, "k_b": 100, "sharp": SHARP, "eps": EPS, "om": OMEGA}
     np.testing.assert_allclose(run.result.xi_end, p.res.xi_end, rtol=0, atol=1e-12)
     assert run.final_shape_error == pytest.approx(shape_error(p.res.xi_end, p.target), abs=1e-12)
-    assert run.pose_drift < 1e-9 and run.status == "ok" and run.method == "paper"
+    # 0.0017 rad from the target: beyond reshape.tolerance (1e-3), so not "ok" (the status tells the truth)
+    assert run.pose_drift < 1e-9 and run.status == "not_reached" and run.method == "paper"
+    assert "method = \"exact\"" in run.message and f"{run.final_shape_error:.2e}" in run.message
     assert run.phases == {"M1 approach": 0, "M2 transfer": 20}
 
 
@@ -341,7 +348,7 @@ def fig5_runs():
 
 
 def test_fig5_scenario_is_this_gait(fig5_runs):
-    run = reshape.run_scenario(load_scenario(FIG5))
+    run = runs.run_reshape(load_scenario(FIG5))
     assert run.method == "open loop" and run.phases == {"open loop": 0}
     k = run.schedule[0].kappa
     assert (k.k12, k.k23, k.k31) == pytest.approx((0.5, 0.0, 0.0), abs=1e-12)
@@ -399,7 +406,8 @@ def test_an_even_split_shows_the_first_order_limit():
     """With the phases split evenly (60 + 60) the transfer has too few cycles near phi_.2^# for its O(eps^3)
     drift to carry the roots onto phi_ref: the exact plan stays about 0.2 rad off (the README's table),
     against 0.0017 rad for the default 20 + 100."""
-    _, _, dist, warns, plan = reshape.procedure2(Geometry(), XI0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
+    r = reshape.procedure2(Geometry(), XI0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
+    dist, warns, plan = r.distances, r.warnings, r.plan
     assert 0.1 < dist["ref"][-1] < 0.3
     assert plan["switch_residual"] < plan["switch_residual_first_order_plan"]
     assert any("solved only to" in w for w in warns)

@@ -9,6 +9,7 @@ descriptions, CONVENTIONS.md), never the implementation's own output.
 from __future__ import annotations
 
 import builtins
+import os
 import json
 import math
 import textwrap
@@ -30,7 +31,16 @@ from trident_cli.scenario import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-SHIPPED = sorted((REPO / "scenarios").glob("*.toml"))
+
+
+def _is_sweep_file(path: Path) -> bool:
+    # a sweep file (`trident sweep`) is a scenario plus a [sweep] table: its own format, tested with the sweep
+    import tomllib
+
+    return "sweep" in tomllib.loads(path.read_text(encoding="utf-8"))
+
+
+SHIPPED = sorted(p for p in (REPO / "scenarios").glob("*.toml") if not _is_sweep_file(p))
 
 #: A minimal runnable body: the paper's explicit gait (so that "nothing to run" is not the error).
 GAIT = '[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n'
@@ -453,3 +463,526 @@ def test_shipped_scenarios_validate_against_the_schema(cli_schema, path):
     import tomllib
 
     jsonschema.validate(tomllib.loads(path.read_text()), cli_schema)
+
+
+# =============================================================================================
+# hostile input at the scenario level (issue 8, section 2): every one ends in a ScenarioError with
+# one paragraph naming the file and the field, never in an exception from deeper down.  The bounds
+# asserted here are the documented ones (trident_cli/scenario.py's limits and field descriptions).
+
+from trident_cli import scenario as scn  # noqa: E402
+
+BIG_DIGITS = __import__("re").compile(r"\d{40}")
+
+
+def message_is_readable(msg: str) -> None:
+    """What every hostile-input message promises: short, one paragraph, no number of pages of digits."""
+    assert len(msg) <= scn.MAX_MESSAGE_CHARS, len(msg)
+    assert "\n" not in msg
+    assert not BIG_DIGITS.search(msg), msg
+
+
+def write_bytes(tmp_path: Path, data: bytes, name: str = "case.toml") -> Path:
+    p = tmp_path / name
+    p.write_bytes(data)
+    return p
+
+
+@pytest.fixture
+def no_hang():
+    """Fail (instead of hanging the suite) if loading blocks: a FIFO or a device read without end."""
+    import signal
+
+    def boom(*_):  # pragma: no cover - only when the loader blocks
+        raise AssertionError("loading the scenario blocked for 10 s")
+
+    old = signal.signal(signal.SIGALRM, boom)
+    signal.alarm(10)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. recursion: angle expressions and TOML nesting
+
+
+@pytest.mark.parametrize("text", ["(" * 330 + "1" + ")" * 330, "-" * 330 + "1", "+-" * 200 + "pi",
+                                  "(" * 5000 + "pi" + ")" * 5000],
+                         ids=["330_parentheses", "330_minus_signs", "400_signs", "5000_parentheses"])
+def test_deep_angle_expressions_are_errors_not_recursion(tmp_path, text):
+    with pytest.raises(ValueError) as exc:
+        parse_angle(text)
+    assert not isinstance(exc.value, RecursionError)
+    msg = error_of(write(tmp_path, f'[initial]\nshape = ["{text}", 0, 0, 0, 0, 0]\n' + GAIT))
+    assert "initial.shape[0]" in msg
+    message_is_readable(msg)
+
+
+def test_angle_nesting_bound_is_the_documented_depth():
+    """Within the length bound, depth is bounded on its own: MAX_ANGLE_DEPTH levels parse, one more does not."""
+    d = scn.MAX_ANGLE_DEPTH
+    assert parse_angle("(" * d + "pi" + ")" * d) == pytest.approx(math.pi)
+    assert parse_angle("-" * d + "1") == (-1) ** d
+    assert parse_angle("-(" * (d // 2) + "2" + ")" * (d // 2)) == pytest.approx(2 * (-1) ** (d // 2))
+    for deeper in ("(" * (d + 1) + "pi" + ")" * (d + 1), "-" * (d + 1) + "1"):
+        assert len(deeper) <= scn.MAX_ANGLE_CHARS
+        with pytest.raises(ValueError, match="nested more than"):
+            parse_angle(deeper)
+    # depth counts nesting, not the number of parentheses: many shallow groups are fine
+    flat = "+".join(["(1)"] * 40)
+    assert len(flat) <= scn.MAX_ANGLE_CHARS and parse_angle(flat) == 40
+
+
+def test_long_angle_expression_is_refused_by_its_length():
+    ok = "+".join(["1"] * (scn.MAX_ANGLE_CHARS // 2))  # 199 characters
+    assert parse_angle(ok) == scn.MAX_ANGLE_CHARS // 2
+    with pytest.raises(ValueError, match="too long"):
+        parse_angle(ok + "+1")
+
+
+@pytest.mark.parametrize("opening, closing", [("[", "]"), ("{a = ", "}")], ids=["arrays", "inline_tables"])
+@pytest.mark.parametrize("depth", [600, 3000])
+def test_deep_toml_nesting_is_an_error_not_recursion(tmp_path, opening, closing, depth):
+    msg = error_of(write(tmp_path, "x = " + opening * depth + "1" + closing * depth + "\n" + GAIT))
+    assert "nested" in msg and "deep" in msg, msg
+    message_is_readable(msg)
+
+
+def test_moderate_toml_nesting_names_the_key(tmp_path):
+    """Nesting that tomllib parses but no scenario needs: refused before validation, naming where."""
+    msg = error_of(write(tmp_path, "[initial]\nshape = " + "[" * 12 + "0" + "]" * 12 + "\n" + GAIT))
+    assert "initial.shape" in msg and "nested" in msg, msg
+
+
+def test_parse_scenario_refuses_a_deep_dict_without_recursion():
+    data: dict = {}
+    node = data
+    for _ in range(20_000):  # far deeper than the interpreter's recursion limit
+        node["a"] = {}
+        node = node["a"]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data, "deep")
+    assert str(exc.value).startswith("deep: ") and "nested" in str(exc.value)
+    message_is_readable(str(exc.value))
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. file size and kind
+
+
+def test_file_above_the_size_limit_is_refused(tmp_path):
+    body = ("# " + "x" * 98 + "\n").encode()
+    p = write_bytes(tmp_path, GAIT.encode() + body * (scn.MAX_FILE_BYTES // len(body) + 1))
+    assert p.stat().st_size > scn.MAX_FILE_BYTES
+    msg = error_of(p)
+    assert "at most" in msg and "1 MiB" in msg, msg
+
+
+def test_file_at_the_size_limit_loads(tmp_path):
+    head = GAIT.encode()
+    pad = scn.MAX_FILE_BYTES - len(head) - 2
+    p = write_bytes(tmp_path, head + b"#" + b"x" * pad + b"\n")
+    assert p.stat().st_size == scn.MAX_FILE_BYTES
+    assert load_scenario(p).gait.K1 == [0, -0.69, 0]
+
+
+def test_a_file_larger_than_its_stat_says_is_read_only_to_the_limit(tmp_path, monkeypatch):
+    """Sizes can lie (/proc files say 0, a file can grow): the reader must stop at limit + 1 bytes."""
+    p = write_bytes(tmp_path, GAIT.encode() + b"#" * (3 * scn.MAX_FILE_BYTES) + b"\n")
+    real_stat = os.stat
+
+    def lying_stat(path, *a, **k):
+        st = real_stat(path, *a, **k)
+        if Path(path) == p:
+            fields = list(st)
+            fields[6] = 10  # st_size
+            return os.stat_result(fields)
+        return st
+
+    sizes = []
+    real_fdopen = os.fdopen
+
+    def spying_fdopen(*a, **k):
+        f = real_fdopen(*a, **k)
+        real_read = f.read
+
+        class Spy:
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *exc):
+                f.close()
+
+            def fileno(self):
+                return f.fileno()
+
+            def read(self, n=-1):
+                sizes.append(n)
+                return real_read(n)
+
+        return Spy()
+
+    monkeypatch.setattr(scn.os, "stat", lying_stat)
+    monkeypatch.setattr(scn.os, "fdopen", spying_fdopen)
+    msg = error_of(p)
+    assert "at most" in msg
+    assert sizes and all(0 <= n <= scn.MAX_FILE_BYTES + 1 for n in sizes), sizes
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom", "/dev/null"])
+def test_device_files_are_refused_without_reading(no_hang, device):
+    if not Path(device).exists():
+        pytest.skip(f"{device} does not exist here")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(device)
+    msg = str(exc.value)
+    assert msg.startswith(f"{device}: ") and "regular file" in msg and "device" in msg, msg
+
+
+def test_a_symlink_to_a_device_is_refused(tmp_path, no_hang):
+    link = tmp_path / "zero.toml"
+    link.symlink_to("/dev/zero")
+    msg = error_of(link)
+    assert "device" in msg
+
+
+def test_a_fifo_is_refused_without_blocking(tmp_path, no_hang):
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    msg = error_of(fifo)
+    assert "pipe" in msg or "FIFO" in msg, msg
+
+
+def test_unreadable_file_names_the_permission(tmp_path):
+    p = write(tmp_path, GAIT)
+    p.chmod(0)
+    try:
+        if os.access(p, os.R_OK):  # root reads anything: make the open fail another way
+            pytest.skip("running with privileges that read any file")
+        msg = error_of(p)
+        assert "permission" in msg.lower()
+    finally:
+        p.chmod(0o644)
+
+
+def test_path_through_a_file_is_a_clear_error(tmp_path):
+    p = write(tmp_path, GAIT)
+    msg = error_of(p / "inner.toml")
+    assert "cannot be read" in msg or "no such" in msg, msg
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. byte-order marks
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    text = 'name = "bom"\n[initial]\nshape = ["pi/2", 0, "-pi/2", 0, 0, 0]\n' + GAIT
+    plain = load_scenario(write_bytes(tmp_path, text.encode(), "plain.toml"))
+    bom = load_scenario(write_bytes(tmp_path, b"\xef\xbb\xbf" + text.encode(), "bom.toml"))
+    assert bom == plain and bom.name == "bom"
+
+
+def test_utf8_bom_keeps_line_numbers(tmp_path):
+    msg = error_of(write_bytes(tmp_path, b"\xef\xbb\xbf" + b'name = "x"\n[gait]\nepsilon = 0.2.3\n'))
+    assert "line 3" in msg, msg
+
+
+@pytest.mark.parametrize("encoding, name", [("utf-16", "UTF-16"), ("utf-32", "UTF-32")])
+def test_utf16_and_utf32_are_named(tmp_path, encoding, name):
+    msg = error_of(write_bytes(tmp_path, ('name = "x"\n' + GAIT).encode(encoding)))
+    assert name in msg and "byte-order mark" in msg and "UTF-8" in msg, msg
+
+
+def test_non_utf8_names_the_line(tmp_path):
+    msg = error_of(write_bytes(tmp_path, GAIT.encode() + b'name = "caf\xe9"\n'))
+    assert "UTF-8" in msg and "line 4" in msg, msg
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. dimensions: within what the model supports
+
+
+@pytest.mark.parametrize(
+    "robot, field",
+    rows(
+        ("link_length = 1e4\nwheel_offset = 1\n", "robot.link_length"),
+        ("wheel_offset = 1e-9\n", "robot.wheel_offset"),
+        ("body_radius = 1e-6\n", "robot.body_radius"),
+        ("body_radius = 1e6\n", "robot.body_radius"),
+        ("link_length = 2\nwheel_offset = 1e-3\n", "wheel_offset"),  # L / d = 2000
+        ("body_radius = 1000\nlink_length = 0.5\nwheel_offset = 0.5\n", "body_radius"),  # R / L = 2000
+        ("body_radius = 1e-3\nlink_length = 2\nwheel_offset = 2\n", "body_radius"),  # L / R = 2000
+    ),
+)
+def test_dimensions_outside_the_supported_range(tmp_path, robot, field):
+    msg = error_of(write(tmp_path, "[robot]\n" + robot + GAIT))
+    assert field in msg, msg
+    assert "1000" in msg or "1e+03" in msg, msg  # the bound is stated
+    message_is_readable(msg)
+
+
+def test_dimension_ratio_message_says_why(tmp_path):
+    msg = error_of(write(tmp_path, "[robot]\nlink_length = 2\nwheel_offset = 1e-3\n" + GAIT))
+    assert "link_length / wheel_offset" in msg and "hinge" in msg, msg
+
+
+def _corner(scale: float, r_over_d: float, l_over_d: float) -> dict:
+    d = scale
+    return {"body_radius": r_over_d * d, "link_length": l_over_d * d, "wheel_offset": d}
+
+
+#: The corners of the allowed region of (R/d, L/d) (d <= L, all ratios within MAX_LENGTH_RATIO), at the
+#: two ends of the absolute range that the ratios leave.
+_M = scn.MAX_LENGTH_RATIO
+CORNERS = [(scn.LENGTH_RANGE[0], 1.0, 1.0), (1.0, _M, 1.0), (scn.LENGTH_RANGE[0], _M, _M), (1.0, 1.0, _M),
+           (1.0, 1 / _M, 1.0), (scn.LENGTH_RANGE[1] / _M, _M, _M), (scn.LENGTH_RANGE[1], 1.0, 1.0)]
+
+
+@pytest.mark.parametrize("scale, r_over_d, l_over_d", CORNERS)
+def test_corners_of_the_supported_range_load(scale, r_over_d, l_over_d):
+    robot = _corner(scale, r_over_d, l_over_d)
+    if not all(scn.LENGTH_RANGE[0] <= v <= scn.LENGTH_RANGE[1] for v in robot.values()):
+        pytest.skip("corner outside the absolute range")
+    sc = parse_scenario({"robot": robot, "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
+    assert sc.robot.body_radius == robot["body_radius"]
+
+
+@pytest.mark.parametrize("r_over_d, l_over_d", [(1 / _M, 1.0), (_M, 1.0), (_M, _M), (1.0, _M)])
+def test_the_hinge_analysis_works_at_the_corners_of_the_supported_range(r_over_d, l_over_d):
+    """Why the bound is where it is: at every corner the first-order hinge analysis (the step that failed
+    with 'not a low-degree trigonometric polynomial' for wider ratios) finds its roots."""
+    from trident_cli.gait import Gait
+    from trident_cli.stability import first_order_equilibria
+
+    robot = _corner(1.0, r_over_d, l_over_d)
+    sc = parse_scenario({"robot": robot, "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
+    gait = Gait(np.array(sc.gait.K1), np.array(sc.gait.K2), sc.gait.epsilon)
+    for case in (1, 2):
+        eqs = first_order_equilibria(sc.geometry(), np.array(sc.initial.shape[:3]), gait, case)
+        assert all(np.all(np.isfinite(e.hinge)) for e in eqs)
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. numbers: gains, loops, angles, positions
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    rows(
+        ("[gait]\nK1 = [0, -6.9e299, 0]\nK2 = [0.49, 0, 0.49]\n", "gait.K1[1]"),
+        ("[gait]\nK1 = [0, -0.69, 0]\nK2 = [1e300, 0, 1e300]\n", "gait.K2[0]"),
+        ("[gait]\nepsilon = 1e-300\nK1 = [0, -1e300, 0]\nK2 = [1e300, 0, 0]\n", "gait.K1[1]"),
+        ("[gait.kappa]\nk12 = 1e300\n", "gait.kappa.k12"),
+        ("[initial]\nshape = [1e300, 0, 0, 0, 0, 0]\n" + GAIT, "initial.shape[0]"),
+        ("[initial]\nshape = [0, 0, 0, 0, 0, 1001]\n" + GAIT, "initial.shape[5]"),
+        ('[initial]\nshape = [0, 0, 0, 0, 0, "1e5*pi"]\n' + GAIT, "initial.shape[5]"),
+        ("[initial]\npose = [1e300, 0, 0]\n" + GAIT, "initial.pose[0]"),
+        ("[initial]\npose = [0, 0, 1e5]\n" + GAIT, "initial.pose"),
+        ("[translate]\ndirection = [1e300, 0]\n", "translate.direction[0]"),
+        ("[translate]\ndirection = [2e3, 0]\n", "translate.direction"),
+        ("[translate]\ngoal = [1e300, 0]\n", "translate.goal[0]"),
+        ("[translate]\ngoal = [1, 0, 1e9]\n", "translate.goal"),
+        ("[translate]\ngoal = [1, 0]\nmax_step = 1e300\n", "translate.max_step"),
+        ("[reshape]\ntarget_shape = [0, 0, 0, 0, 0, 1e300]\n", "reshape.target_shape[5]"),
+        ("[reshape]\nhinge_vicinity = -1e300\n", "reshape.hinge_vicinity"),
+    ),
+)
+def test_huge_numbers_are_bounded(tmp_path, text, field):
+    msg = error_of(write(tmp_path, text))
+    assert field in msg, msg
+    assert "within" in msg or "less than" in msg or "beyond" in msg, msg
+    message_is_readable(msg)
+
+
+@pytest.mark.parametrize("scale, ok", [(0.99, True), (1.01, False)])
+def test_explicit_gait_loop_is_bounded_by_the_design_bound(scale, ok):
+    from trident_cli.gait import MAX_LOOP
+
+    eps = 0.2
+    k = scale * MAX_LOOP / eps  # |K2| = k, |K1| < k: the loop eps max|K| is scale * MAX_LOOP
+    data = {"gait": {"epsilon": eps, "K1": [0, -k / 2, 0], "K2": [k, 0, 0]}}
+    if ok:
+        assert parse_scenario(data).gait.K2[0] == k
+    else:
+        with pytest.raises(ScenarioError) as exc:
+            parse_scenario(data, "loop.toml")
+        msg = str(exc.value)
+        assert "`gait`" in msg and "loop" in msg and "epsilon" in msg and "pi" in msg, msg
+
+
+@pytest.mark.parametrize("scale, ok", [(0.99, True), (1.01, False)])
+def test_kappa_gait_loop_is_bounded(scale, ok):
+    from trident_cli.gait import MAX_LOOP
+
+    eps = 0.1
+    k = (scale * MAX_LOOP / eps) ** 2  # canonical |K| = sqrt|kappa|
+    data = {"gait": {"epsilon": eps, "kappa": {"k12": k}}}
+    if ok:
+        sc = parse_scenario(data)
+        g = sc.explicit_gait()
+        assert eps * max(np.linalg.norm(g.K1), np.linalg.norm(g.K2)) <= MAX_LOOP
+    else:
+        with pytest.raises(ScenarioError, match="loop"):
+            parse_scenario(data, "loop.toml")
+
+
+def test_the_shipped_gaits_are_far_inside_the_bounds():
+    for path in SHIPPED:
+        sc = load_scenario(path)
+        g = sc.explicit_gait()
+        if g is not None:
+            assert sc.gait.epsilon * max(np.linalg.norm(g.K1), np.linalg.norm(g.K2)) < 1.0
+
+
+@pytest.mark.parametrize("value", [scn.MAX_ANGLE, -scn.MAX_ANGLE])
+def test_angles_up_to_the_bound_are_allowed(value):
+    sc = parse_scenario({"initial": {"shape": [value, 0, 0, 0, 0, 0], "pose": [scn.MAX_POSITION, 0, value]},
+                         "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
+    assert sc.initial.shape[0] == value and sc.initial.pose[2] == value
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. message length
+
+
+def test_many_errors_are_capped(tmp_path):
+    bad = ", ".join(['"x"'] * 20_000)
+    msg = error_of(write(tmp_path, f"[initial]\nshape = [{bad}]\n" + GAIT))
+    message_is_readable(msg)
+    assert msg.count("initial.shape[") == scn.MAX_ERRORS_SHOWN
+    assert f"{20_000 - scn.MAX_ERRORS_SHOWN} more" in msg, msg
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        GAIT + "epsilon = " + "9" * 1000 + "\n",                              # an integer of 1000 digits
+        GAIT + "epsilon = " + "9" * 5000 + "\n",                              # beyond int()'s digit limit
+        GAIT + "epsilon = " + "9" * 1000 + ".5\n",                            # a float of 1000 digits (inf)
+        "[initial]\nshape = [" + ", ".join(["1e300"] * 3000) + "]\n" + GAIT,  # a long list of huge values
+        'name = "' + "n" * 200_000 + '"\n' + GAIT,
+        "k" * 100_000 + " = 1\n" + GAIT,                                      # a huge unknown key
+        "[gait]\nK1 = [" + ", ".join(["0"] * 50_000) + "]\nK2 = [0.49, 0, 0.49]\n",
+        '[initial]\nshape = ["' + "1" * 5000 + '", 0, 0, 0, 0, 0]\n' + GAIT,
+        "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilon = [" * 1 + "[" * 7 + "]" * 7 + "]\n",
+    ],
+    ids=["int_1000_digits", "int_5000_digits", "float_1000_digits", "3000_huge_angles", "name_200k",
+         "key_100k", "K1_50000_entries", "angle_5000_digits", "nested_list_as_number"],
+)
+def test_messages_stay_readable(tmp_path, text):
+    msg = error_of(write(tmp_path, text))
+    message_is_readable(msg)
+
+
+def test_short_repr_elides_long_and_deep_values():
+    deep: list = []
+    node = deep
+    for _ in range(500):
+        node.append([])
+        node = node[0]
+    for value in ("x" * 10_000, list(range(10_000)), deep, 10**999, {"k" * 1000: 1}):
+        assert len(scn._short(value)) <= scn.MAX_GOT_CHARS + 10
+
+
+# ---------------------------------------------------------------------------------------------
+# 7. the mode from the command
+
+
+EXPLICIT = {"gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}}
+
+
+@pytest.mark.parametrize("command, mode", [(None, "translate"), ("analyze", "translate"), ("translate", "translate"),
+                                           ("reshape", "reshape")])
+def test_a_file_without_a_mode_takes_the_commands(command, mode):
+    sc = parse_scenario(EXPLICIT, command=command)
+    assert sc.mode == mode and sc.case == (1 if mode == "reshape" else 2)
+
+
+def test_load_scenario_takes_the_command(tmp_path):
+    p = write(tmp_path, 'name = "x"\n' + GAIT)
+    assert load_scenario(p).mode == "translate"  # unchanged without the keyword
+    assert load_scenario(p, command="reshape").mode == "reshape"
+    assert load_scenario(p, command="translate").mode == "translate"
+
+
+@pytest.mark.parametrize(
+    "data, named",
+    [
+        ({**EXPLICIT, "mode": "translate"}, "translate"),
+        ({"translate": {"direction": [0.01, 0]}}, "translate"),
+        ({**EXPLICIT, "mode": "reshape"}, "reshape"),
+        ({"reshape": {}}, "reshape"),
+    ],
+    ids=["mode_translate", "translate_table", "mode_reshape", "reshape_table"],
+)
+def test_a_file_that_names_its_mode_refuses_the_other_command(data, named):
+    other = "reshape" if named == "translate" else "translate"
+    assert parse_scenario(data, command=named).mode == named
+    assert parse_scenario(data, command="analyze").mode == named
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data, "f.toml", command=other)
+    msg = str(exc.value)
+    assert msg.startswith("f.toml: ") and f"this is a {named} scenario" in msg and f"`trident {named}`" in msg, msg
+
+
+def test_mode_description_documents_the_command_rule():
+    desc = scn.Scenario.model_fields["mode"].description
+    assert "command" in desc and "reshape" in desc
+
+
+# ---------------------------------------------------------------------------------------------
+# 8. text fields and other hostile values
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["a\u001b[31mred", "two\nlines", "tab\there", "nul\u0000", "bidi\u202eevil", "del\u007f", "c1\u0085"],
+    ids=["escape", "newline", "tab", "nul", "bidi_override", "delete", "c1_control"],
+)
+def test_control_characters_in_the_name_are_errors(name):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario({**EXPLICIT, "name": name}, "n.toml")
+    msg = str(exc.value)
+    assert "`name`" in msg and "control character" in msg, msg
+    message_is_readable(msg)
+
+
+def test_name_length_is_bounded():
+    ok = "n" * scn.MAX_NAME_CHARS
+    assert parse_scenario({**EXPLICIT, "name": ok}).name == ok
+    assert parse_scenario({**EXPLICIT, "name": "Fig. 3 — ε = 0.2 (ünïcode)"}).name.startswith("Fig. 3")
+    with pytest.raises(ScenarioError, match="at most"):
+        parse_scenario({**EXPLICIT, "name": ok + "n"})
+
+
+def test_description_may_hold_lines_but_not_controls_or_megabytes():
+    text = "first line\n\tsecond line\r\nthird"
+    assert parse_scenario({**EXPLICIT, "description": text}).description == text
+    for bad in ("a\u001b[2Jb", "x" * (scn.MAX_DESCRIPTION_CHARS + 1), "nul\u0000"):
+        with pytest.raises(ScenarioError) as exc:
+            parse_scenario({**EXPLICIT, "description": bad}, "d.toml")
+        assert "`description`" in str(exc.value)
+        message_is_readable(str(exc.value))
+
+
+@pytest.mark.parametrize("text", ["nan", "NaN", "inf", "-inf", "infinity", "1e999", "-1e999", "1/1e-320"])
+def test_non_finite_angle_strings_are_errors(tmp_path, text):
+    msg = error_of(write(tmp_path, f'[initial]\nshape = ["{text}", 0, 0, 0, 0, 0]\n' + GAIT))
+    assert "initial.shape[0]" in msg
+
+
+@pytest.mark.parametrize(
+    "value",
+    ["1979-05-27", "07:32:00", "1979-05-27T07:32:00Z", '"0.2"', "[0.2]", "{ x = 1 }", "true"],
+)
+def test_other_toml_types_for_a_number_are_errors(tmp_path, value):
+    msg = error_of(write(tmp_path, GAIT + f"epsilon = {value}\n"))
+    assert "gait.epsilon" in msg, msg
+
+
+def test_huge_integer_is_not_an_internal_error(tmp_path):
+    """tomllib lets int()'s ValueError through for integers beyond 4300 digits."""
+    msg = error_of(write(tmp_path, GAIT + "cycles = " + "1" * 5000 + "\n"))
+    assert "digits" in msg
+    assert "set_int_max_str_digits" not in msg  # Python's advice to programmers is not the user's fix

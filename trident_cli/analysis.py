@@ -1,8 +1,8 @@
 """The analysis behind ``trident analyze``: controllability, singularity margin, gait design, area-rule
 prediction, first-order equilibria and the exact periodic orbit, gathered into one named report.
 
-Pure numerics: a :class:`~trident_cli.scenario.Scenario` in, an :class:`AnalysisReport` out; the
-command line only formats it.
+Pure numerics: a geometry, a state and a gait in (:func:`analyze_gait`), an :class:`AnalysisReport` out;
+:func:`trident_cli.runs.run_analyze` feeds it a scenario, the command line only formats it.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from .kinematics import (
     explain_singularity,
     singularity_margin,
 )
-from .scenario import Scenario
+from .geometry import Geometry
 from .simulate import loop_min_margin
 from .stability import (
     Equilibrium,
@@ -90,57 +90,40 @@ class AnalysisReport:
         }
 
 
-def scenario_gait(sc: Scenario) -> tuple[Gait, str, np.ndarray, list[str]]:
-    """The gait a scenario's first cycle runs, where it comes from, the cycle start state, warnings."""
-    from .control import translate as tr
+def analyze(sc) -> AnalysisReport:
+    """Analyse a scenario's initial state and first gait (kept for callers of the old entry point; the
+    scenario part lives in :func:`trident_cli.runs.run_analyze`)."""
+    from .runs import run_analyze
 
-    geom = sc.geometry()
-    xi0 = sc.xi0()
-    g = sc.explicit_gait()
-    if g is not None:
-        start = tr.start_of_cycles(geom, xi0, g, sc.gait.centered and sc.case == CASE_ROOT,
-                                   sc.robot.singularity_threshold)
-        return g, ("explicit" if sc.gait.K1 is not None else "kappa"), start.xi, []
-    if sc.translate is not None:
-        t = sc.translate
-        if t.direction is not None:
-            req = np.array(t.direction)
-        else:
-            req = tr.goal_request(np.array(t.goal), xi0, geom.n_shape, t.max_step, t.max_turn)
-        d = tr.design(geom, xi0, req, sc.gait.epsilon, sc.gait.omega, centered=sc.gait.centered,
-                      threshold=sc.robot.singularity_threshold, with_equilibria=False)
-        src = "procedure 1 (exact correction)" + (" for the goal's first cycle" if t.goal is not None else "")
-        return d.gait, src, d.cycle_start, d.warnings
-    if sc.reshape is not None:
-        from .control import reshape as rs
-
-        g, src = rs.first_gait(sc)
-        return g, src, xi0, []
-    raise ValueError("the scenario has no gait")  # pragma: no cover - the scenario model rules this out
+    return run_analyze(sc)
 
 
-def analyze(sc: Scenario) -> AnalysisReport:
-    """Analyse a scenario's initial state and first gait (see :class:`AnalysisReport`).
+def analyze_gait(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, *, name: str = "analysis",
+                 gait_source: str = "explicit", cycle_start: np.ndarray | None = None, threshold: float = 1e-3,
+                 warnings: list[str] | None = None) -> AnalysisReport:
+    """Analyse the state ``xi0`` (n,) and the gait its first cycle runs from ``cycle_start`` (default
+    ``xi0``; a centred gait's lead-in ends elsewhere): see :class:`AnalysisReport`.
 
-    Raises :class:`~trident_cli.kinematics.SingularPostureError` when a Case-2 scenario starts at a
+    Raises :class:`~trident_cli.kinematics.SingularPostureError` when a Case-2 analysis starts at a
     singular posture.
     """
-    geom = sc.geometry()
-    xi0 = sc.xi0()
+    xi0 = np.asarray(xi0, dtype=float)
+    start = xi0 if cycle_start is None else np.asarray(cycle_start, dtype=float)
+    warnings = list(warnings or [])
     n = geom.n_shape
     margin = singularity_margin(geom, xi0[:n])
-    thr = sc.robot.singularity_threshold
-    if sc.case == CASE_ROOT and margin <= thr:
+    thr = threshold
+    if case == CASE_ROOT and margin <= thr:
         raise SingularPostureError(explain_singularity(geom, xi0[:n]).message)
     note = (f"regular: margin {margin:.3e} above the stop threshold {thr:.1e}" if margin > thr
             else explain_singularity(geom, xi0[:n]).message)
     larc1 = lie.larc(geom, xi0, CASE_BASE)
     larc2 = lie.larc(geom, xi0, CASE_ROOT) if margin > SINGULAR_EPS else None
-    gait, src, start, warnings = scenario_gait(sc)
-    predicted = area_rule(geom, start, gait, sc.case)[n:]
-    eqs = first_order_equilibria(geom, start[:3], gait, sc.case, float(start[n + 2]))
-    orbit, reason, exact_d = None, exact_unavailable_reason(sc.case), None
-    if sc.case == CASE_BASE:
+    src = gait_source
+    predicted = area_rule(geom, start, gait, case)[n:]
+    eqs = first_order_equilibria(geom, start[:3], gait, case, float(start[n + 2]))
+    orbit, reason, exact_d = None, exact_unavailable_reason(case), None
+    if case == CASE_BASE:
         exact_d = np.zeros(3)  # int u dt = 0 over a cycle: the pose returns exactly
     elif geom.N < 2:
         reason = "no hinges (one link per branch)"
@@ -160,14 +143,14 @@ def analyze(sc: Scenario) -> AnalysisReport:
                 c, s = np.cos(start[n + 2]), np.sin(start[n + 2])
                 exact_d[:2] = [c * exact_d[0] - s * exact_d[1], s * exact_d[0] + c * exact_d[1]]
     moving = np.linalg.norm(gait.kappa.pairs) > 0
-    if sc.case == CASE_ROOT and 2 <= geom.N <= MAX_N_EQUILIBRIA and moving and not any(e.stable for e in eqs):
+    if case == CASE_ROOT and 2 <= geom.N <= MAX_N_EQUILIBRIA and moving and not any(e.stable for e in eqs):
         warnings.append("no stable first-order hinge equilibrium: the hinges are not expected to settle")
     warnings.extend(hinge_warnings(eqs, start[3:n]))
     loop_margin, loop_t = (None, None)
-    if sc.case == CASE_ROOT:
+    if case == CASE_ROOT:
         loop_margin, loop_t = loop_min_margin(geom, start, gait)
         if loop_margin <= thr:
             warnings.append(f"the root-joint loop of this gait comes to a singular posture (margin {loop_margin:.1e} "
                             f"<= threshold {thr:g}) at t = {loop_t:.4g} into the first cycle: a run stops there")
-    return AnalysisReport(sc.name, sc.case, xi0, larc1, larc2, margin, note, gait, src, start, predicted, exact_d,
+    return AnalysisReport(name, case, xi0, larc1, larc2, margin, note, gait, src, start, predicted, exact_d,
                           eqs, orbit, reason, warnings, loop_margin)

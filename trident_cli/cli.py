@@ -1,33 +1,143 @@
-"""Everything that talks to the terminal: the Typer commands, progress, JSON output and exit codes.
+"""Everything that talks to the terminal: the Typer commands, progress, JSON output, exit codes and signals.
 
 Exit codes, the same for every command: 0 done; 1 ran, but the goal or target was not reached within
-``gait.cycles``; 2 bad input (file, syntax, validation, a posture singular at the start, an
-unwritable output); 3 stopped early at a singular posture; 130 interrupted.
+``gait.cycles`` (or Procedure 2 ended beyond ``reshape.tolerance``); 2 bad input (file, syntax,
+validation, command-line arguments, a posture singular at the start, an unwritable output); 3 stopped
+early at a singular posture; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM); 70 a bug.
+
+The commands only load, call :mod:`trident_cli.runs`, print and exit.  Signals: during a run the first
+Ctrl-C or SIGTERM asks the run to stop at its next safe point (it keeps and records what it has), a
+second one stops at once; while the results are written and printed signals are held back, so the
+report is never cut in half and always tells what was written.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
+import signal
 import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
-from typing import Annotated, Any, NoReturn
 
-import typer
+_SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+_SIGNAL_NAME = {signal.SIGINT: "interrupted (Ctrl-C)", signal.SIGTERM: "terminated (SIGTERM)"}
 
-from . import __version__
+
+def _early_signal(signum, frame) -> None:  # pragma: no cover - exercised by a subprocess test
+    """A signal while the program is still starting: nothing ran or was written, so leave at once."""
+    if "--json" in sys.argv[1:]:
+        os.write(1, b'{"status": "interrupted", "message": "' + _SIGNAL_NAME[signum].encode() +
+                 b' while starting; nothing was run or written"}\n')
+    os.write(2, b"trident: " + _SIGNAL_NAME[signum].encode() + b" while starting; nothing was run or written\n")
+    os._exit(_SIGNAL_EXIT[signum])
+
+
+if os.path.basename(sys.argv[0]) in ("trident", "trident.exe", "trident-script.py"):
+    # launched as the console script: the imports below take ~0.1 s, and a Ctrl-C then must not print a traceback
+    for _sig in _SIGNAL_EXIT:
+        signal.signal(_sig, _early_signal)
+
+import json  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Annotated, NoReturn  # noqa: E402
+
+import typer  # noqa: E402
+
+try:  # typer >= 0.22 vendors click as typer._click: its exceptions are what the parser raises
+    from typer._click import exceptions as _parser_errors  # noqa: E402
+except ImportError:  # pragma: no cover - an older typer on the real click
+    from click import exceptions as _parser_errors  # noqa: E402
+from typer.core import TyperGroup  # noqa: E402
+
+from . import __version__, errors  # noqa: E402
 
 EXIT_OK, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_SINGULAR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: SIGTERM: 128 + 15, as a shell reports it.
+EXIT_TERMINATED = 143
 #: A bug in trident (an exception nobody anticipated): EX_SOFTWARE of sysexits.h.
 EXIT_INTERNAL = 70
-_EXIT_OF_STATUS = {"ok": EXIT_OK, "not_reached": EXIT_NOT_REACHED, "singular": EXIT_SINGULAR,
-                   "interrupted": EXIT_INTERRUPTED, "invalid_input": EXIT_BAD_INPUT, "error": EXIT_INTERNAL}
+_EXIT_OF_STATUS = {errors.OK: EXIT_OK, errors.NOT_REACHED: EXIT_NOT_REACHED, errors.SINGULAR: EXIT_SINGULAR,
+                   errors.INTERRUPTED: EXIT_INTERRUPTED, errors.INVALID_INPUT: EXIT_BAD_INPUT,
+                   errors.FAILED: EXIT_NOT_REACHED, errors.ERROR: EXIT_INTERNAL}
+#: The longest message printed (a message stays one readable paragraph).
+MAX_MESSAGE = 2000
+
+
+class _Signals:
+    """SIGINT and SIGTERM while a command runs.
+
+    ``mode``: "raise" (nothing to keep: stop at once), "flag" (a run that reads :meth:`cancel` at safe
+    points: the first signal asks it to stop, a second stops at once), "defer" (results are being written
+    or printed: only note it).
+    """
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self.mode = "raise"
+        self.installed = False
+
+    def install(self) -> None:
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in _SIGNAL_EXIT:
+                signal.signal(sig, self._handle)
+            self.installed = True
+
+    def _handle(self, signum, frame) -> None:
+        first = self.received is None
+        if first:
+            self.received = signum
+        if self.mode == "defer" or (self.mode == "flag" and first):
+            return
+        raise KeyboardInterrupt
+
+    def cancel(self) -> bool:
+        return self.received is not None
+
+    def exit_code(self) -> int:
+        return _SIGNAL_EXIT.get(self.received, EXIT_INTERRUPTED)
+
+    def what(self) -> str:
+        return _SIGNAL_NAME.get(self.received, _SIGNAL_NAME[signal.SIGINT])
+
+
+_signals = _Signals()
+_emitted = False  # one JSON object per process, whatever happens
+
+
+class _Group(TyperGroup):
+    """Argument-parser errors follow the same rules as every other error: exit 2, one paragraph, and with
+    ``--json`` exactly one JSON object on stdout."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        global _emitted
+        _emitted = False
+        argv = list(sys.argv[1:] if args is None else args)
+        json_mode = "--json" in argv
+        try:
+            rv = super().main(args=argv, prog_name=prog_name, complete_var=complete_var, standalone_mode=False,
+                              **extra)
+            code = rv if isinstance(rv, int) else 0
+        except _parser_errors.NoArgsIsHelpError as e:
+            typer.echo(e.ctx.get_help() if e.ctx is not None else str(e))
+            code = EXIT_OK
+        except _parser_errors.UsageError as e:
+            cmd = e.ctx.command_path if e.ctx is not None else "trident"
+            code = _report(errors.INVALID_INPUT, f"{e.format_message()} (see `{cmd} --help`)", json_mode)
+        except (typer.Abort, KeyboardInterrupt):
+            code = _report(errors.INTERRUPTED, f"{_signals.what()}; nothing was written", json_mode,
+                           code=_signals.exit_code())
+        except _parser_errors.ClickException as e:
+            code = _report(errors.INVALID_INPUT, e.format_message(), json_mode)
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
 
 app = typer.Typer(
     name="trident",
+    cls=_Group,
     help="Model, analyse and drive the double-linked trident snake robot (Ishikawa & Fujino).",
     no_args_is_help=True,
     add_completion=False,
@@ -38,7 +148,7 @@ ScenarioArg = Annotated[Path | None, typer.Argument(help="scenario file (.toml);
                                                     show_default=False)]
 JsonOpt = Annotated[bool, typer.Option("--json", help="print one JSON object on stdout instead of the report")]
 OutOpt = Annotated[Path | None, typer.Option("--out", help="recording path (default: recordings/<name>.rrd)", show_default=False)]
-CyclesOpt = Annotated[int | None, typer.Option("--cycles", help="override gait.cycles (>= 1)", show_default=False)]
+CyclesOpt = Annotated[int | None, typer.Option("--cycles", help="override gait.cycles (1 to 1,000,000)", show_default=False)]
 NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="do not write a recording")]
 OpenOpt = Annotated[bool, typer.Option("--open", help="open the recording in the Rerun viewer")]
 
@@ -53,26 +163,21 @@ class CliFailure(Exception):
         self.payload = payload or {}
 
 
-def _jsonable(x: Any) -> Any:
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, Path):
-        return str(x)
-    return x
+def _short(message: str) -> str:
+    message = " ".join(str(message).split())
+    if len(message) <= MAX_MESSAGE:
+        return message
+    return message[: MAX_MESSAGE - 60].rstrip() + f" … ({len(message) - MAX_MESSAGE + 60} more characters)"
 
 
 def _emit_json(obj: dict) -> None:
-    sys.stdout.write(json.dumps(_jsonable(obj), indent=None) + "\n")
+    global _emitted
+    from .runs import jsonable
+
+    if _emitted:
+        return
+    _emitted = True
+    sys.stdout.write(json.dumps(jsonable(obj), indent=None) + "\n")
     sys.stdout.flush()
 
 
@@ -80,17 +185,27 @@ def _err(message: str) -> None:
     typer.echo(f"trident: {message}", err=True)
 
 
-def _finish(status: str, message: str, json_mode: bool, payload: dict | None = None) -> NoReturn:
-    if status not in _EXIT_OF_STATUS:  # e.g. an integrator failure: not anticipated, so reported as an error
-        status, message = "error", f"internal error ({status}): {message}"
-    code = _EXIT_OF_STATUS[status]
+def _report(status: str, message: str, json_mode: bool, payload: dict | None = None, code: int | None = None) -> int:
+    """Print the outcome (JSON on stdout when asked, the message on stderr unless done) and return the exit code."""
+    if status not in _EXIT_OF_STATUS:  # an unknown status is a bug, and said so
+        status, message = errors.ERROR, f"internal error (unknown status {status!r}): {message}"
+    message = _short(message)
+    if code is None:
+        code = _EXIT_OF_STATUS[status]
     if json_mode:
         base = {"status": status, "message": message}
         base.update(payload or {})
         _emit_json(base)
     if code != EXIT_OK:
         _err(message)
-    raise typer.Exit(code)
+    return code
+
+
+def _finish(status: str, message: str, json_mode: bool, payload: dict | None = None) -> NoReturn:
+    code = None
+    if status == errors.INTERRUPTED and _signals.received is not None:
+        code = _signals.exit_code()
+    raise typer.Exit(_report(status, message, json_mode, payload, code))
 
 
 def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | None = None) -> None:
@@ -98,6 +213,8 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
     from .kinematics import SingularPostureError
     from .scenario import ScenarioError
 
+    global _emitted
+    _emitted = False
     try:
         body()
     except typer.Exit:
@@ -106,53 +223,19 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
         payload = dict(failure_payload or {})
         payload.update(f.payload)
         _finish(f.status, f.message, json_mode, payload)
-    except ScenarioError as e:
-        _finish("invalid_input", str(e), json_mode, failure_payload)
+    except (ScenarioError, errors.InvalidInput) as e:
+        _finish(errors.INVALID_INPUT, str(e), json_mode, failure_payload)
     except SingularPostureError as e:
-        _finish("invalid_input", f"the initial posture cannot be used: {e}", json_mode, failure_payload)
+        _finish(errors.INVALID_INPUT, f"the initial posture cannot be used: {e}", json_mode, failure_payload)
     except KeyboardInterrupt:
-        _finish("interrupted", "interrupted (Ctrl-C) outside the simulation, so no results or recording were kept",
+        _signals.mode = "defer"
+        _finish(errors.INTERRUPTED, f"{_signals.what()} before the run could keep anything: nothing was written",
                 json_mode, failure_payload)
     except Exception as e:  # noqa: BLE001 - the last line of defence: no traceback for the user
-        _finish("error", f"internal error, a bug in trident ({type(e).__name__}: {e}); please report it with the "
-                         "scenario file", json_mode, failure_payload)
-
-
-def _check_cycles(cycles: int | None) -> None:
-    if cycles is not None and cycles < 1:
-        raise CliFailure("invalid_input", f"--cycles {cycles}: give a whole number of cycles >= 1.")
-
-
-def _load(path: Path | None, default: str, mode: str):
-    from .scenario import ScenarioError, default_scenario_path, load_scenario
-
-    sc = load_scenario(path if path is not None else default_scenario_path(default))
-    if sc.mode != mode:
-        where = path if path is not None else default
-        raise ScenarioError(f"{where}: this is a {sc.mode} scenario (mode = \"{sc.mode}\"); run `trident {sc.mode}` "
-                            f"on it, or change its mode.")
-    return sc
-
-
-def _recording_path(out: Path | None, name: str) -> Path:
-    import re
-
-    if out is not None:
-        p = out
-    else:
-        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "scenario"
-        p = Path("recordings") / f"{safe}.rrd"
-    if p.exists() and p.is_dir():
-        raise CliFailure("invalid_input", f"--out {p}: is a directory; give a file path ending in .rrd.")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        probe = p.parent / f".{p.name}.probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise CliFailure("invalid_input", f"--out {p}: cannot write there ({e.strerror or e}); choose a writable "
-                                          "path or pass --no-record.") from None
-    return p
+        _finish(errors.ERROR, f"internal error, a bug in trident ({type(e).__name__}: {e}); please report it with "
+                              "the scenario file", json_mode, failure_payload)
+    finally:
+        _signals.mode = "raise"
 
 
 class _Progress:
@@ -219,8 +302,16 @@ def schema() -> None:
 # analyze
 
 
+def _num(x: float, digits: int = 4) -> str:
+    """A number for a report: fixed point when readable, else scientific (never 300 digits)."""
+    x = float(x)
+    if abs(x) >= 1e6:
+        return f"{x:.{digits}e}"
+    return f"{x:.{digits}f}"
+
+
 def _fmt_vec(v, digits: int = 4) -> str:
-    return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
+    return "[" + ", ".join(_num(x, digits) for x in v) + "]"
 
 
 def _kv_table(title: str):
@@ -287,13 +378,12 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
     """Analyse a scenario: LARC rank, singularity margin, gait, area-rule prediction, equilibria, exact orbit."""
 
     def body() -> None:
-        from .analysis import analyze as run_analysis
-        from .scenario import DEFAULT_TRANSLATE, default_scenario_path, load_scenario
+        from .runs import load, run_analyze
 
-        sc = load_scenario(scenario if scenario is not None else default_scenario_path(DEFAULT_TRANSLATE))
-        rep = run_analysis(sc)
+        rep = run_analyze(load(scenario, "analyze"))
+        _signals.mode = "defer"
         if json_:
-            out = {"status": "ok", "message": "analysis complete"}
+            out = {"status": errors.OK, "message": "analysis complete"}
             out.update(rep.as_json())
             _emit_json(out)
         else:
@@ -303,131 +393,7 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# translate
-
-
-def _schedule_json(schedule) -> list[dict]:
-    return [{"cycle": k, "K1": g.K1.tolist(), "K2": g.K2.tolist(), "epsilon": g.epsilon, "omega": g.omega}
-            for k, g in enumerate(schedule)]
-
-
-def _translate_payload(sc, run, recording: Path | None) -> dict:
-    from .stability import nearest_stable
-
-    res = run.result
-    n = sc.geometry().n_shape
-    P = res.poincare
-    first = run.schedule[0] if run.schedule else None
-    kappa = first.kappa.as_dict() if first is not None else (run.design.kappa.as_dict() if run.design else None)
-    near = nearest_stable(run.equilibria, P[0, 3:n]) if run.equilibria else None
-    out = {
-        "name": sc.name,
-        "final_state": res.xi_end,
-        "poincare": P,
-        "cycles": res.cycles,
-        "kappa": kappa,
-        "K1": first.K1 if first is not None else None,
-        "K2": first.K2 if first is not None else None,
-        "epsilon": sc.gait.epsilon,
-        "omega": sc.gait.omega,
-        "gait_source": run.gait_source,
-        "requested_displacement_per_cycle": run.requested,
-        "predicted_displacement_per_cycle": run.predicted,
-        "measured_displacement_per_cycle": (P[1, n:] - P[0, n:]) if P.shape[0] > 1 else None,
-        "equilibrium": None if near is None else {"hinge": near.hinge, "spectral_radius": near.spectral_radius,
-                                                   "stable": near.stable, "verdict": near.verdict},
-        "equilibria": [e.as_dict() for e in run.equilibria],
-        "timing": {"simulate_s": run.simulate_s, "run_s": run.run_s},
-        "recording": str(recording) if recording is not None else None,
-        "schedule": _schedule_json(run.schedule),
-        "singularity_margin_final": res.margin_end,
-        "exact_cycle": None if run.orbit is None else run.orbit.as_dict(),
-        "warnings": run.warnings,
-    }
-    if run.design is not None:
-        d = run.design
-        out["design"] = {"kappa_first_order": d.kappa_first_order.as_dict(), "kappa_exact": d.kappa.as_dict(),
-                         "iterations": d.iterations, "converged": d.converged,
-                         "exact_displacement_per_cycle": d.exact}
-    if run.lead_in_gait is not None:
-        g, dur = run.lead_in_gait
-        out["lead_in"] = {"duration": dur, "K1": g.K1, "K2": g.K2, "epsilon": g.epsilon, "omega": g.omega,
-                          "note": "input (14) of this gait for t in [0, duration), before cycle 0"}
-    if run.goal is not None:
-        out["goal"] = {"target": run.goal, "reached": run.reached, "cycles_used": res.cycles,
-                       "final_error": float(run.goal_errors[-1]) if run.goal_errors is not None and
-                       run.goal_errors.size else None, "tolerance": sc.translate.tolerance}
-    return out
-
-
-def _design_log(sc, run, payload: dict) -> str:
-    lines = [f"# {sc.name}", "", sc.description or "", "", f"**gait**: {run.gait_source}"]
-    if payload.get("kappa"):
-        k = payload["kappa"]
-        lines.append(f"- kappa (k12, k23, k31) = {_fmt_vec([k['k12'], k['k23'], k['k31']], 5)}")
-        lines.append(f"- K1 = {_fmt_vec(payload['K1'])}, K2 = {_fmt_vec(payload['K2'])}")
-    lines.append(f"- epsilon = {sc.gait.epsilon:g}, omega = {sc.gait.omega:g}")
-    if run.requested is not None:
-        lines.append(f"- requested displacement per cycle = {_fmt_vec(run.requested, 5)}")
-    lines.append(f"- predicted (first order) = {_fmt_vec(run.predicted, 5)}")
-    if payload.get("measured_displacement_per_cycle") is not None:
-        lines.append(f"- measured, first cycle = {_fmt_vec(payload['measured_displacement_per_cycle'], 5)}")
-    if "design" in payload:
-        d = payload["design"]
-        k0 = d["kappa_first_order"]
-        lines.append(f"- first-order kappa of eq. (24) = {_fmt_vec([k0['k12'], k0['k23'], k0['k31']], 5)}; exact "
-                     f"correction: {d['iterations']} iterations, converged: {d['converged']}")
-    lines += ["", "**first-order hinge equilibria** (eq. (25)):", ""]
-    for e in run.equilibria:
-        lines.append(f"- {_fmt_vec(e.hinge)}: rho = {e.spectral_radius:.6f}, {e.verdict}")
-    if run.orbit is not None:
-        lines += ["", f"**exact periodic orbit**: hinge {_fmt_vec(run.orbit.hinge, 6)}, |multipliers| "
-                      f"{_fmt_vec([abs(z) for z in run.orbit.multipliers], 6)}"]
-    lines += ["", f"**singularity margin** at the end: {run.result.margin_end:.4g} (stop threshold "
-                  f"{sc.robot.singularity_threshold:g})", "", f"**status**: {run.status}: {run.message}"]
-    for w in run.warnings:
-        lines.append(f"- warning: {w}")
-    return "\n".join(lines)
-
-
-def _translate_recording_data(sc, run, payload: dict):
-    import numpy as np
-
-    from .record import RecordingData
-    from .simulate import concatenate
-
-    res = run.result
-    full = concatenate([run.lead_in, res]) if run.lead_in is not None and res is not run.lead_in else res
-    rho = None
-    if run.orbit is not None:
-        rho = run.orbit.spectral_radius
-    n = sc.geometry().n_shape
-    P = res.poincare
-    if run.predicted_per_cycle is not None:
-        predicted = run.predicted_per_cycle  # goal mode: every cycle has its own design and prediction
-    else:
-        # one gait: the body-frame prediction turns with the heading each cycle starts at
-        th = P[:-1, n + 2] - P[0, n + 2]
-        c, s_ = np.cos(th), np.sin(th)
-        p = run.predicted
-        predicted = np.stack([c * p[0] - s_ * p[1], s_ * p[0] + c * p[1], np.full_like(th, p[2])], axis=1)
-    return RecordingData(
-        name=sc.name, geometry=sc.geometry(), case=2, times=full.t, states=full.xi, inputs=full.u,
-        poincare=res.poincare,
-        hinge_fixed_point=None if run.orbit is None else np.asarray(run.orbit.hinge),
-        contraction_rate=rho,
-        predicted_displacement=predicted,
-        requested_displacement=run.requested,
-        goal=run.goal,
-        design_log=_design_log(sc, run, payload),
-        status=run.status, message=run.message,
-    )
-
-
-def _write_recording(path: Path, data) -> Path:
-    from . import record
-
-    return record.write_recording(path, data)
+# translate and reshape
 
 
 def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | None, no_record: bool, json_: bool,
@@ -435,45 +401,46 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
     """What `translate` and `reshape` share: load the scenario, run it, record, report, exit."""
 
     def body() -> None:
-        from . import scenario as scn
+        from . import runs
 
-        if mode == "translate":
-            from .control.translate import run_scenario
-
-            default, payload_of, data_of, show = (scn.DEFAULT_TRANSLATE, _translate_payload, _translate_recording_data,
-                                                  _print_translate)
-        else:
-            from .control.reshape import run_scenario
-
-            default, payload_of, data_of, show = (scn.DEFAULT_RESHAPE, _reshape_payload, _reshape_recording_data,
-                                                  _print_reshape)
-        _check_cycles(cycles)
-        sc = _load(scenario, default, mode)
-        path = None if no_record else _recording_path(out, sc.name)
+        runs.check_cycles(cycles)
+        sc = runs.load(scenario, mode)
+        path = None if no_record else runs.output_path(out, sc.name)
         prog = _Progress(not json_, mode)
+        _signals.mode = "flag"
         try:
-            run = run_scenario(sc, cycles=cycles, progress=prog)
+            run = (runs.run_translate if mode == "translate" else runs.run_reshape)(
+                sc, cycles=cycles, progress=prog, cancel=_signals.cancel)
         finally:
             prog.close()
-        payload = payload_of(sc, run, None)
-        written = None
-        if path is not None:
-            try:
-                written = _write_recording(path, data_of(sc, run, payload))
-            except (OSError, ValueError, RuntimeError) as e:
-                raise CliFailure("invalid_input", f"--out {path}: could not write the recording ({e}).",
-                                 payload) from None
-            payload["recording"] = str(written)
-        msg = run.message
-        if written is not None and run.status != "ok":
-            msg = msg.rstrip(". ") + f". The recording {written} holds the run up to there."
-        if not json_:
-            show(sc, run, payload)
-        if open_ and written is not None:
-            _open_viewer(written)
-        _finish(run.status, msg, json_, payload)
+        _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
+        _conclude(mode, run, path, json_, open_)
 
     _guard(json_, body)
+
+
+def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool) -> NoReturn:
+    from . import record
+
+    if run.status == errors.INTERRUPTED and _signals.received is not None:
+        run.message = f"{_signals.what()}: " + run.message
+    if path is not None:
+        try:
+            run.recording = record.write_recording(path, run.recording_data())
+        except (OSError, ValueError, RuntimeError) as e:
+            raise CliFailure(errors.INVALID_INPUT, f"--out {path}: could not write the recording ({e}).",
+                             run.as_json()) from None
+    payload = run.as_json()
+    msg = run.message
+    if run.recording is not None and run.status != errors.OK:
+        msg = msg.rstrip(". ") + f". The recording {run.recording} holds the run up to there."
+    elif run.recording is None and run.status == errors.INTERRUPTED:
+        msg = msg.rstrip(". ") + ". No recording was written (--no-record)."
+    if not json_:
+        (_print_translate if mode == "translate" else _print_reshape)(run.sc, run, payload)
+    if open_ and run.recording is not None:
+        _open_viewer(run.recording)
+    _finish(run.status, msg, json_, payload)
 
 
 @app.command()
@@ -501,11 +468,13 @@ def _print_translate(sc, run, payload: dict) -> None:
         t.add_row("measured Δw, first cycle", _fmt_vec(payload["measured_displacement_per_cycle"], 5))
     eq = payload["equilibrium"]
     if eq is not None:
-        t.add_row("stable hinge equilibrium (first order)", f"{_fmt_vec(eq['hinge'])}, ρ = {eq['spectral_radius']:.4f}")
+        t.add_row("stable hinge equilibrium (first order)", f"{_fmt_vec(eq['hinge'])}, ρ = {_num(eq['spectral_radius'])}")
     t.add_row("cycles completed", str(res.cycles))
     t.add_row("final pose [x, y, θ0]", _fmt_vec(res.xi_end[-3:], 5))
     if run.goal is not None:
-        t.add_row("goal", f"{_fmt_vec(run.goal)}; reached: {run.reached}; error {payload['goal']['final_error']:.2e}")
+        fe = payload["goal"]["final_error"]
+        t.add_row("goal", f"{_fmt_vec(run.goal)}; reached: {run.reached}; error "
+                          + (f"{fe:.2e}" if fe is not None else "(none)"))
     t.add_row("time: integration, whole run", f"{run.simulate_s:.3f} s, {run.run_s:.3f} s")
     t.add_row("recording", payload["recording"] or "(none)")
     t.add_row("status", f"{run.status}: {run.message}")
@@ -514,63 +483,15 @@ def _print_translate(sc, run, payload: dict) -> None:
         con.print(f"[yellow]warning:[/yellow] {w}")
 
 
-# ---------------------------------------------------------------------------------------------
-# reshape
-
-
-def _reshape_payload(sc, run, recording: Path | None) -> dict:
-    res = run.result
-    first = run.schedule[0] if run.schedule else None
-    return {
-        "name": sc.name,
-        "method": run.method,
-        "final_state": res.xi_end,
-        "poincare": res.poincare,
-        "cycles": res.cycles,
-        "kappa": first.kappa.as_dict() if first is not None else None,
-        "K1": first.K1 if first is not None else None,
-        "K2": first.K2 if first is not None else None,
-        "epsilon": sc.gait.epsilon,
-        "omega": sc.gait.omega,
-        "target_shape": run.target,
-        "final_shape_error": run.final_shape_error,
-        "reached": run.reached,
-        "pose_drift": run.pose_drift,
-        "phases": run.phases,
-        "plan": run.plan or None,
-        "distances_log10": {k: v for k, v in run.distances.items()},
-        "timing": {"simulate_s": run.simulate_s, "design_s": run.design_s},
-        "recording": str(recording) if recording is not None else None,
-        "schedule": _schedule_json(run.schedule),
-        "warnings": run.warnings,
-    }
-
-
-def _reshape_recording_data(sc, run, payload: dict):
-    from .record import RecordingData
-
-    res = run.result
-    lines = [f"# {sc.name}", "", sc.description or "", "", f"**method**: {run.method}",
-             f"- epsilon = {sc.gait.epsilon:g}, omega = {sc.gait.omega:g}",
-             f"- target shape = {_fmt_vec(run.target)}",
-             f"- phases (cycle at which each began): {run.phases}",
-             f"- final shape error = {run.final_shape_error:.3e} rad, pose drift = {run.pose_drift:.1e}",
-             "", f"**status**: {run.status}: {run.message}"]
-    lines += [f"- warning: {w}" for w in run.warnings]
-    names = {"M1": "distance/log10_M1", "M2": "distance/log10_M2", "ref": "distance/log10_ref"}
-    return RecordingData(
-        name=sc.name, geometry=sc.geometry(), case=1, times=res.t, states=res.xi, inputs=res.u,
-        poincare=res.poincare, design_log="\n".join(lines),
-        phases=sorted((int(c), str(name)) for name, c in run.phases.items()),
-        cycle_series={names.get(k, f"distance/log10_{k}"): v for k, v in run.distances.items()},
-        status=run.status, message=run.message,
-    )
-
-
 @app.command()
 def reshape(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
             json_: JsonOpt = False, open_: OpenOpt = False) -> None:
-    """Procedure 2 (or the exact method, or an explicit gait): change the shape with the pose unchanged."""
+    """Procedure 2 (or the exact method, or an explicit gait): change the shape with the pose unchanged.
+
+    Procedure 2 splits gait.cycles into an M1 approach of reshape.approach_cycles (default gait.cycles // 6, a
+    split tuned on the paper's problem only) and an M2 transfer; it ends with status not_reached (exit 1) when
+    its final error exceeds reshape.tolerance. method = "exact" reaches a target exactly.
+    """
     _drive("reshape", scenario, out, cycles, no_record, json_, open_)
 
 
@@ -598,6 +519,10 @@ def _print_reshape(sc, run, payload: dict) -> None:
 
 
 def main() -> None:
+    """The console script: handlers for SIGINT and SIGTERM, then the commands."""
+    _signals.install()
     app()
+
+
 if __name__ == "__main__":
     main()

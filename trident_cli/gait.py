@@ -17,6 +17,10 @@ import numpy as np
 from . import lie
 from .geometry import Geometry
 
+#: The largest loop a design may use, eps |K| (rad of the root joints in Case 2, the input's units in
+#: Case 1): beyond it a small-amplitude design has no meaning.
+MAX_LOOP = np.pi
+
 
 def _vec3(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float).reshape(-1)

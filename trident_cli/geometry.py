@@ -115,6 +115,11 @@ def body_points(geom: Geometry, phi: np.ndarray) -> dict[str, np.ndarray]:
     return {"vertices": vertices, "joints": joints, "wheels": wheels, "headings": psi}
 
 
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi) (the one wrap of the package)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def rotation(theta: float) -> np.ndarray:
     """The planar rotation R(theta) (2, 2)."""
     c, s = np.cos(theta), np.sin(theta)

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import VERTEX_ANGLES, Geometry, link_headings
+from .geometry import VERTEX_ANGLES, Geometry, link_headings, wrap
 
 __all__ = ["RecordingData", "write_recording", "robot_frames", "cycle_start_times", "TIMELINE", "CYCLE_TIMELINE"]
 
@@ -185,10 +185,6 @@ def _scene_extent(frames: dict[str, np.ndarray], goal: np.ndarray | None) -> tup
     x0, y0 = allp.min(axis=0)
     x1, y1 = allp.max(axis=0)
     return float(x0), float(x1), float(y0), float(y1)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _check(data: RecordingData) -> None:
@@ -573,7 +569,7 @@ def _log_cycles(ctx: _Context) -> None:
                 _series(ctx, f"cycles/hinge/{label}_fixed", f"{label}* [rad]",
                         _shade(_BRANCH_COLORS[i], level + 2), ends, [fixed[h], fixed[h]], width=1.0)
         if fixed is not None:
-            d = np.linalg.norm(_wrap(P[:, 3 : 3 * N] - fixed[None, :]), axis=1)
+            d = np.linalg.norm(wrap(P[:, 3 : 3 * N] - fixed[None, :]), axis=1)
             with np.errstate(divide="ignore"):
                 ld = np.log10(d)
             ok = np.isfinite(ld)
@@ -673,3 +669,241 @@ def _log_text(ctx: _Context) -> None:
     last = ctx.K if ctx.sample_cycle is None else max(ctx.K, int(ctx.sample_cycle[-1]))
     index.append(rr.TimeColumn(CYCLE_TIMELINE, sequence=[last]))
     rec.send_columns("log/status", indexes=index, columns=rr.TextLog.columns(text=[text], level=[level]))
+
+
+# ---- sweep atlas ----
+# The atlas recording of `trident sweep` (trident_cli.sweep computes the table and its summary; this
+# section only draws them).  Entity paths: atlas/<group>/stability/{unfolded_stable,folded,not_stable,
+# singular,invalid,paper,axes} and atlas/<group>/speed/{points,paper,axes} (kappa directions on the unit
+# sphere, one group per value of the other swept keys, e.g. per epsilon), atlas/grid/{stability,speed}
+# (2-D product sweeps: heat maps with labelled axes), atlas/summary (Markdown).
+
+#: Anchors of the viridis colour map (dark purple -> yellow).
+_VIRIDIS = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], dtype=float)
+#: Most points drawn per entity (larger sweeps are thinned evenly for the picture; the table has them all).
+ATLAS_MAX_POINTS = 200_000
+
+
+def _atlas_cmap(t: np.ndarray) -> np.ndarray:
+    """Viridis colours (uint8 RGB) of t in [0, 1] (NaN: grey)."""
+    t = np.asarray(t, dtype=float)
+    x = np.clip(np.nan_to_num(t, nan=0.0), 0.0, 1.0) * (len(_VIRIDIS) - 1)
+    i = np.minimum(x.astype(int), len(_VIRIDIS) - 2)
+    f = (x - i)[..., None]
+    rgb = _VIRIDIS[i] * (1 - f) + _VIRIDIS[i + 1] * f
+    rgb[~np.isfinite(t)] = (90, 90, 90)
+    return rgb.astype(np.uint8)
+
+
+def _atlas_norm(v: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return (v - lo) / (hi - lo) if hi > lo else np.full_like(v, 0.5)
+
+
+def _atlas_thin(idx: np.ndarray) -> np.ndarray:
+    if idx.size <= ATLAS_MAX_POINTS:
+        return idx
+    return idx[:: int(math.ceil(idx.size / ATLAS_MAX_POINTS))]
+
+
+def _atlas_slug(label: str) -> str:
+    s = "".join(c if c.isalnum() or c in "-_." else "_" for c in label.replace(" = ", "="))
+    return s.strip("_") or "all"
+
+
+def _atlas_markdown(info: dict) -> str:
+    s = info.get("summary") or {}
+    lines = [f"# {info['name']}: stability atlas", "",
+             f"- {info['points']:,} points: {info['describe']}", f"- mode: {info['mode']}",
+             f"- sweep file: `{info['source']}`, trident {info['version']}", ""]
+    for g in s.get("groups", []):
+        lines.append(f"## {g['label']}")
+        lines.append(f"- {g['points']:,} points: {g['ok']:,} ok, {g['singular']:,} singular, {g['invalid']:,} invalid")
+        if "unfolded_stable" in g:
+            lines.append(f"- stable (every hinge attracted): {g['stable']:,}; **unfolded stable: {g['unfolded_stable']:,} "
+                         f"({100 * g['fraction_unfolded_stable']:.1f} %)**")
+        f = g.get("fastest")
+        if f:
+            k = "" if f.get("kappa") is None else " kappa = [" + ", ".join(f"{v:.4f}" for v in f["kappa"]) + "],"
+            lines.append(f"- fastest unfolded stable gait: point {f['point']},{k} speed {f['speed']:.4g} per unit time, "
+                         f"displacement per cycle [" + ", ".join(f"{v:.4f}" for v in f["displacement_per_cycle"])
+                         + f"], max |mu| {f['max_multiplier']:.4f}")
+            if "angle_to_paper_deg" in f:
+                lines.append(f"  - {f['angle_to_paper_deg']:.1f} deg from the paper's kappa direction"
+                             + (f", {f['speed_over_paper']:.2f} x its speed" if "speed_over_paper" in f else ""))
+        p = g.get("nearest_paper")
+        if p:
+            mm = "" if p["max_multiplier"] is None else f", max |mu| {p['max_multiplier']:.4f}"
+            lines.append(f"- nearest the paper's kappa ({p['angle_deg']:.2f} deg off): point {p['point']}, {p['status']}, "
+                         f"{'unfolded stable' if p['unfolded_stable'] else ('stable, folded' if p['stable'] else 'not stable')}"
+                         f", speed {p['speed']:.4g}{mm}")
+        lines.append("")
+    lines += ["## Legend", "",
+              "- sphere views: each point is a kappa direction (k12, k23, k31 on the x, y, z axes; the arrows are "
+              "the axes); the big yellow point is the paper's kappa",
+              "- stability: unfolded stable points coloured by max |mu| (yellow: fastest attraction, purple: slowest); "
+              "small grey: stable but a hinge attracted to the folded posture +-pi; small white: not stable; red: "
+              "singular root loop; magenta: invalid",
+              "- speed: every analysed point coloured by |(dx, dy)| / T (yellow: fastest); unfolded stable points drawn "
+              "larger", ""]
+    return "\n".join(lines)
+
+
+def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict, info: dict, ranges: dict) -> list:
+    rrb = rr.blueprint
+    status, stable, ustable = cols["status"], cols["stable"], cols["unfolded_stable"]
+    paper = np.asarray(info.get("paper_kappa") or [0.3381, -0.3381, 0.0], dtype=float)
+    paper = paper / np.linalg.norm(paper) * 1.04
+    axes = rr.Arrows3D(vectors=np.eye(3) * 1.3, origins=np.zeros((3, 3)), colors=[(200, 200, 200)] * 3,
+                       labels=["k12", "k23", "k31"], radii=0.006)
+    ok = status[sel] == "ok"
+
+    def points(entity: str, idx: np.ndarray, colors, radius: float) -> None:
+        idx = _atlas_thin(idx)
+        if idx.size:
+            rec.log(entity, rr.Points3D(u[idx], colors=colors(idx) if callable(colors) else [colors] * idx.size,
+                                        radii=radius), static=True)
+
+    st = f"{base}/stability"
+    lo, hi = ranges["mult"]
+    points(f"{st}/unfolded_stable", sel[ok & ustable[sel]],
+           lambda i: _atlas_cmap(_atlas_norm(hi - cols["max_mult"][i], 0.0, hi - lo)), 0.022)
+    points(f"{st}/folded", sel[ok & stable[sel] & ~ustable[sel]], (110, 110, 110), 0.011)
+    points(f"{st}/not_stable", sel[ok & ~stable[sel]], (235, 235, 235), 0.011)
+    points(f"{st}/singular", sel[status[sel] == "singular"], (255, 40, 40), 0.02)
+    points(f"{st}/invalid", sel[status[sel] == "invalid"], (255, 0, 255), 0.02)
+    sp = f"{base}/speed"
+    slo, shi = ranges["speed"]
+    points(f"{sp}/points", sel[ok & ~ustable[sel]], lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.012)
+    points(f"{sp}/unfolded_stable", sel[ok & ustable[sel]],
+           lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.022)
+    for v in (st, sp):
+        rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(255, 220, 0)], radii=0.05, labels=["paper"],
+                                          show_labels=True), static=True)
+        rec.log(f"{v}/axes", axes, static=True)
+    return [rrb.Spatial3DView(origin=f"/{st}", name=f"max |mu| -- {ranges['label']}"),
+            rrb.Spatial3DView(origin=f"/{sp}", name=f"speed -- {ranges['label']}")]
+
+
+def _atlas_grid(rr, rec, table, info: dict, cols: dict) -> list:
+    """Heat maps of a 2-D product sweep: max |mu| of the unfolded stable points, and speed."""
+    rrb = rr.blueprint
+    a0, a1 = info["axes"]
+    n0, n1 = a0["size"], a1["size"]
+    v0 = np.asarray(table.column(a0["columns"][0]).to_numpy(zero_copy_only=False)).reshape(n0, n1)[:, 0]
+    v1 = np.asarray(table.column(a1["columns"][0]).to_numpy(zero_copy_only=False)).reshape(n0, n1)[0, :]
+    views = []
+    for name, values, mask, invert in (
+            ("stability", cols["max_mult"], cols["unfolded_stable"], True),
+            ("speed", cols["speed"], cols["status"] == "ok", False)):
+        v = np.where(mask, values, np.nan).reshape(n0, n1)
+        fin = v[np.isfinite(v)]
+        lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 1.0)
+        t = _atlas_norm(v, lo, hi)
+        img = _atlas_cmap(1.0 - t if invert else t)
+        ent = f"atlas/grid/{name}"
+        rec.log(f"{ent}/image", rr.Image(img), static=True)
+        # axis labels: rows are the first axis (top to bottom), columns the second (left to right)
+        rows = sorted({0, n0 // 2, n0 - 1})
+        colsx = sorted({0, n1 // 2, n1 - 1})
+        pos = [(-0.5, r + 0.5) for r in rows] + [(c + 0.5, n0 + 0.5) for c in colsx]
+        labels = [f"{a0['key']} = {v0[r]:.4g}" for r in rows] + [f"{a1['key']} = {v1[c]:.4g}" for c in colsx]
+        rec.log(f"{ent}/axis_labels", rr.Points2D(pos, labels=labels, radii=0.01, colors=[(255, 255, 255)] * len(pos),
+                                                  show_labels=True), static=True)
+        what = "max |mu| of unfolded stable points (yellow: fastest attraction; grey: none)" if invert else \
+            "speed (yellow: fastest; grey: not ok)"
+        views.append(rrb.Spatial2DView(origin=f"/{ent}",
+                                       name=f"{what}; rows {a0['key']} {lo:.3g}..{hi:.3g}"[:120]))
+    return views
+
+
+def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
+    """Write the atlas of a sweep table (see ``trident_cli.sweep``) as a Rerun recording; returns the path.
+
+    ``spec_info`` is :func:`trident_cli.sweep.spec_info` with its ``summary``
+    (:func:`trident_cli.sweep.atlas_summary`).  Written to a temporary file and renamed, like
+    :func:`write_recording`.
+    """
+    import rerun as rr
+    from rerun.error_utils import catch_and_log_exceptions
+
+    rrb = rr.blueprint
+    info = spec_info
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    names = table.column_names
+
+    def col(name, fill=np.nan):
+        c = table.column(name).combine_chunks()
+        if c.null_count:
+            c = c.fill_null(fill)
+        return np.asarray(c.to_numpy(zero_copy_only=False))
+
+    def lcol(name, width):
+        c = table.column(name).combine_chunks()
+        out = np.full((len(c), width), np.nan)
+        valid = ~np.asarray(c.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+        if valid.any():
+            out[valid] = np.asarray(c.flatten().to_numpy(zero_copy_only=False), dtype=float).reshape(-1, width)
+        return out
+
+    translate = info["mode"] != "reshape"
+    P = table.num_rows
+    cols = {"status": col("status", "")}
+    if translate:
+        cols["stable"] = col("stable", False).astype(bool)
+        cols["unfolded_stable"] = col("unfolded_stable", False).astype(bool)
+        cols["speed"] = col("speed")
+        mult = lcol("multipliers_abs", 3)
+        with np.errstate(invalid="ignore"):
+            cols["max_mult"] = np.where(np.all(np.isnan(mult), axis=1), np.nan, np.nanmax(np.nan_to_num(mult, nan=-1), 1))
+    else:
+        sc = lcol("shape_change_per_cycle", 6)
+        cols["stable"] = np.zeros(P, bool)
+        cols["unfolded_stable"] = np.zeros(P, bool)
+        cols["speed"] = np.linalg.norm(sc, axis=1)  # the picture's "speed": |shape change| per cycle
+        cols["max_mult"] = np.full(P, np.nan)
+    rec = rr.RecordingStream(f"{info['name']}-atlas", recording_id=uuid.uuid4())
+    views: list = []
+    kcols = ["gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"]
+    try:
+        with catch_and_log_exceptions(context="trident.record.atlas", strict=True):
+            if all(c in names for c in kcols) and P:
+                k = np.stack([col(c) for c in kcols], axis=1)
+                nk = np.linalg.norm(k, axis=1, keepdims=True)
+                u = np.divide(k, nk, out=np.zeros_like(k), where=nk > 0)
+                groups = (info.get("summary") or {}).get("groups") or [{"label": "all points", "values": {}}]
+                um = cols["unfolded_stable"] & np.isfinite(cols["max_mult"])
+                mlo, mhi = ((float(cols["max_mult"][um].min()), float(cols["max_mult"][um].max())) if um.any()
+                            else (0.0, 1.0))
+                okm = (cols["status"] == "ok") & np.isfinite(cols["speed"])
+                slo, shi = ((float(cols["speed"][okm].min()), float(cols["speed"][okm].max())) if okm.any()
+                            else (0.0, 1.0))
+                for g in groups:
+                    mask = np.ones(P, bool)
+                    for c, v in g["values"].items():
+                        mask &= col(c) == v
+                    base = f"atlas/{_atlas_slug(g['label'])}"
+                    views += _atlas_sphere(rr, rec, base, u, np.flatnonzero(mask), cols, info,
+                                           {"mult": (mlo, mhi), "speed": (slo, shi), "label": g["label"]})
+            if len(info.get("axes") or []) == 2 and all(len(a["columns"]) == 1 for a in info["axes"]) and P:
+                views += _atlas_grid(rr, rec, table, info, cols)
+            summary = rrb.TextDocumentView(origin="/atlas/summary", name="summary")
+            layout = rrb.Horizontal(rrb.Grid(*views), summary, column_shares=[3, 1]) if views else summary
+            rec.save(tmp, default_blueprint=rrb.Blueprint(layout, collapse_panels=True))
+            rec.send_recording_name(f"{info['name']} atlas")
+            # the logging calls above were buffered in memory; save() writes them and what follows
+            rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
+                    static=True)
+            rec.flush()
+        rec.disconnect()
+        if not tmp.exists() or tmp.stat().st_size == 0:
+            raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            rec.disconnect()
+        finally:
+            tmp.unlink(missing_ok=True)
+        raise
+    return path

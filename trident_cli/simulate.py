@@ -9,22 +9,27 @@ Contract (kept small, in the spirit of scipy's ``solve_ivp``):
 * :func:`simulate_input` integrates any input function u(t) with scipy's adaptive DOP853 on the
   same compiled right-hand side, with the singularity as a terminal event.
 * Both return a :class:`SimulationResult`: sample times, states and inputs, the Poincare samples
-  xi(kT) (one per completed cycle from k = 0), ``status`` and ``message``.
+  xi(kT) (one per completed cycle from k = 0), ``status`` and ``message`` (statuses from
+  :mod:`trident_cli.errors`), and ``warnings`` (e.g. an accuracy target the step cap could not meet).
+* :func:`one_cycle` is the exact one-cycle map xi(0) -> xi(T) (the public entry the control
+  algorithms use), :func:`flow_derivatives` the same with exact derivatives.
 
 In Case 2 the run stops at the first step whose end state's singularity margin is at or below
 ``threshold`` (status ``"singular"``), keeping everything up to there.  Memory stays bounded: the
-trajectory is decimated to at most ``max_samples`` samples, the Poincare samples are kept in full.
-A Ctrl-C during :func:`simulate` ends the run between chunks with status ``"interrupted"``.
+trajectory is decimated to at most ``max_samples`` samples, the Poincare samples are kept in full,
+and gaits are expanded chunk by chunk.  A ``cancel()`` callable returning True ends the run between
+chunks with status ``"interrupted"`` (the library installs no signal handler: that is the caller's).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import errors
 from .gait import Gait
 from .geometry import VERTEX_ANGLES, Geometry
 from .kinematics import CASE_ROOT, _check_case, explain_singularity
@@ -34,6 +39,8 @@ DEFAULT_THRESHOLD = 1e-3
 #: Default error target per cycle for the automatic step count (max-norm change under step doubling).
 DEFAULT_CYCLE_TOL = 1e-11
 _STEP_LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024)
+#: The most steps per cycle the automatic choice uses; a gait that needs more runs with a warning.
+MAX_STEPS = _STEP_LADDER[-1]
 
 
 @dataclass
@@ -43,11 +50,13 @@ class SimulationResult:
     Attributes:
       t: (M,) sample times; xi: (M, n) states; u: (M, 3) inputs at those times.
       poincare: (K+1, n) xi(kT) for k = 0..K, K = ``cycles`` completed cycles.
-      status: "ok", "singular" or "interrupted"; message: a sentence saying what happened.
+      status: "ok", "singular", "interrupted" or "failed"; message: a sentence saying what happened.
       xi_end: (n,) the last state reached; t_end: its time.
       steps_per_cycle: the fixed steps used per cycle (0 for :func:`simulate_input`).
       margin_end: the singularity margin at ``xi_end``.
       integrate_s: seconds spent integrating (the compiled kernel's calls, after its code is loaded).
+      warnings: what the caller should know, e.g. that the step cap kept the accuracy target from being met.
+      cycle_error: the estimated error of one cycle (max-norm change under step doubling; NaN if not estimated).
     """
 
     t: np.ndarray
@@ -63,10 +72,12 @@ class SimulationResult:
     steps_per_cycle: int
     margin_end: float
     integrate_s: float = 0.0  #: wall time spent in the integrator itself (no start-up, no step choice)
+    warnings: list[str] = field(default_factory=list)
+    cycle_error: float = float("nan")
 
     @property
     def success(self) -> bool:
-        return self.status == "ok"
+        return self.status == errors.OK
 
 
 def _tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -96,43 +107,98 @@ def _schedule_arrays(gaits: Sequence[Gait]) -> tuple[np.ndarray, ...]:
     return K1s, K2s, eps, om
 
 
-def _geom_args(geom: Geometry) -> tuple:
+def kernel_geometry(geom: Geometry) -> tuple:
+    """The geometry as the compiled kernels take it: (N, body radius, L, d, vertex angles)."""
     return (int(geom.N), float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset),
             np.ascontiguousarray(VERTEX_ANGLES, dtype=float))
+
+
+_geom_args = kernel_geometry  # the old private name, kept for code that still uses it
 
 
 def margin(geom: Geometry, xi: np.ndarray) -> float:
     """Singularity margin at ``xi`` (compiled; equals :func:`trident_cli.kinematics.singularity_margin`)."""
     k, _ = _kernels()
-    return float(k.margin(np.ascontiguousarray(xi, dtype=float), *_geom_args(geom)))
+    return float(k.margin(np.ascontiguousarray(xi, dtype=float), *kernel_geometry(geom)))
 
 
-def _one_cycle(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int) -> np.ndarray:
+def one_cycle(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int | None = None) -> np.ndarray:
+    """The exact one-cycle map: xi(T) (n,) from xi(0) = ``xi0`` under ``gait`` (eq. (4) or (8)).
+
+    ``steps``: fixed steps per cycle (default: :func:`choose_steps`).  No singularity stop: callers
+    that need one check the root loop with :func:`loop_min_margin` (Case 2).
+    """
+    xi0 = np.ascontiguousarray(xi0, dtype=float)
+    if steps is None:
+        steps = choose_steps(geom, xi0, gait, case)
     k, tab = _kernels()
     arrs = _schedule_arrays([gait])
     P = np.zeros((2, xi0.size))
     P[0] = xi0
     empty = (np.zeros(0), np.zeros((0, xi0.size)), np.zeros((0, 3)))
-    k.integrate_gait(xi0, *arrs, int(case), *_geom_args(geom), int(steps), 1, 0.0, *tab, P, *empty, 0.0)
+    k.integrate_gait(xi0, *arrs, int(case), *kernel_geometry(geom), int(steps), 1, 0.0, *tab, P, *empty, 0.0)
     return P[1]
 
 
-def choose_steps(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: float = DEFAULT_CYCLE_TOL) -> int:
-    """Smallest step count per cycle from a ladder whose one-cycle result moves by <= ``tol`` when
-    the steps are doubled (an 8th-order method: that change is the error estimate)."""
+_one_cycle = one_cycle  # the old private name
+
+
+def flow_derivatives(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int, V: np.ndarray,
+                     W: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One cycle from ``xi0`` and the derivative of its end state along m directions, exact to rounding
+    (complex-step forward differentiation through every Runge-Kutta stage).
+
+    Direction c moves the start by ``V[:, c]`` (n, m) and the gait's [K1; K2] by ``W[:, c]`` (6, m;
+    default 0).  Returns (xi(T) (n,), derivatives (n, m)).
+    """
+    k, tab = _kernels()
+    V = np.ascontiguousarray(V, dtype=float)
+    W = np.zeros((6, V.shape[1])) if W is None else np.ascontiguousarray(W, dtype=float)
+    x = np.empty(geom.n_state)
+    J = np.empty((geom.n_state, V.shape[1]))
+    k.flow_jvp(np.ascontiguousarray(xi0, dtype=float), V, W, gait.K1, gait.K2,
+               float(gait.epsilon), float(gait.omega), int(case), *kernel_geometry(geom), int(steps), *tab, x, J)
+    return x, J
+
+
+@dataclass(frozen=True)
+class StepChoice:
+    """The step count per cycle chosen by step doubling, and whether it meets the error target."""
+
+    steps: int
+    error: float  #: max-norm change of one cycle when the steps are doubled (the error estimate)
+    tol: float  #: the target, relative to max(1, |xi(T)|)
+    met: bool
+
+
+def step_choice(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: float = DEFAULT_CYCLE_TOL
+                ) -> StepChoice:
+    """Smallest step count per cycle from a ladder whose one-cycle result moves by <= ``tol`` when the
+    steps are doubled (an 8th-order method: that change is the error estimate).  When even the cap
+    :data:`MAX_STEPS` misses the target, the cap is returned with ``met = False``."""
     xi0 = np.ascontiguousarray(xi0, dtype=float)
     seen: dict[int, np.ndarray] = {}
 
     def run(m: int) -> np.ndarray:
         if m not in seen:
-            seen[m] = _one_cycle(geom, xi0, gait, case, m)
+            seen[m] = one_cycle(geom, xi0, gait, case, m)
         return seen[m]
 
+    err = float("inf")
     for n in _STEP_LADDER:
         x, x2 = run(n), run(2 * n)
-        if np.all(np.isfinite(x2)) and np.max(np.abs(x - x2)) <= tol * max(1.0, np.max(np.abs(x2))):
-            return n
-    return _STEP_LADDER[-1]
+        if not np.all(np.isfinite(x2)):
+            continue
+        err = float(np.max(np.abs(x - x2)))
+        scale = max(1.0, float(np.max(np.abs(x2))))
+        if err <= tol * scale:
+            return StepChoice(n, err, tol, True)
+    return StepChoice(MAX_STEPS, err, tol, False)
+
+
+def choose_steps(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, tol: float = DEFAULT_CYCLE_TOL) -> int:
+    """The step count of :func:`step_choice` (the cap when the target cannot be met)."""
+    return step_choice(geom, xi0, gait, case, tol).steps
 
 
 def _sampling(steps: int, cycles: int, samples_per_cycle: int, max_samples: int) -> tuple[int, int]:
@@ -146,6 +212,58 @@ def _sampling(steps: int, cycles: int, samples_per_cycle: int, max_samples: int)
         return every, 1
     per = -(-cycles // budget)  # sample once every `per` cycles
     return steps * per, per
+
+
+class _Schedule:
+    """One gait repeated, or one gait per cycle, handed to the kernel chunk by chunk (so that a long run
+    of one gait never expands it into per-cycle arrays of the whole run)."""
+
+    def __init__(self, gait: Gait | Sequence[Gait], cycles: int | None) -> None:
+        self.single = gait if isinstance(gait, Gait) else None
+        self.gaits = [] if self.single is not None else list(gait)
+        if cycles is None:
+            cycles = 1 if self.single is not None else len(self.gaits)
+        if self.single is None and len(self.gaits) < cycles:
+            raise ValueError(f"the schedule has {len(self.gaits)} gaits for {cycles} cycles")
+        self.cycles = int(cycles)
+        self.gaits = self.gaits[: self.cycles]
+
+    def __getitem__(self, c: int) -> Gait:
+        return self.single if self.single is not None else self.gaits[c]
+
+    def widest(self) -> Gait:
+        if self.single is not None:
+            return self.single
+        amp = [g.epsilon * (np.linalg.norm(g.K1) + np.linalg.norm(g.K2)) * g.omega for g in self.gaits]
+        return self.gaits[int(np.argmax(amp))]
+
+    def arrays(self, sl: slice) -> tuple[np.ndarray, ...]:
+        if self.single is None:
+            return _schedule_arrays(self.gaits[sl])
+        m = len(range(*sl.indices(self.cycles)))
+        g = self.single
+        return (np.tile(g.K1, (m, 1)), np.tile(g.K2, (m, 1)), np.full(m, g.epsilon), np.full(m, g.omega))
+
+    def start_time(self, t0: float, c: int) -> float:
+        if self.single is not None:
+            return t0 + c * self.single.period
+        return t0 + float(sum(g.period for g in self.gaits[:c]))
+
+
+@dataclass
+class _Run:
+    """The arrays a run fills, and how far it got."""
+
+    tt: np.ndarray
+    tx: np.ndarray
+    tu: np.ndarray
+    P: np.ndarray
+    done: int = 0
+    nt: int = 0
+    t: float = 0.0
+    status: int = 0
+    interrupted: bool = False
+    integrate_s: float = 0.0
 
 
 def simulate(
@@ -163,152 +281,141 @@ def simulate(
     chunk_cycles: int = 200,
     progress: Callable[[int, int], None] | None = None,
     t0: float = 0.0,
+    cancel: Callable[[], bool] | None = None,
 ) -> SimulationResult:
     """Integrate eq. (8) (``case=2``, u = root rates) or eq. (4) (``case=1``, u = base velocity).
 
     ``gait``: one :class:`~trident_cli.gait.Gait` repeated for ``cycles`` cycles, or a schedule
     (one gait per cycle; ``cycles`` then defaults to its length).  ``xi0`` (n,) with n = 3N+3.
-    ``progress(done, total)`` is called after every chunk of ``chunk_cycles`` cycles.
+    ``progress(done, total)`` is called after every chunk of ``chunk_cycles`` cycles, ``cancel()``
+    before every chunk (True ends the run there, status "interrupted").
     A Case-2 start at or below ``threshold`` raises :class:`~trident_cli.kinematics.SingularPostureError`.
     """
-    from .kinematics import SingularPostureError
-
     _check_case(case)
     xi0 = np.ascontiguousarray(np.asarray(xi0, dtype=float).reshape(-1))
     if xi0.size != geom.n_state or not np.all(np.isfinite(xi0)):
         raise ValueError(f"xi0 must be {geom.n_state} finite numbers, got shape {xi0.shape}")
-    schedule = [gait] if isinstance(gait, Gait) else list(gait)
-    if cycles is None:
-        cycles = len(schedule)
-    if not isinstance(gait, Gait):
-        if len(schedule) < cycles:
-            raise ValueError(f"the schedule has {len(schedule)} gaits for {cycles} cycles")
-        schedule = schedule[:cycles]
-    k, tab = _kernels()
-    g_args = _geom_args(geom)
-    if case == CASE_ROOT and threshold > 0 and k.margin(xi0, *g_args) <= threshold:
+    sched = _Schedule(gait, cycles)
+    _check_start(geom, xi0, case, threshold)
+    if sched.cycles == 0:
+        return _empty_result(geom, xi0, case, t0)
+    choice = _steps_for(geom, xi0, sched, case, steps_per_cycle, cycle_tol)
+    run = _run_chunks(geom, xi0, sched, case, choice.steps, samples_per_cycle, max_samples,
+                      threshold if case == CASE_ROOT else 0.0, chunk_cycles, progress, t0, cancel)
+    return _result(geom, sched, case, choice, run, threshold, t0)
+
+
+def _check_start(geom: Geometry, xi0: np.ndarray, case: int, threshold: float) -> None:
+    from .kinematics import SingularPostureError
+
+    if case == CASE_ROOT and threshold > 0 and margin(geom, xi0) <= threshold:
         raise SingularPostureError(explain_singularity(geom, xi0[: geom.n_shape]).message)
-    n = xi0.size
-    if cycles == 0:
-        m = float(k.margin(xi0, *g_args))
-        return SimulationResult(np.array([t0]), xi0[None].copy(), np.zeros((1, 3)), xi0[None].copy(), 0, "ok",
-                                "no cycles to run", xi0.copy(), t0, case, 0, m)
+
+
+def _empty_result(geom: Geometry, xi0: np.ndarray, case: int, t0: float) -> SimulationResult:
+    return SimulationResult(np.array([t0]), xi0[None].copy(), np.zeros((1, 3)), xi0[None].copy(), 0, errors.OK,
+                            "no cycles to run", xi0.copy(), t0, case, 0, margin(geom, xi0))
+
+
+def _steps_for(geom, xi0, sched: _Schedule, case, steps_per_cycle, cycle_tol) -> StepChoice:
     if steps_per_cycle is None:
-        if isinstance(gait, Gait):
-            widest = gait
-        else:
-            amp = [g.epsilon * (np.linalg.norm(g.K1) + np.linalg.norm(g.K2)) * g.omega for g in schedule]
-            widest = schedule[int(np.argmax(amp))]
-        steps = choose_steps(geom, xi0, widest, case, cycle_tol)
-    else:
-        steps = int(steps_per_cycle)
-        if steps < 1:
-            raise ValueError(f"steps_per_cycle must be >= 1, got {steps_per_cycle}")
+        return step_choice(geom, xi0, sched.widest(), case, cycle_tol)
+    steps = int(steps_per_cycle)
+    if steps < 1:
+        raise ValueError(f"steps_per_cycle must be >= 1, got {steps_per_cycle}")
+    return StepChoice(steps, float("nan"), cycle_tol, True)  # the caller's choice: not estimated here
+
+
+def _run_chunks(geom, xi0, sched: _Schedule, case, steps, samples_per_cycle, max_samples, threshold,
+                chunk_cycles, progress, t0, cancel) -> _Run:
+    """The kernel over the cycles, chunk by chunk (progress and cancel between chunks)."""
+    k, tab = _kernels()
+    g_args = kernel_geometry(geom)
+    cycles, n = sched.cycles, xi0.size
     sample_every, chunk_unit = _sampling(steps, cycles, samples_per_cycle, max_samples)
     chunk_cycles = max(chunk_unit, chunk_cycles - chunk_cycles % chunk_unit)
     cap = (steps * cycles) // sample_every + 2
-    tt, tx, tu = np.empty(cap), np.empty((cap, n)), np.empty((cap, 3))
-    P = np.empty((cycles + 1, n))
-    P[0] = xi0
-    if isinstance(gait, Gait):
-        K1s, K2s = np.tile(gait.K1, (cycles, 1)), np.tile(gait.K2, (cycles, 1))
-        eps, om = np.full(cycles, gait.epsilon), np.full(cycles, gait.omega)
-    else:
-        K1s, K2s, eps, om = _schedule_arrays(schedule)
-    done, nt, t, status = 0, 0, t0, k.STATUS_OK
+    run = _Run(np.empty(cap), np.empty((cap, n)), np.empty((cap, 3)), np.empty((cycles + 1, n)), t=t0)
+    run.P[0] = xi0
     xi = xi0.copy()
-    interrupted = False
     # load the compiled code (from numba's disk cache) outside the timed integration
-    k.integrate_gait(xi0, K1s[:0], K2s[:0], eps[:0], om[:0], int(case), *g_args, int(steps), int(sample_every),
-                     0.0, *tab, np.empty((1, n)), tt[:0], tx[:0], tu[:0], float(t0))
-    t_int = 0.0
-    with _InterruptFlag() as stop:
-        while done < cycles and not stop.raised:
-            m = min(chunk_cycles, cycles - done)
-            sl = slice(done, done + m)
-            Pc = np.empty((m + 1, n))
-            Pc[0] = xi
-            # every chunk after the first starts on the previous one's last sample (its end): overwrite it
-            first = nt if done == 0 else nt - 1
-            tic = time.perf_counter()
-            status, c_done, w, t = k.integrate_gait(
-                xi, K1s[sl], K2s[sl], eps[sl], om[sl], int(case), *g_args, int(steps), int(sample_every),
-                float(threshold if case == CASE_ROOT else 0.0), *tab, Pc,
-                tt[first:], tx[first:], tu[first:], float(t),
-            )
-            t_int += time.perf_counter() - tic
-            nt = first + w
-            P[done + 1 : done + 1 + c_done] = Pc[1 : c_done + 1]
-            done += c_done
-            xi = Pc[c_done].copy() if status == k.STATUS_OK else tx[nt - 1].copy()
-            if progress is not None:
-                progress(done, cycles)
-            if status != k.STATUS_OK:
-                break
-    interrupted = stop.raised
-    if status == k.STATUS_OK and tt[nt - 1] != t:
+    e3, e1 = np.empty((0, 3)), np.empty(0)
+    k.integrate_gait(xi0, e3, e3, e1, e1, int(case), *g_args, int(steps), int(sample_every), 0.0, *tab,
+                     np.empty((1, n)), run.tt[:0], run.tx[:0], run.tu[:0], float(t0))
+    while run.done < cycles:
+        if cancel is not None and cancel():
+            run.interrupted = True
+            break
+        m = min(chunk_cycles, cycles - run.done)
+        Pc = np.empty((m + 1, n))
+        Pc[0] = xi
+        # every chunk after the first starts on the previous one's last sample (its end): overwrite it
+        first = run.nt if run.done == 0 else run.nt - 1
+        tic = time.perf_counter()
+        run.status, c_done, w, run.t = k.integrate_gait(
+            xi, *sched.arrays(slice(run.done, run.done + m)), int(case), *g_args, int(steps), int(sample_every),
+            float(threshold), *tab, Pc, run.tt[first:], run.tx[first:], run.tu[first:], float(run.t))
+        run.integrate_s += time.perf_counter() - tic
+        run.nt = first + w
+        run.P[run.done + 1 : run.done + 1 + c_done] = Pc[1 : c_done + 1]
+        run.done += c_done
+        xi = Pc[c_done].copy() if run.status == k.STATUS_OK else run.tx[run.nt - 1].copy()
+        if progress is not None:
+            progress(run.done, cycles)
+        if run.status != k.STATUS_OK:
+            break
+    return run
+
+
+def _result(geom, sched: _Schedule, case, choice: StepChoice, run: _Run, threshold, t0) -> SimulationResult:
+    k, _ = _kernels()
+    cycles, done, nt = sched.cycles, run.done, run.nt
+    tt, tx, tu = run.tt, run.tx, run.tu
+    if run.status == k.STATUS_OK and tt[nt - 1] != run.t:
         # a thinned trajectory need not end on a sample: the end state is the last Poincare sample
-        g_last = gait if isinstance(gait, Gait) else schedule[done - 1]
-        tt[nt], tx[nt], tu[nt] = t, P[done], g_last.input(g_last.period)
+        g_last = sched[max(done - 1, 0)]
+        tt[nt], tx[nt], tu[nt] = run.t, run.P[done], g_last.input(g_last.period)
         nt += 1
-    xi_end = P[done].copy() if status == k.STATUS_OK else tx[nt - 1].copy()
-    m_end = float(k.margin(xi_end, *g_args))
-
-    def tc_of(c: int) -> float:
-        """Start time of cycle c."""
-        return t0 + float(np.sum(2.0 * np.pi / om[:c]))
-    if interrupted:
-        st, msg = "interrupted", f"interrupted after {done} of {cycles} cycles"
-    elif status == k.STATUS_SINGULAR:
-        st = "singular"
-        g_c = gait if isinstance(gait, Gait) else schedule[done]
-        tc = tc_of(done)
-        hit = _first_hit(geom, P[done], g_c, t - tc, g_c.period / steps, threshold)
-        if hit is not None:
-            # finish at the first instant in the step where the margin falls to the threshold
-            x_star = _partial_step(geom, xi_end, g_c, t - tc, hit - (t - tc), case)
-            tt_, tx_, tu_ = np.append(tt[:nt], tc + hit), np.vstack([tx[:nt], x_star]), np.vstack([tu[:nt], g_c.input(hit)])
-            xi_end, t = x_star, tc + hit
-            m_end = float(k.margin(xi_end, *g_args))
-        else:
-            tt_, tx_, tu_ = tt[:nt], tx[:nt], tu[:nt]
-        msg = (f"stopped at t = {t:.6g} during cycle {done + 1} of {cycles}: singularity margin {m_end:.3e} "
-               f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
-        return SimulationResult(tt_.copy(), tx_.copy(), tu_.copy(), P[: done + 1].copy(), done, st, msg, xi_end.copy(),
-                                float(t), case, steps, m_end, t_int)
+    warns = [] if choice.met else [accuracy_warning(choice)]
+    if run.status == k.STATUS_SINGULAR:
+        return _singular_result(geom, sched, case, choice, run, nt, threshold, t0, warns)
+    xi_end = run.P[done].copy()
+    if run.interrupted:
+        st, msg = errors.INTERRUPTED, f"interrupted after {done} of {cycles} cycles"
     else:
-        st, msg = "ok", f"completed {cycles} cycles"
-    return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), P[: done + 1].copy(), done, st, msg,
-                            xi_end, float(t), case, steps, m_end, t_int)
+        st, msg = errors.OK, f"completed {cycles} cycles"
+    if warns:
+        msg += "; " + warns[0]
+    return SimulationResult(tt[:nt].copy(), tx[:nt].copy(), tu[:nt].copy(), run.P[: done + 1].copy(), done, st, msg,
+                            xi_end, float(run.t), case, choice.steps, margin(geom, xi_end), run.integrate_s, warns,
+                            choice.error)
 
 
-class _InterruptFlag:
-    """Ctrl-C during a run sets a flag that the chunk loop reads between chunks (so that the
-    trajectory and the Poincare samples stay consistent), instead of raising somewhere in between.
-    Outside the main thread (where signal handlers cannot be set) it does nothing."""
+def accuracy_warning(choice: StepChoice) -> str:
+    return (f"accuracy target not met: even {choice.steps} steps per cycle (the cap) leave an estimated error of "
+            f"{choice.error:.1e} per cycle (target {choice.tol:.0e}), so the numbers are not to be trusted; the gait's "
+            "loop is too large or too fast for this robot (reduce epsilon, |K1|, |K2| or omega)")
 
-    def __enter__(self) -> _InterruptFlag:
-        import signal
-        import threading
 
-        self.raised = False
-        self._old = None
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        self.raised = True
-
-    def __exit__(self, *exc) -> bool:
-        import signal
-
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        if exc[0] is KeyboardInterrupt:  # raised by other code in the loop (e.g. a progress callback)
-            self.raised = True
-            return True
-        return False
+def _singular_result(geom, sched, case, choice, run: _Run, nt, threshold, t0, warns) -> SimulationResult:
+    """Finish a run that reached the threshold: at the first instant in the step where the margin falls to it."""
+    done, cycles = run.done, sched.cycles
+    tt, tx, tu = run.tt, run.tx, run.tu
+    xi_end, t = tx[nt - 1].copy(), run.t
+    g_c = sched[done]
+    tc = sched.start_time(t0, done)
+    hit = _first_hit(geom, run.P[done], g_c, t - tc, g_c.period / choice.steps, threshold)
+    if hit is not None:
+        x_star = _partial_step(geom, xi_end, g_c, t - tc, hit - (t - tc), case)
+        tt_, tx_, tu_ = np.append(tt[:nt], tc + hit), np.vstack([tx[:nt], x_star]), np.vstack([tu[:nt], g_c.input(hit)])
+        xi_end, t = x_star, tc + hit
+    else:
+        tt_, tx_, tu_ = tt[:nt], tx[:nt], tu[:nt]
+    m_end = margin(geom, xi_end)
+    msg = (f"stopped at t = {t:.6g} during cycle {done + 1} of {cycles}: singularity margin {m_end:.3e} "
+           f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message)
+    return SimulationResult(tt_.copy(), tx_.copy(), tu_.copy(), run.P[: done + 1].copy(), done, errors.SINGULAR, msg,
+                            xi_end.copy(), float(t), case, choice.steps, m_end, run.integrate_s, warns, choice.error)
 
 
 def _first_hit(geom: Geometry, xi_cycle: np.ndarray, gait: Gait, tau: float, h: float, threshold: float
@@ -317,7 +424,7 @@ def _first_hit(geom: Geometry, xi_cycle: np.ndarray, gait: Gait, tau: float, h: 
     proximal determinant changes sign, on the roots' closed-form path phi_.1(cycle start) + int_0^t u
     (the margin depends on the roots alone).  None if there is none."""
     k, _ = _kernels()
-    g_args = _geom_args(geom)
+    g_args = kernel_geometry(geom)
     x = np.array(xi_cycle, dtype=float)
 
     def state(s: float) -> np.ndarray:
@@ -345,7 +452,7 @@ def _partial_step(geom: Geometry, xi: np.ndarray, gait: Gait, tau: float, h: flo
     k, tab = _kernels()
     n = geom.n_state
     x = np.array(xi, dtype=float)
-    k.rk_step(x, float(tau), float(h), gait.K1, gait.K2, gait.epsilon, gait.omega, int(case), *_geom_args(geom), *tab,
+    k.rk_step(x, float(tau), float(h), gait.K1, gait.K2, gait.epsilon, gait.omega, int(case), *kernel_geometry(geom), *tab,
               np.empty(n), np.empty((tab[1].size, n)), np.empty(3), np.empty(n), np.empty((4, 3, geom.N)))
     return x
 
@@ -353,7 +460,7 @@ def _partial_step(geom: Geometry, xi: np.ndarray, gait: Gait, tau: float, h: flo
 def rhs_function(geom: Geometry, case: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """The compiled state equation as a Python function ``(xi (n,), u (3,)) -> xi_dot (n,)``."""
     k, _ = _kernels()
-    g_args = _geom_args(geom)
+    g_args = kernel_geometry(geom)
     work = np.empty((4, 3, geom.N))
     _check_case(case)
 
@@ -397,7 +504,7 @@ def simulate_input(
     events = []
     if case == CASE_ROOT and threshold > 0:
         k, _ = _kernels()
-        g_args = _geom_args(geom)
+        g_args = kernel_geometry(geom)
 
         def singular(t, y):
             return margin(geom, y) - threshold
@@ -420,12 +527,12 @@ def simulate_input(
     xi_end = sol.sol(t_end) if sol.sol is not None else (ys[-1] if ys.size else xi0)
     if hits:
         xi_end = min(hits, key=lambda h: h[0])[1]
-        status = "singular"
+        status = errors.SINGULAR
         msg = f"stopped at t = {t_end:.6g}: " + explain_singularity(geom, xi_end[: geom.n_shape]).message
     elif sol.status != 0:
-        status, msg = "failed", sol.message
+        status, msg = errors.FAILED, f"the adaptive integrator could not continue: {sol.message}"
     else:
-        status, msg = "ok", "completed"
+        status, msg = errors.OK, "completed"
     if period is not None:
         kmax = int(np.floor((t_end - t0) / period + 1e-9))
         P = np.array([sol.sol(t0 + k * period) for k in range(kmax + 1)])
@@ -449,9 +556,12 @@ def concatenate(parts: Sequence[SimulationResult]) -> SimulationResult:
     xi = np.concatenate([first.xi] + [p.xi[1:] for p in parts[1:]])
     u = np.concatenate([first.u] + [p.u[1:] for p in parts[1:]])
     P = np.concatenate([first.poincare] + [p.poincare[1:] for p in parts[1:]])
+    warns = list(dict.fromkeys(w for p in parts for w in p.warnings))
+    errs = [p.cycle_error for p in parts if np.isfinite(p.cycle_error)]
     return SimulationResult(t, xi, u, P, sum(p.cycles for p in parts), last.status, last.message,
                             last.xi_end.copy(), last.t_end, last.case, max(p.steps_per_cycle for p in parts),
-                            last.margin_end, sum(p.integrate_s for p in parts))
+                            last.margin_end, sum(p.integrate_s for p in parts), warns,
+                            max(errs) if errs else float("nan"))
 
 
 def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait, samples: int = 721) -> tuple[float, float]:
@@ -462,7 +572,7 @@ def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait, samples: int = 7
     two samples is a crossing of a singular posture (margin 0), located by bisection.
     """
     k, _ = _kernels()
-    g_args = _geom_args(geom)
+    g_args = kernel_geometry(geom)
     ts = np.linspace(0.0, gait.period, samples)
     x = np.array(xi, dtype=float)
 

@@ -28,8 +28,9 @@ import numpy as np
 from . import autodiff as ad
 from . import lie
 from .gait import Gait
-from .geometry import Geometry
+from .geometry import Geometry, wrap  # noqa: F401 - wrap is re-exported (it lived here)
 from .kinematics import CASE_BASE, CASE_ROOT
+from .simulate import flow_derivatives  # noqa: F401 - re-exported (it lived here)
 
 #: |rho - 1| at or below this is "marginal".
 MARGINAL_TOL = 1e-9
@@ -38,11 +39,6 @@ ROOT_RESIDUAL_TOL = 1e-12
 #: Equilibria are searched for up to this many links per branch (N >= 4 is a 3(N-1)-dimensional
 #: multistart search, too slow to run by default); beyond it none are reported.
 MAX_N_EQUILIBRIA = 3
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def verdict(rho: float, tol: float = MARGINAL_TOL) -> str:
@@ -249,25 +245,6 @@ def nearest_stable(equilibria: list[Equilibrium], hinge: np.ndarray) -> Equilibr
 
 # ---------------------------------------------------------------------------------------------
 # Exact analysis
-
-
-def flow_derivatives(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int, V: np.ndarray,
-                     W: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One cycle from ``xi0`` and the derivative of its end state along m directions, exact to rounding.
-
-    Direction c moves the start by ``V[:, c]`` (n, m) and the gait's [K1; K2] by ``W[:, c]`` (6, m;
-    default 0).  Returns (xi(T) (n,), derivatives (n, m)).
-    """
-    from .simulate import _geom_args, _kernels
-
-    k, tab = _kernels()
-    V = np.ascontiguousarray(V, dtype=float)
-    W = np.zeros((6, V.shape[1])) if W is None else np.ascontiguousarray(W, dtype=float)
-    x = np.empty(geom.n_state)
-    J = np.empty((geom.n_state, V.shape[1]))
-    k.flow_jvp(np.ascontiguousarray(xi0, dtype=float), V, W, gait.K1, gait.K2,
-               float(gait.epsilon), float(gait.omega), int(case), *_geom_args(geom), int(steps), *tab, x, J)
-    return x, J
 
 
 def cycle_map(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int = CASE_ROOT, steps: int | None = None,

@@ -42,16 +42,16 @@ and |K| bounded by ``max_gain``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import lie
-from ..gait import Gait, Kappa
-from ..geometry import Geometry
+from ..errors import DesignError, check_cancel
+from ..gait import MAX_LOOP, Gait, Kappa
+from ..geometry import Geometry, wrap
 from ..kinematics import CASE_BASE, rotation3
-from ..simulate import SimulationResult, _one_cycle, choose_steps, simulate
-from ..stability import flow_derivatives, wrap
+from ..simulate import choose_steps, flow_derivatives, one_cycle
 
 
 def world_gait(body: Gait, theta0: float) -> Gait:
@@ -70,15 +70,6 @@ def first_order_matrices(geom: Geometry, xi: np.ndarray, epsilon: float) -> tupl
     x[n:] = 0.0
     G = np.pi * epsilon**2 * lie.bracket_values(geom, x, CASE_BASE, ["12", "23", "31"])
     return G[:3], G[3:n]
-
-
-class DesignError(RuntimeError):
-    """A per-cycle design could not be made (the loops it needs diverge): too few cycles for the move."""
-
-
-#: The largest loop a per-cycle design may use, eps |K| (rad for the roots' loop in Case 1 inputs' units):
-#: beyond it the small-amplitude design has no meaning.
-MAX_LOOP = np.pi
 
 
 @dataclass
@@ -122,7 +113,7 @@ class _Solver:
             raise DesignError(f"the cycle would need a loop of size eps |K| = {loop:.3g} > {MAX_LOOP:g}")
         g = world_gait(Gait.from_kappa(kappa, self.eps, self.om), th)
         if not jac:
-            return g, _one_cycle(self.geom, xi, g, CASE_BASE, self.steps), None
+            return g, one_cycle(self.geom, xi, g, CASE_BASE, self.steps), None
         R = rotation3(th)
         W = np.zeros((6, 6))
         W[:3, :3] = R
@@ -207,30 +198,53 @@ def transfer(solver: _Solver, xi: np.ndarray, k: int, phi2_ref: np.ndarray) -> t
     return out, x
 
 
-@dataclass
-class ReshapeRun:
-    """Everything ``trident reshape`` computed (pure data)."""
-
-    result: SimulationResult
-    schedule: list[Gait]
-    phases: dict[str, int]  #: phase name -> cycle at which it began
-    method: str
-    target: np.ndarray  #: (3N,) phi_ref
-    final_shape_error: float  #: max over joints, wrapped
-    pose_drift: float  #: max |w[k] - w[0]| over the Poincare samples
-    reached: bool
-    distances: dict[str, np.ndarray]  #: per-cycle log10 distances ("M1", "M2", "ref")
-    status: str
-    message: str
-    simulate_s: float  #: seconds spent integrating the final schedule
-    first_kappa: Kappa | None
-    warnings: list[str] = field(default_factory=list)
-    design_s: float = 0.0  #: seconds spent designing the schedule (its per-cycle solves integrate too)
-    plan: dict = field(default_factory=dict)  #: Procedure 2's plan (phi_.1^M, waypoint, switch hinges, residuals)
-
-
 def _shape_error(geom: Geometry, xi: np.ndarray, target: np.ndarray) -> float:
     return float(np.max(np.abs(wrap(target - xi[: geom.n_shape]))))
+
+
+@dataclass
+class Procedure2Result:
+    """What Procedure 2 designs (see the module docstring)."""
+
+    schedule: list[Gait]  #: world-frame gaits, one per cycle (approach, then transfer)
+    phases: dict[str, int]  #: phase name -> cycle at which it begins
+    distances: dict[str, list[float]]  #: per-cycle distances to M1, M2 and phi_ref (rad)
+    warnings: list[str]
+    plan: dict  #: first-order and exact phi_.1^M, the waypoint, the switch hinges, the switch residuals
+
+
+class _Planner:
+    """Phase A (two legs of equal root steps, through a waypoint W to phi_.1^M) and phase B (the transfer)
+    on the exact per-cycle map, from one start."""
+
+    def __init__(self, solver: _Solver, x0: np.ndarray, k_a: int, k_b: int, phi2_ref: np.ndarray) -> None:
+        self.solver, self.x0, self.k_a, self.k_b, self.phi2_ref = solver, x0, k_a, k_b, phi2_ref
+        self.k1 = k_a // 2
+
+    def leg(self, state: np.ndarray, goal: np.ndarray, cycles: int, guess: CycleDesign | None):
+        out: list[CycleDesign] = []
+        for i in range(cycles):
+            d = self.solver.solve(state, (goal - state[:3]) / (cycles - i), "roots", guess=out[-1] if out else guess)
+            out.append(d)
+            state = d.xi_next
+        return out, state
+
+    def plan(self, p: np.ndarray):
+        """(phase-A designs, phase-B designs, switch state, end state) for p = [W, phi_.1^M]."""
+        a1, s1 = self.leg(self.x0, p[:3], self.k1, None)
+        a2, sw = self.leg(s1, p[3:], self.k_a - self.k1, a1[-1] if a1 else None)
+        b, end = transfer(self.solver, sw, self.k_b, self.phi2_ref)
+        return a1 + a2, b, sw, end
+
+    def residual(self, p: np.ndarray, phi1_ref: np.ndarray):
+        A, B, sw, end = self.plan(p)
+        return phi1_ref - end[:3], (A, B, sw, end)
+
+    def trial(self, p: np.ndarray, phi1_ref: np.ndarray):
+        try:
+            return self.residual(p, phi1_ref)
+        except DesignError:
+            return np.full(3, np.inf), None
 
 
 def procedure2(
@@ -241,78 +255,73 @@ def procedure2(
     epsilon: float,
     omega: float,
     *,
-    k_a: int = 60,
-    k_b: int = 60,
+    cycles: int = 120,
+    k_a: int | None = None,
+    k_b: int | None = None,
     tol: float = 1e-9,
     max_iter: int = 12,
     progress: Callable[..., None] | None = None,
-) -> tuple[list[Gait], dict[str, int], dict[str, list[float]], list[str], dict]:
-    """Procedure 2 (see the module docstring).
+    cancel: Callable[[], bool] | None = None,
+) -> Procedure2Result:
+    """Procedure 2 (see the module docstring) in ``cycles`` cycles: ``k_a`` of M1 approach (default
+    :func:`approach_cycles`, the same default as the command line: ``cycles // 6``, tuned on the paper's
+    problem only) and ``k_b`` of M2 transfer (default: the rest; given, it overrides ``cycles``).
 
-    Returns the schedule of world-frame gaits, the phases, the per-cycle distances to M1, M2 and
-    phi_ref, warnings, and a summary of the plan (first-order and exact phi_.1^M, the waypoint, the
-    switch hinges, the switch residual before and after the exact planning).
+    ``cancel()`` is read at every planning iteration (True raises :class:`~trident_cli.errors.Cancelled`).
     """
-    n = geom.n_shape
     if geom.N != 2:
         raise ValueError("Procedure 2 is defined for two links per branch (phi_.1 and phi_.2)")
+    k_a = approach_cycles(k_a, cycles) if k_a is not None or k_b is None else approach_cycles(None, cycles)
+    k_b = max(1, cycles - k_a) if k_b is None else int(k_b)
+    n = geom.n_shape
     sharp = np.broadcast_to(np.asarray(phi2_sharp, dtype=float), (3,)).copy()
     target = np.asarray(target, dtype=float)
-    phi1_ref, phi2_ref = target[:3], target[3:n]
     x0 = np.asarray(xi0, dtype=float).copy()
-    warnings: list[str] = []
     # Steps 1-2 as the paper plans them, to first order: the first guess of phi_.1^M
     M0, _ = first_order_plan(geom, x0, target, sharp, epsilon, k_a, k_b)
     solver = _Solver(geom, epsilon, omega, 32)
-    probe = solver.solve(np.concatenate([M0, sharp, x0[n:]]), wrap(phi2_ref - sharp) / k_b, "hinges")
+    probe = solver.solve(np.concatenate([M0, sharp, x0[n:]]), wrap(target[3:n] - sharp) / k_b, "hinges")
     solver = _Solver(geom, epsilon, omega, max(16, choose_steps(geom, x0, probe.gait, CASE_BASE)))
-    k1 = k_a // 2
+    planner = _Planner(solver, x0, k_a, k_b, target[3:n])
+    p, f, f_first, best = _solve_switch(planner, np.concatenate([0.5 * (x0[:3] + M0), M0]), target[:3], tol,
+                                        max_iter, progress, cancel)
+    warnings: list[str] = []
+    if f >= tol:
+        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error): to first "
+                        "order each hinge is slaved to its root, so phi_.1^M steers the end only at O(eps^3)")
+    A, B, sw, end = best
+    schedule, dist = _replay(geom, x0, A + B, k_a, p[3:], sharp, target, end, progress)
+    far = float(np.max(np.abs(wrap(sw[3:n] - sharp))))
+    if far > 0.3:
+        warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (M1 not reached)")
+    plan = {"phi1_M_first_order": M0, "phi1_M": p[3:], "waypoint": p[:3], "switch_hinges": sw[3:n],
+            "switch_residual_first_order_plan": f_first, "switch_residual": f}
+    return Procedure2Result(schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, plan)
 
-    def leg(state, goal, cycles, guess):
-        out: list[CycleDesign] = []
-        for i in range(cycles):
-            d = solver.solve(state, (goal - state[:3]) / (cycles - i), "roots", guess=out[-1] if out else guess)
-            out.append(d)
-            state = d.xi_next
-        return out, state
 
-    def plan(p: np.ndarray):
-        """Phase A through waypoint W to M (two legs of equal root steps), then the transfer."""
-        W, M = p[:3], p[3:]
-        a1, s1 = leg(x0, W, k1, None)
-        a2, sw = leg(s1, M, k_a - k1, a1[-1] if a1 else None)
-        b, end = transfer(solver, sw, k_b, phi2_ref)
-        return a1 + a2, b, sw, end
+def _solve_switch(planner: _Planner, p: np.ndarray, phi1_ref: np.ndarray, tol: float, max_iter: int, progress,
+                  cancel):
+    """Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on M2, i.e.
+    the transfer from it lands on phi_ref (minimal-norm Gauss-Newton, difference Jacobian).
 
-    def residual(p):
-        A, B, sw, end = plan(p)
-        return phi1_ref - end[:3], (A, B, sw, end)
-
-    def trial(p):
-        try:
-            return residual(p)
-        except DesignError:
-            return np.full(3, np.inf), None
-
-    # Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on
-    # M2, i.e. the transfer from it lands on phi_ref (minimal-norm Gauss-Newton, difference Jacobian)
-    p = np.concatenate([0.5 * (x0[:3] + M0), M0])
-    r, best = residual(p)
+    Returns (p, final residual, the first plan's residual, the best plan)."""
+    r, best = planner.residual(p, phi1_ref)
     f = f_first = float(np.max(np.abs(r)))
     for it in range(max_iter):
+        check_cancel(cancel)
         if progress is not None:
             progress(it, max_iter, "planning the switch onto M2 (Gauss-Newton)")
         if f < tol:
             break
         h = 1e-6
-        J = np.stack([(trial(p + h * e)[0] - r) / h for e in np.eye(6)], axis=1)
+        J = np.stack([(planner.trial(p + h * e, phi1_ref)[0] - r) / h for e in np.eye(6)], axis=1)
         if not np.all(np.isfinite(J)):
             break
         step = np.linalg.lstsq(J, -r, rcond=None)[0]
         lam = 1.0
         while lam > 1e-3:
             q = p + lam * step
-            rq, bq = trial(q)
+            rq, bq = planner.trial(q, phi1_ref)
             fq = float(np.max(np.abs(rq)))
             if np.all(np.isfinite(rq)) and fq < f:
                 break
@@ -320,18 +329,22 @@ def procedure2(
         else:
             break
         p, r, best, f = q, rq, bq, fq
-    if f >= tol:
-        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error): to first "
-                        "order each hinge is slaved to its root, so phi_.1^M steers the end only at O(eps^3)")
-    A, B, sw, end = best
-    M = p[3:]
+    return p, f, f_first, best
+
+
+def _replay(geom: Geometry, x0: np.ndarray, designs: list[CycleDesign], k_a: int, M: np.ndarray, sharp: np.ndarray,
+            target: np.ndarray, end: np.ndarray, progress) -> tuple[list[Gait], dict[str, list[float]]]:
+    """The schedule of the chosen plan and its per-cycle distances to M1, M2 and phi_ref.
+
+    Phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref.
+    Through phase B that distance stays the switch's residual: M2 is invariant under the transfer law (as
+    the paper says of (34)), so it is constant there, and 0 only when the switch was solved exactly."""
+    n = geom.n_shape
+    phi1_ref = target[:3]
     dist: dict[str, list[float]] = {"M1": [], "M2": [], "ref": []}
     schedule: list[Gait] = []
     state = x0
-    for j, d in enumerate(A + B):
-        # phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref.
-        # Through phase B that distance stays the switch's residual: M2 is invariant under the transfer law
-        # (as the paper says of (34)), so it is constant there, and 0 only when the switch was solved exactly.
+    for j, d in enumerate(designs):
         m2 = M if j < k_a else phi1_ref - (end[:3] - state[:3])
         dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
         dist["M2"].append(float(np.max(np.abs(state[:3] - m2))))
@@ -339,16 +352,21 @@ def procedure2(
         schedule.append(d.gait)
         state = d.xi_next
         if progress is not None:
-            progress(j + 1, k_a + k_b, "cycles")
+            progress(j + 1, len(designs), "cycles")
     dist["M1"].append(float(np.max(np.abs(wrap(state[3:n] - sharp)))))
     dist["M2"].append(float(np.max(np.abs(state[:3] - phi1_ref))))
     dist["ref"].append(_shape_error(geom, state, target))
-    far = float(np.max(np.abs(wrap(sw[3:n] - sharp))))
-    if far > 0.3:
-        warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (M1 not reached)")
-    summary = {"phi1_M_first_order": M0, "phi1_M": M, "waypoint": p[:3], "switch_hinges": sw[3:n],
-               "switch_residual_first_order_plan": f_first, "switch_residual": f}
-    return schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, summary
+    return schedule, dist
+
+
+@dataclass
+class ExactReshapeResult:
+    """What the exact reshape designs."""
+
+    schedule: list[Gait]  #: world-frame gaits, one per cycle
+    distances: dict[str, list[float]]  #: "ref": the shape error after every cycle (rad, max over joints)
+    reached: bool
+    warnings: list[str]
 
 
 def exact_reshape(
@@ -364,24 +382,25 @@ def exact_reshape(
     max_block_step: float = 0.6,
     max_gain: float = 7.0,
     progress: Callable[[int, int], None] | None = None,
-    partial: list[Gait] | None = None,
-) -> tuple[list[Gait], dict[str, list[float]], bool, list[str]]:
+    cancel: Callable[[], bool] | None = None,
+) -> ExactReshapeResult:
     """Closed-loop multi-cycle shooting on the exact per-cycle map (see the module docstring).
 
-    Returns the schedule, per-cycle distances ("ref"), whether the target was reached, warnings.
+    ``cancel()`` is read before every block: True raises :class:`~trident_cli.errors.Cancelled` whose
+    ``partial`` is the result so far (the blocks designed before it).
     """
     n = geom.n_shape
     x = np.asarray(xi0, dtype=float).copy()
     target = np.asarray(target, dtype=float)
     steps = 48
-    # ``partial``: a list to fill as blocks are designed, so that an interruption keeps them
-    schedule: list[Gait] = partial if partial is not None else []
+    schedule: list[Gait] = []
     dist = {"ref": [_shape_error(geom, x, target)]}
     warnings: list[str] = []
     rng = np.random.default_rng(12345)  # a fixed, generic first guess: reproducible runs
     p = rng.normal(scale=0.5, size=6 * block)
     reached = dist["ref"][-1] <= tolerance
     while not reached and len(schedule) < max_cycles:
+        check_cancel(cancel, ExactReshapeResult(schedule, dist, reached, warnings))
         m = min(block, max_cycles - len(schedule))  # the last block may be shorter
         err = wrap(target - x[:n])
         scale = min(1.0, max_block_step * m / block / float(np.max(np.abs(err))))
@@ -399,7 +418,7 @@ def exact_reshape(
             progress(len(schedule), max_cycles)
         if (not ok and scale == 1.0) or p.size < 6 * block:
             p = rng.normal(scale=0.5, size=6 * block)
-    return schedule, dist, reached, warnings
+    return ExactReshapeResult(schedule, dist, reached, warnings)
 
 
 def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_iter=30):
@@ -489,26 +508,6 @@ def first_order_plan(geom: Geometry, xi0: np.ndarray, target: np.ndarray, phi2_s
     return M, kap
 
 
-def first_gait(sc) -> tuple[Gait, str]:
-    """The gait of a reshape scenario's first cycle, as planned (for ``trident analyze``, which does not run
-    the whole procedure): Procedure 2's first-order Step 3, or the exact method's first shooting block."""
-    geom = sc.geometry()
-    xi0 = sc.xi0()
-    r = sc.reshape
-    target = np.array(r.target_shape, dtype=float)
-    th = float(xi0[geom.n_shape + 2])
-    if r.method == "exact":
-        sched, _, _, _ = exact_reshape(geom, xi0, target, sc.gait.epsilon, sc.gait.omega, 4, tolerance=r.tolerance)
-        if not sched:
-            return Gait(np.zeros(3), np.zeros(3), sc.gait.epsilon, sc.gait.omega), "exact reshape: already at the target"
-        return sched[0], "exact reshape (first shooting block)"
-    k_a = approach_cycles(r.approach_cycles, sc.gait.cycles)
-    _, kap = first_order_plan(geom, xi0, target, r.hinge_vicinity, sc.gait.epsilon, k_a,
-                              max(sc.gait.cycles - k_a, 1))
-    return world_gait(Gait.from_kappa(kap, sc.gait.epsilon, sc.gait.omega), th), \
-        "procedure 2, Step 3 to first order (eq. (28), (33), (34))"
-
-
 def approach_cycles(given: int | None, cycles: int) -> int:
     """Cycles of Procedure 2's M1 approach: as given (capped so that the transfer keeps one), else cycles // 6.
 
@@ -520,104 +519,3 @@ def approach_cycles(given: int | None, cycles: int) -> int:
     if given is not None:
         return max(1, min(int(given), cycles - 1))
     return max(1, cycles // 6)
-
-
-def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
-                 samples_per_cycle: int = 32) -> ReshapeRun:
-    """Run a reshape scenario: an explicit gait open loop (no [reshape] table), Procedure 2, or the exact method."""
-    import time
-
-    geom = sc.geometry()
-    xi0 = sc.xi0()
-    n = geom.n_shape
-    eps, om = sc.gait.epsilon, sc.gait.omega
-    max_cycles = sc.gait.cycles if cycles is None else int(cycles)
-    t0 = time.perf_counter()
-    warnings: list[str] = []
-    r = sc.reshape
-    g = sc.explicit_gait()
-    summary: dict = {}
-    interrupted = False
-    already = False
-    failed = ""
-    if sc.gait.centered:
-        warnings.append("gait.centered applies to translation (Case 2) only; it is ignored here")
-    schedule: list[Gait] = []
-    dist: dict[str, list[float]] = {}
-    if g is not None:
-        schedule = [g] * max_cycles
-        phases = {"open loop": 0}
-        method = "open loop"
-        target = xi0[:n].copy()
-    else:
-        target = np.array(r.target_shape, dtype=float)
-        method = r.method
-        if method == "paper" and max_cycles < 2:
-            from ..scenario import ScenarioError
-
-            raise ScenarioError(f"gait.cycles (or --cycles) = {max_cycles}: Procedure 2 needs at least 2 cycles, one "
-                                "for each phase (M1 approach, M2 transfer); give more, e.g. the paper's 120.")
-        k_a = approach_cycles(r.approach_cycles, max_cycles)
-        phases = {"M1 approach": 0, "M2 transfer": k_a} if method == "paper" else {"exact": 0}
-        try:
-            if _shape_error(geom, xi0, target) <= r.tolerance:
-                already = True  # nothing to design: a round trip would only lose accuracy
-            elif method == "paper":
-                schedule, phases, dist, w, summary = procedure2(
-                    geom, xi0, target, r.hinge_vicinity, eps, om, k_a=k_a, k_b=max_cycles - k_a, progress=progress)
-                warnings += w
-            else:
-                schedule, dist, _, w = exact_reshape(geom, xi0, target, eps, om, max_cycles, tolerance=r.tolerance,
-                                                     progress=progress, partial=schedule)
-                warnings += w
-        except KeyboardInterrupt:
-            interrupted = True  # keep what was designed (the exact method designs block by block)
-        except DesignError as e:
-            failed = str(e)
-    design_s = time.perf_counter() - t0
-    res = simulate(geom, xi0, schedule, len(schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
-                   progress=None) if schedule else simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0,
-                                                             CASE_BASE)
-    sim_s = res.integrate_s
-    P = res.poincare
-    err = _shape_error(geom, res.xi_end, target) if method != "open loop" else float("nan")
-    drift = float(np.max(np.abs(P[:, n:] - P[0, n:])))
-    if already:
-        reached, status = True, "ok"
-        msg = f"the shape is already within tolerance {r.tolerance:g} of the target (error {err:.2e} rad): nothing to do."
-    elif failed:
-        reached, status = False, "not_reached"
-        msg = (f"{'Procedure 2' if method == 'paper' else 'the exact reshape'} could not be planned in {max_cycles} "
-               f"cycles: {failed}; give more cycles (gait.cycles or --cycles)")
-    elif interrupted:
-        reached, status = False, "interrupted"
-        msg = f"interrupted while designing, after {res.cycles} designed cycles (shape error {err:.2e} rad)"
-    elif method == "open loop":
-        reached, status = True, res.status
-        msg = f"ran the gait open loop for {res.cycles} cycles."
-    elif method == "paper":
-        reached = err <= r.tolerance
-        status = "ok" if res.status == "ok" else res.status
-        msg = (f"Procedure 2 completed in {res.cycles} cycles ({phases['M2 transfer']} + "
-               f"{res.cycles - phases['M2 transfer']}): final shape error {err:.2e} rad.")
-        if err > r.tolerance:
-            warnings.append(f"Procedure 2 ended {err:.2e} rad from the target shape (more than tolerance "
-                            f"{r.tolerance:g}); method = \"exact\" reaches it exactly")
-    else:
-        reached = err <= r.tolerance
-        status = ("ok" if reached else "not_reached") if res.status == "ok" else res.status
-        msg = (f"target reached in {res.cycles} cycles: shape error {err:.2e} rad." if reached else
-               f"target not reached within {max_cycles} cycles: best shape error {min(dist['ref']):.2e} rad "
-               f"(final {err:.2e}).")
-    if method == "open loop" and geom.N >= 2:
-        # how the hinges gather: their spread, and their distance to the folded posture -pi (Fig. 5)
-        h = P[:, 3:n]
-        dist = {"hinge_spread": list(np.max(h, axis=1) - np.min(h, axis=1)),
-                "hinge_to_minus_pi": list(np.max(np.abs(wrap(h + np.pi)), axis=1))}
-    elif dist:
-        # the designed distances stop where the run did (an interrupted or singular run)
-        dist = {k: v[: res.cycles + 1] for k, v in dist.items()}
-    logd = {k: np.log10(np.maximum(np.asarray(v, dtype=float), 1e-16)) for k, v in dist.items()}
-    first = schedule[0].kappa if schedule else None
-    return ReshapeRun(res, schedule, phases, method, target, err, drift, reached, logd, status, msg, sim_s, first,
-                      warnings, design_s, summary)

@@ -22,25 +22,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lie
-from ..gait import Gait, Kappa, area_rule, lead_in
-from ..geometry import Geometry, rotation
+from .. import errors, lie
+from ..gait import MAX_LOOP, Gait, Kappa, area_rule, lead_in
+from ..geometry import Geometry, rotation, wrap
 from ..kinematics import CASE_ROOT
-from ..simulate import SimulationResult, choose_steps, concatenate, loop_min_margin, simulate, simulate_input
-from ..stability import (
-    Equilibrium,
-    PeriodicOrbit,
-    exact_periodic_orbit,
-    first_order_equilibria,
-    hinge_warnings,
-    nearest_stable,
-    wrap,
+from ..simulate import (
+    SimulationResult,
+    accuracy_warning,
+    choose_steps,
+    concatenate,
+    loop_min_margin,
+    one_cycle,
+    simulate,
+    simulate_input,
+    step_choice,
 )
-
-
-#: The largest loop a design may use, eps |K| (rad of the root joints): beyond it small-amplitude design
-#: has no meaning.
-MAX_LOOP = np.pi
+from ..stability import Equilibrium, first_order_equilibria
 
 
 def goal_request(goal: np.ndarray, xi: np.ndarray, n: int, max_step: float, max_turn: float) -> np.ndarray:
@@ -101,13 +98,8 @@ def start_of_cycles(geom: Geometry, xi: np.ndarray, gait: Gait, centered: bool, 
 
 def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | None = None) -> np.ndarray:
     """World-frame [dx, dy, dtheta0] of one cycle of ``gait`` from ``xi`` (the exact flow)."""
-    from ..simulate import _one_cycle
-
     xi = np.asarray(xi, dtype=float)
-    n = geom.n_shape
-    if steps is None:
-        steps = choose_steps(geom, xi, gait, CASE_ROOT)
-    return (_one_cycle(geom, xi, gait, CASE_ROOT, steps) - xi)[n:]
+    return (one_cycle(geom, xi, gait, CASE_ROOT, steps) - xi)[geom.n_shape :]
 
 
 @dataclass
@@ -231,159 +223,65 @@ def run_goal(
     threshold: float = 1e-3,
     samples_per_cycle: int = 32,
     progress: Callable[[int, int], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
 ) -> GoalRun:
     """Closed loop, cycle by cycle: at each Poincare sample request the pose error, bounded to
     ``max_step`` (length) and ``max_turn`` (rad) per cycle, design exactly, run one cycle; stop when
-    within ``tolerance`` (and ``heading_tolerance`` when the goal has a heading)."""
+    within ``tolerance`` (and ``heading_tolerance`` when the goal has a heading).  ``cancel()`` is
+    read before every cycle: True ends the run there (status "interrupted"), keeping the cycles run."""
     goal = np.asarray(goal, dtype=float)
     n = geom.n_shape
     xi = np.asarray(xi0, dtype=float).copy()
     parts: list[SimulationResult] = []
-    schedule: list[Gait] = []
     designs: list[TranslateDesign] = []
     errs, herrs = [], []
-    reached = False
+    reached, interrupted, stopped = False, False, False
     steps = 0
-    status_stop = None
-    try:
-        for k in range(max_cycles + 1):
-            dist, herr = goal_errors(goal, xi, n)
-            errs.append(dist)
-            herrs.append(herr)
-            if dist <= tolerance and abs(herr) <= heading_tolerance:
-                reached = True
-                break
-            if k == max_cycles:
-                break
-            req = goal_request(goal, xi, n, max_step, max_turn)
-            d = design(geom, xi, req, epsilon, omega, threshold=threshold, with_equilibria=(k == 0))
-            # every cycle's loop differs: its own step count (never fewer than the first cycle's, so that the
-            # trajectory's sampling stays at least as fine)
-            steps = max(steps or 0, choose_steps(geom, xi, d.gait, CASE_ROOT))
-            part = simulate(geom, xi, d.gait, 1, CASE_ROOT, steps_per_cycle=steps,
-                            samples_per_cycle=samples_per_cycle, threshold=threshold,
-                            t0=parts[-1].t_end if parts else 0.0)
-            parts.append(part)
-            designs.append(d)
-            if part.status != "ok":
-                status_stop = part
-                break
-            schedule.append(d.gait)
-            xi = part.xi_end
-            if progress is not None:
-                progress(k + 1, max_cycles)
-    except KeyboardInterrupt:
-        status_stop = "interrupted"
-    if parts:
-        merged = concatenate(parts)
-    else:
-        merged = simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0, CASE_ROOT)
-    if status_stop == "interrupted":
-        merged.status, merged.message = "interrupted", f"interrupted after {merged.cycles} cycles"
-    elif status_stop is None:
-        merged.status = "ok"
+    for k in range(max_cycles + 1):
+        dist, herr = goal_errors(goal, xi, n)
+        errs.append(dist)
+        herrs.append(herr)
+        if dist <= tolerance and abs(herr) <= heading_tolerance:
+            reached = True
+            break
+        if k == max_cycles:
+            break
+        if cancel is not None and cancel():
+            interrupted = True
+            break
+        d = design(geom, xi, goal_request(goal, xi, n, max_step, max_turn), epsilon, omega, threshold=threshold,
+                   with_equilibria=(k == 0))
+        part, steps = _goal_cycle(geom, xi, d.gait, steps, samples_per_cycle, threshold,
+                                  parts[-1].t_end if parts else 0.0)
+        parts.append(part)
+        designs.append(d)
+        if part.status != errors.OK:
+            stopped = True
+            break
+        xi = part.xi_end
+        if progress is not None:
+            progress(k + 1, max_cycles)
+    merged = concatenate(parts) if parts else simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0,
+                                                       CASE_ROOT)
+    if interrupted:
+        merged.status, merged.message = errors.INTERRUPTED, f"interrupted after {merged.cycles} cycles"
+    elif not stopped:
+        merged.status = errors.OK
         merged.message = (f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})" if reached else
                           f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})")
+    schedule = [d.gait for d in designs[: merged.cycles]]
     return GoalRun(merged, schedule, designs, reached, np.array(errs), np.array(herrs))
 
 
-@dataclass
-class TranslateRun:
-    """Everything ``trident translate`` computed for a scenario (pure data, no presentation)."""
-
-    result: SimulationResult  #: the cycles (Poincare sample 0 is the start of the first cycle)
-    lead_in: SimulationResult | None  #: the centring lead-in before the cycles, if any
-    lead_in_gait: tuple[Gait, float] | None  #: its input (eq. (14) form) and duration
-    schedule: list[Gait]  #: one gait per completed cycle
-    gait_source: str
-    design: TranslateDesign | None  #: the first cycle's Procedure-1 design (None for an explicit gait)
-    equilibria: list[Equilibrium]  #: first-order hinge equilibria at the first cycle's start
-    requested: np.ndarray | None  #: (3,) world displacement per cycle asked for (direction mode)
-    predicted: np.ndarray  #: (3,) first-order world displacement of the first cycle
-    goal: np.ndarray | None
-    reached: bool | None
-    goal_errors: np.ndarray | None
-    status: str  #: "ok", "not_reached", "singular", "interrupted"
-    message: str
-    simulate_s: float  #: seconds spent integrating (lead-in and cycles; no start-up, design or analysis)
-    warnings: list[str] = field(default_factory=list)
-    orbit: PeriodicOrbit | None = None  #: exact hinge periodic orbit of an open-loop gait (None in goal mode)
-    run_s: float = 0.0  #: wall time of the whole run: start-up, design, simulation and analysis
-    predicted_per_cycle: np.ndarray | None = None  #: (K, 3) goal mode: each cycle's first-order prediction
-
-
-def run_scenario(sc, cycles: int | None = None, progress: Callable[[int, int], None] | None = None,
-                 samples_per_cycle: int = 32) -> TranslateRun:
-    """Run a translate scenario: an explicit gait open loop, a direction by Procedure 1 (exact), or a goal
-    in closed loop.  ``cycles`` overrides ``gait.cycles``."""
-    import time
-
-    geom = sc.geometry()
-    xi0 = sc.xi0()
-    n = geom.n_shape
-    thr = sc.robot.singularity_threshold
-    ncyc = sc.gait.cycles if cycles is None else int(cycles)
-    eps, om = sc.gait.epsilon, sc.gait.omega
-    centered = sc.gait.centered
-    warnings: list[str] = []
-    t_start = time.perf_counter()
-    if sc.translate is not None and sc.translate.goal is not None:
-        t = sc.translate
-        goal = np.array(t.goal, dtype=float)
-        if centered:
-            warnings.append("gait.centered is ignored in goal mode (the gait changes every cycle)")
-        run = run_goal(geom, xi0, goal, eps, om, ncyc, tolerance=t.tolerance, heading_tolerance=t.heading_tolerance,
-                       max_step=t.max_step, max_turn=t.max_turn, threshold=thr, samples_per_cycle=samples_per_cycle,
-                       progress=progress)
-        res = run.result
-        d0 = run.designs[0] if run.designs else None
-        if res.status == "ok":
-            status = "ok" if run.reached else "not_reached"
-        else:
-            status = res.status
-        first = run.schedule[0] if run.schedule else (d0.gait if d0 else Gait(np.zeros(3), np.zeros(3), eps, om))
-        predicted = area_rule(geom, xi0, first, CASE_ROOT)[n:]
-        for d in run.designs:
-            warnings.extend(w for w in d.warnings if w not in warnings)
-        if d0 is not None:
-            warnings.extend(hinge_warnings(d0.equilibria, xi0[3:n]))
-        per_cycle = np.array([d.predicted for d in run.designs[: res.cycles]]).reshape(-1, 3)
-        return TranslateRun(res, None, None, run.schedule, "goal mode: procedure 1 (exact) every cycle", d0,
-                            d0.equilibria if d0 else [], None, predicted, goal, run.reached, run.errors, status,
-                            res.message, res.integrate_s, warnings, None, time.perf_counter() - t_start, per_cycle)
-    design_ = None
-    requested = None
-    g = sc.explicit_gait()
-    if g is None:
-        requested = np.zeros(3)
-        requested[: len(sc.translate.direction)] = sc.translate.direction
-        design_ = design(geom, xi0, requested, eps, om, centered=centered, threshold=thr)
-        g = design_.gait
-        warnings.extend(design_.warnings)
-        source = "procedure 1 (exact correction)"
-    else:
-        source = "explicit" if sc.gait.K1 is not None else "kappa"
-    lead_gait = lead_in(g) if centered else None
-    # the design already ran the lead-in of its final gait: reuse it
-    start = (CycleStart(design_.cycle_start, design_.lead_in) if design_ is not None
-             else start_of_cycles(geom, xi0, g, centered, thr))
-    lead = start.lead_in
-    if lead is not None and lead.status != "ok":
-        return TranslateRun(lead, lead, lead_gait, [], source, design_, [], requested,
-                            np.zeros(3), None, None, None, lead.status, "during the lead-in: " + lead.message,
-                            lead.integrate_s, warnings, None, time.perf_counter() - t_start)
-    res = simulate(geom, start.xi, g, ncyc, CASE_ROOT, threshold=thr, samples_per_cycle=samples_per_cycle,
-                   progress=progress, t0=lead.t_end if lead is not None else 0.0)
-    sim_s = res.integrate_s + (lead.integrate_s if lead is not None else 0.0)
-    eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, start.xi[:3], g, CASE_ROOT)
-    predicted = area_rule(geom, start.xi, g, CASE_ROOT)[n:]
-    warnings.extend(hinge_warnings(eqs, start.xi[3:n]))
-    orbit = None
-    near = nearest_stable(eqs, start.xi[3:n]) if geom.N >= 2 else None
-    if near is not None:
-        orbit = exact_periodic_orbit(geom, start.xi[:3], g, near.hinge)
-        if not orbit.converged:
-            warnings.append("the exact hinge periodic orbit was not found: " + orbit.message)
-            orbit = None
-    return TranslateRun(res, lead, lead_gait, [g] * res.cycles, source, design_, eqs, requested, predicted, None,
-                        None, None, res.status, res.message, sim_s, warnings, orbit, time.perf_counter() - t_start)
+def _goal_cycle(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int, samples_per_cycle: int, threshold: float,
+                t0: float) -> tuple[SimulationResult, int]:
+    """One cycle of the goal mode.  Every cycle's loop differs, so each gets its own step count, never
+    fewer than before (so that the trajectory's sampling stays at least as fine)."""
+    choice = step_choice(geom, xi, gait, CASE_ROOT)
+    steps = max(steps, choice.steps)
+    part = simulate(geom, xi, gait, 1, CASE_ROOT, steps_per_cycle=steps, samples_per_cycle=samples_per_cycle,
+                    threshold=threshold, t0=t0)
+    if not choice.met:
+        part.warnings.append(accuracy_warning(choice))
+    part.cycle_error = choice.error
+    return part, steps
