@@ -100,9 +100,11 @@ def analyze(sc) -> AnalysisReport:
 
 def analyze_gait(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, *, name: str = "analysis",
                  gait_source: str = "explicit", cycle_start: np.ndarray | None = None, threshold: float = 1e-3,
-                 warnings: list[str] | None = None) -> AnalysisReport:
+                 warnings: list[str] | None = None, first_order_at: np.ndarray | None = None) -> AnalysisReport:
     """Analyse the state ``xi0`` (n,) and the gait its first cycle runs from ``cycle_start`` (default
-    ``xi0``; a centred gait's lead-in ends elsewhere): see :class:`AnalysisReport`.
+    ``xi0``; a centred gait's lead-in ends elsewhere): see :class:`AnalysisReport`.  The first-order
+    prediction and equilibria are made at ``first_order_at`` (default the cycle start; for a centred gait
+    the initial posture, the centre of its loop).
 
     Raises :class:`~trident_cli.kinematics.SingularPostureError` when a Case-2 analysis starts at a
     singular posture.
@@ -120,8 +122,9 @@ def analyze_gait(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, *, name
     larc1 = lie.larc(geom, xi0, CASE_BASE)
     larc2 = lie.larc(geom, xi0, CASE_ROOT) if margin > SINGULAR_EPS else None
     src = gait_source
-    predicted = area_rule(geom, start, gait, case)[n:]
-    eqs = first_order_equilibria(geom, start[:3], gait, case, float(start[n + 2]))
+    fo = start if first_order_at is None else np.asarray(first_order_at, dtype=float)
+    predicted = area_rule(geom, fo, gait, case)[n:]
+    eqs = first_order_equilibria(geom, fo[:3], gait, case, float(fo[n + 2]))
     orbit, reason, exact_d = None, exact_unavailable_reason(case), None
     if case == CASE_BASE:
         exact_d = np.zeros(3)  # int u dt = 0 over a cycle: the pose returns exactly

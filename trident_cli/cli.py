@@ -151,6 +151,8 @@ OutOpt = Annotated[Path | None, typer.Option("--out", help="recording path (defa
 CyclesOpt = Annotated[int | None, typer.Option("--cycles", help="override gait.cycles (1 to 1,000,000)", show_default=False)]
 NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="do not write a recording")]
 OpenOpt = Annotated[bool, typer.Option("--open", help="open the recording in the Rerun viewer")]
+FigureOpt = Annotated[Path | None, typer.Option("--figure", help="also draw the run as a figure (.png, .svg or .pdf; "
+                                                "needs the figures extra)", show_default=False)]
 
 
 class CliFailure(Exception):
@@ -172,13 +174,16 @@ def _short(message: str) -> str:
 
 def _emit_json(obj: dict) -> None:
     global _emitted
-    from .runs import jsonable
+    from .runs import write_json
 
     if _emitted:
         return
     _emitted = True
-    sys.stdout.write(json.dumps(jsonable(obj), indent=None) + "\n")
-    sys.stdout.flush()
+    try:
+        write_json(obj, sys.stdout)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader left (e.g. `| head`): nothing more to say on stdout
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces the closed stream for the rest of the run
 
 
 def _err(message: str) -> None:
@@ -227,6 +232,9 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
         _finish(errors.INVALID_INPUT, str(e), json_mode, failure_payload)
     except SingularPostureError as e:
         _finish(errors.INVALID_INPUT, f"the initial posture cannot be used: {e}", json_mode, failure_payload)
+    except errors.Cancelled as e:
+        _signals.mode = "defer"
+        _finish(errors.INTERRUPTED, f"{_signals.what()}: {e}; nothing was written", json_mode, failure_payload)
     except KeyboardInterrupt:
         _signals.mode = "defer"
         _finish(errors.INTERRUPTED, f"{_signals.what()} before the run could keep anything: nothing was written",
@@ -356,14 +364,14 @@ def _print_analysis(rep) -> None:
         e.add_column(col)
     for eq in rep.equilibria:
         color = {"stable": "green", "unstable": "red", "marginal": "yellow"}[eq.verdict]
-        e.add_row(_fmt_vec(eq.hinge), f"{eq.spectral_radius:.6f}", f"[{color}]{eq.verdict}[/{color}]",
+        e.add_row(_fmt_vec(eq.hinge), _num(eq.spectral_radius, 6), f"[{color}]{eq.verdict}[/{color}]",
                   f"{eq.residual:.1e}", ",".join(map(str, eq.multiplicity)))
     con.print(e)
     if rep.exact_cycle is not None:
         o = rep.exact_cycle
         x = _kv_table("Exact periodic orbit of the hinges (Poincaré map, Newton)")
         x.add_row("fixed point phi_.2", _fmt_vec(o.hinge, 6))
-        x.add_row("Floquet multipliers", ", ".join(f"{z.real:.6f}{z.imag:+.2e}j" for z in o.multipliers))
+        x.add_row("Floquet multipliers", ", ".join(f"{_num(z.real, 6)}{z.imag:+.2e}j" for z in o.multipliers))
         x.add_row("|multipliers|", _fmt_vec([abs(z) for z in o.multipliers], 6))
         x.add_row("Newton", o.message)
         con.print(x)
@@ -397,7 +405,7 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
 
 
 def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | None, no_record: bool, json_: bool,
-           open_: bool) -> None:
+           open_: bool, figure: Path | None = None) -> None:
     """What `translate` and `reshape` share: load the scenario, run it, record, report, exit."""
 
     def body() -> None:
@@ -406,6 +414,7 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
         runs.check_cycles(cycles)
         sc = runs.load(scenario, mode)
         path = None if no_record else runs.output_path(out, sc.name)
+        fig_path = None if figure is None else _figure_path(figure)
         prog = _Progress(not json_, mode)
         _signals.mode = "flag"
         try:
@@ -414,13 +423,33 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
         finally:
             prog.close()
         _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
-        _conclude(mode, run, path, json_, open_)
+        _conclude(mode, run, path, json_, open_, fig_path)
 
     _guard(json_, body)
 
 
-def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool) -> NoReturn:
+def _figure_path(figure: Path) -> Path:
+    from . import runs
+    from .figures import FORMATS, FiguresUnavailable, _mpl
+
+    suffix = figure.suffix.lower().lstrip(".")
+    if suffix not in FORMATS:
+        raise errors.InvalidInput(f"--figure {figure}: give a file name ending in " + ", ".join(f".{f}" for f in FORMATS)
+                                  + ".")
+    try:
+        _mpl()
+    except FiguresUnavailable as e:
+        raise errors.InvalidInput(f"--figure {figure}: {e}") from None
+    return runs.output_path(figure, "figure", suffix=figure.suffix, option="--figure")
+
+
+def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_path: Path | None = None) -> NoReturn:
     from . import record
+
+    if fig_path is not None:
+        from . import figures, runs
+
+        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
 
     if run.status == errors.INTERRUPTED and _signals.received is not None:
         run.message = f"{_signals.what()}: " + run.message
@@ -445,9 +474,9 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool) -> No
 
 @app.command()
 def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
-              json_: JsonOpt = False, open_: OpenOpt = False) -> None:
+              json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None) -> None:
     """Procedure 1: design a translation gait (or run an explicit one, or reach a goal), simulate, record."""
-    _drive("translate", scenario, out, cycles, no_record, json_, open_)
+    _drive("translate", scenario, out, cycles, no_record, json_, open_, figure)
 
 
 def _print_translate(sc, run, payload: dict) -> None:
@@ -460,6 +489,7 @@ def _print_translate(sc, run, payload: dict) -> None:
     if payload["kappa"] is not None:
         k = payload["kappa"]
         t.add_row("kappa (k12, k23, k31)", _fmt_vec([k["k12"], k["k23"], k["k31"]]))
+    if payload["K1"] is not None:
         t.add_row("K1, K2", f"{_fmt_vec(payload['K1'])}  {_fmt_vec(payload['K2'])}")
     if run.requested is not None:
         t.add_row("requested Δw per cycle", _fmt_vec(run.requested, 5))
@@ -485,14 +515,14 @@ def _print_translate(sc, run, payload: dict) -> None:
 
 @app.command()
 def reshape(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
-            json_: JsonOpt = False, open_: OpenOpt = False) -> None:
+            json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None) -> None:
     """Procedure 2 (or the exact method, or an explicit gait): change the shape with the pose unchanged.
 
     Procedure 2 splits gait.cycles into an M1 approach of reshape.approach_cycles (default gait.cycles // 6, a
     split tuned on the paper's problem only) and an M2 transfer; it ends with status not_reached (exit 1) when
     its final error exceeds reshape.tolerance. method = "exact" reaches a target exactly.
     """
-    _drive("reshape", scenario, out, cycles, no_record, json_, open_)
+    _drive("reshape", scenario, out, cycles, no_record, json_, open_, figure)
 
 
 def _print_reshape(sc, run, payload: dict) -> None:
@@ -516,6 +546,52 @@ def _print_reshape(sc, run, payload: dict) -> None:
     con.print(t)
     for w in run.warnings:
         con.print(f"[yellow]warning:[/yellow] {w}")
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+
+
+@app.command()
+def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for fig3 ... fig8")] = Path("figures"),
+            format_: Annotated[str, typer.Option("--format", help="png, svg or pdf")] = "png",
+            only: Annotated[str | None, typer.Option("--only", help="comma-separated subset, e.g. fig3,fig5",
+                                                     show_default=False)] = None,
+            json_: JsonOpt = False) -> None:
+    """Redraw the paper's Figs. 3-8 from the shipped scenarios as publication figures (needs the figures extra)."""
+
+    def body() -> None:
+        from . import figures as F
+        from . import runs
+
+        fmt = format_.lower().lstrip(".")
+        if fmt not in F.FORMATS:
+            raise errors.InvalidInput(f"--format {format_}: choose one of {', '.join(F.FORMATS)}.")
+        picks = [p.strip() for p in only.split(",") if p.strip()] if only else list(F.PAPER_FIGURES)
+        bad = [p for p in picks if p not in F.PAPER_FIGURES]
+        if bad or not picks:
+            raise errors.InvalidInput(f"--only {only}: name figures among {', '.join(F.PAPER_FIGURES)}.")
+        try:
+            F._mpl()
+        except F.FiguresUnavailable as e:
+            raise errors.InvalidInput(str(e)) from None
+        runs.output_path(Path(out_dir) / f"{picks[0]}.{fmt}", "figure", suffix=f".{fmt}", option="--out-dir")
+        prog = _Progress(not json_, "figures")
+        _signals.mode = "flag"
+        t0 = time.perf_counter()
+        try:
+            data, marks = runs.paper_figure_runs(picks, progress=prog, cancel=_signals.cancel)
+        finally:
+            prog.close()
+        _signals.mode = "defer"
+        written = F.write_paper_figures(data, out_dir, fmt, picks, marks=marks)
+        msg = f"wrote {len(written)} figure(s) to {out_dir} in {time.perf_counter() - t0:.1f} s"
+        if not json_:
+            for w in written:
+                typer.echo(str(w))
+        _finish(errors.OK, msg, json_, {"figures": [str(w) for w in written], "format": fmt})
+
+    _guard(json_, body)
 
 
 def main() -> None:

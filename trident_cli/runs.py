@@ -11,11 +11,12 @@ draws).  Nothing here talks to the terminal or installs a signal handler: the ca
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,8 +71,15 @@ def check_cycles(cycles: int | None) -> None:
 
 
 def _name_max(folder: Path) -> int:
+    while True:  # the nearest existing ancestor: the folder itself may not exist yet
+        try:
+            if folder.exists() or folder == folder.parent:
+                break
+        except OSError:
+            pass
+        folder = folder.parent
     try:
-        return os.pathconf(folder if folder.exists() else ".", "PC_NAME_MAX")
+        return os.pathconf(folder, "PC_NAME_MAX")
     except (OSError, ValueError, AttributeError):
         return 255
 
@@ -86,17 +94,21 @@ def output_path(out: Path | None, name: str, suffix: str = ".rrd", option: str =
         safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._")[:100] or "scenario"
         p = Path("recordings") / f"{safe}{suffix}"
     shown = str(p) if len(str(p)) <= 120 else str(p)[:100] + "…"
-    if p.exists() and p.is_dir():
-        raise InvalidInput(f"{option} {shown}: is a directory; give a file path ending in {suffix}.")
-    if p.exists() and not p.is_file():
-        raise InvalidInput(f"{option} {shown}: exists and is not a regular file (a device, a pipe or a socket); "
-                           "trident replaces only regular files. Give a new path or a regular file.")
-    # the file is written under a temporary name next to it (".NAME.<32 hex>.tmp"), then renamed
     limit = _name_max(p.parent)
     if len(os.fsencode(p.name)) + 38 > limit:
+        # the file is written under a temporary name next to it (".NAME.<32 hex>.tmp"), then renamed
         raise InvalidInput(f"{option} {shown}: the file name is {len(os.fsencode(p.name))} bytes long; with the "
                            f"temporary name trident writes first it must stay within {limit - 38} bytes. Choose a "
                            "shorter name.")
+    try:
+        exists, is_dir, is_file = p.exists(), p.is_dir(), p.is_file()
+    except OSError as e:
+        raise InvalidInput(f"{option} {shown}: cannot be used ({e.strerror or e}); choose another path.") from None
+    if exists and is_dir:
+        raise InvalidInput(f"{option} {shown}: is a directory; give a file path ending in {suffix}.")
+    if exists and not is_file:
+        raise InvalidInput(f"{option} {shown}: exists and is not a regular file (a device, a pipe or a socket); "
+                           "trident replaces only regular files. Give a new path or a regular file.")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
         probe = p.parent / f".{p.name}.probe-{os.getpid()}"
@@ -116,17 +128,56 @@ def _fmt_vec(v, digits: int = 4) -> str:
     return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
 
 
-def schedule_json(schedule: list[Gait]) -> list[dict]:
-    """Every completed cycle's world-frame K1, K2, epsilon and omega (replaying them reproduces the run)."""
-    return [{"cycle": k, "K1": g.K1.tolist(), "K2": g.K2.tolist(), "epsilon": g.epsilon, "omega": g.omega}
-            for k, g in enumerate(schedule)]
+class ScheduleJSON(Sequence):
+    """Every completed cycle's world-frame K1, K2, epsilon and omega (replaying them reproduces the run), as
+    JSON-ready dicts made on demand: a million-cycle run does not hold a million dicts."""
+
+    def __init__(self, schedule: list[Gait]) -> None:
+        self._schedule = schedule
+
+    def __len__(self) -> int:
+        return len(self._schedule)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        g = self._schedule[k]
+        return {"cycle": k % len(self), "K1": g.K1.tolist(), "K2": g.K2.tolist(), "epsilon": g.epsilon,
+                "omega": g.omega}
+
+
+def schedule_json(schedule: list[Gait]) -> ScheduleJSON:
+    """The ``schedule`` of the JSON (see :class:`ScheduleJSON`)."""
+    return ScheduleJSON(schedule)
+
+
+def write_json(obj: dict, out) -> None:
+    """Write ``obj`` as one line of JSON to the text stream ``out``; large arrays and the schedule are
+    written row by row, so that memory stays small whatever the number of cycles."""
+    out.write("{")
+    for i, (k, v) in enumerate(obj.items()):
+        out.write((", " if i else "") + json.dumps(str(k)) + ": ")
+        if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[0] > 1000:
+            _write_rows(out, (jsonable(row) for row in v))
+        elif isinstance(v, ScheduleJSON):
+            _write_rows(out, (v[j] for j in range(len(v))))
+        else:
+            out.write(json.dumps(jsonable(v)))
+    out.write("}\n")
+
+
+def _write_rows(out, rows) -> None:
+    out.write("[")
+    for j, row in enumerate(rows):
+        out.write((", " if j else "") + json.dumps(row))
+    out.write("]")
 
 
 def jsonable(x: Any) -> Any:
     """``x`` with arrays, numpy scalars and paths made JSON types; non-finite floats become None."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
+    if isinstance(x, list | tuple | ScheduleJSON):
         return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
         return jsonable(x.tolist())
@@ -375,6 +426,8 @@ def _finish_warnings(run: RunResult) -> None:
         if w not in run.warnings:
             run.warnings.append(w)
     acc = [w for w in run.result.warnings if w.startswith("accuracy target not met")]
+    if run.status == errors.SINGULAR:
+        acc = []
     if acc and acc[0] not in run.message:
         run.message = run.message.rstrip(". ") + ". Warning: " + acc[0] + "."
 
@@ -432,13 +485,15 @@ def _translate_open_loop(sc, ncyc: int, progress, cancel, samples_per_cycle: int
                             requested=requested)
     res = simulate(geom, start.xi, g, ncyc, CASE_ROOT, threshold=thr, samples_per_cycle=samples_per_cycle,
                    progress=progress, t0=lead.t_end if lead is not None else 0.0, cancel=cancel)
-    eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, start.xi[:3], g, CASE_ROOT)
+    # first order at the loop's centre: the cycle start, or for a centred gait the initial posture
+    centre = xi0 if centered else start.xi
+    eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, centre[:3], g, CASE_ROOT)
     warnings.extend(hinge_warnings(eqs, start.xi[3:n]))
     orbit = _exact_orbit(geom, start.xi, g, eqs, warnings)
     sim_s = res.integrate_s + (lead.integrate_s if lead is not None else 0.0)
     return TranslateRun(sc, res, [g] * res.cycles, res.status, res.message, sim_s, warnings, lead_in=lead,
                         lead_in_gait=lead_gait, gait_source=source, design=design_, equilibria=eqs,
-                        requested=requested, predicted=area_rule(geom, start.xi, g, CASE_ROOT)[n:], orbit=orbit)
+                        requested=requested, predicted=area_rule(geom, centre, g, CASE_ROOT)[n:], orbit=orbit)
 
 
 def _exact_orbit(geom, xi: np.ndarray, g: Gait, eqs: list[Equilibrium], warnings: list[str]) -> PeriodicOrbit | None:
@@ -642,9 +697,51 @@ def run_analyze(sc):
     from .analysis import analyze_gait
 
     gait, src, start, warnings = scenario_gait(sc)
+    goal_mode = sc.translate is not None and sc.translate.goal is not None  # the goal mode ignores centring
+    centred = sc.gait.centered and sc.case == CASE_ROOT and not goal_mode
     return analyze_gait(sc.geometry(), sc.xi0(), gait, sc.case, name=sc.name, gait_source=src, cycle_start=start,
-                        threshold=sc.robot.singularity_threshold, warnings=warnings)
+                        threshold=sc.robot.singularity_threshold, warnings=warnings,
+                        first_order_at=sc.xi0() if centred else None)
 
 
 __all__ = ["RunResult", "TranslateRun", "ReshapeRun", "run_translate", "run_reshape", "run_analyze", "load",
-           "output_path", "check_cycles", "jsonable", "schedule_json", "scenario_gait", "MAX_CYCLES"]
+           "output_path", "check_cycles", "jsonable", "schedule_json", "write_json", "scenario_gait", "MAX_CYCLES"]
+
+
+# ---------------------------------------------------------------------------------------------------
+# figures
+
+
+def figure_marks(run: RunResult) -> dict:
+    """The marks a figure of ``run`` draws besides its data (first-order equilibrium, exact orbit, target)."""
+    if isinstance(run, TranslateRun):
+        near = run.nearest_equilibrium()
+        return {"equilibrium": None if near is None else near.hinge,
+                "exact_hinge": None if run.orbit is None else run.orbit.hinge}
+    marks = {"target": run.target if run.method != "open loop" else None}
+    if run.method == "paper":
+        marks["hinge_vicinity"] = run.sc.reshape.hinge_vicinity
+    return marks
+
+
+def paper_figure_runs(only: list[str] | None = None, progress: Progress | None = None,
+                      cancel: Cancel | None = None) -> tuple[dict, dict]:
+    """Run the shipped scenarios the paper's figures need (only those of ``only``, default all):
+    ``(runs, marks)`` keyed as :func:`trident_cli.figures.write_paper_figures` takes them."""
+    from .figures import FIGURE_RUNS, PAPER_FIGURES, PAPER_SCENARIOS
+    from .scenario import default_scenario_path
+
+    wanted = set()
+    for fig in only or PAPER_FIGURES:
+        needs, extras = FIGURE_RUNS[fig]
+        for spec in needs + extras:
+            wanted.update(k for k in spec.split("|") if k in PAPER_SCENARIOS)
+    runs_, marks = {}, {}
+    for key in sorted(wanted):
+        sc = load(default_scenario_path(PAPER_SCENARIOS[key]), "reshape" if key.startswith("fig6") or key == "fig5"
+                  else "translate")
+        run = (run_translate if sc.mode == "translate" else run_reshape)(sc, progress=progress, cancel=cancel)
+        if run.status == errors.INTERRUPTED:
+            raise Cancelled(f"interrupted while running {PAPER_SCENARIOS[key]}")
+        runs_[key], marks[key] = run.recording_data(), figure_marks(run)
+    return runs_, marks

@@ -378,6 +378,10 @@ def _result(geom, sched: _Schedule, case, choice: StepChoice, run: _Run, thresho
         nt += 1
     warns = [] if choice.met else [accuracy_warning(choice)]
     if run.status == k.STATUS_SINGULAR:
+        if not choice.met:  # the whole-cycle estimate passed through the singular posture: it says nothing
+            warns = [f"the step count ({choice.steps} per cycle) could not be checked against the accuracy target: "
+                     "the cycle's root loop reaches a singular posture, where the rates grow without bound, so "
+                     "the states just before the stop are less accurate than the target"]
         return _singular_result(geom, sched, case, choice, run, nt, threshold, t0, warns)
     xi_end = run.P[done].copy()
     if run.interrupted:

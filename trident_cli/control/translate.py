@@ -111,9 +111,9 @@ class TranslateDesign:
     kappa: Kappa  #: after the exact correction (equal to the above when exact=False)
     gait: Gait  #: Step 3-4: the canonical K1, K2 of kappa
     centered: bool
-    predicted: np.ndarray  #: (3,) first-order world displacement per cycle (area rule at the cycle start)
+    predicted: np.ndarray  #: (3,) first-order world displacement per cycle (area rule at the loop's centre)
     exact: np.ndarray  #: (3,) exact world displacement of one cycle from the cycle start
-    equilibria: list[Equilibrium]  #: Step 2, eq. (25), at the cycle start's phi_.1
+    equilibria: list[Equilibrium]  #: Step 2, eq. (25), at the loop centre's phi_.1
     iterations: int
     converged: bool
     cycle_start: np.ndarray  #: (n,) the state at which the cycles start
@@ -183,9 +183,12 @@ def design(
             kap = best[1]
             gait = Gait.from_kappa(kap, epsilon, omega)
             start = start_of_cycles(geom, xi, gait, centered, threshold)
-    predicted = area_rule(geom, start.xi, gait, CASE_ROOT)[n:]
+    # first order at the loop's centre: the cycle start, or for a centred gait the initial posture (the lead-in
+    # centres the loop there, and the heading oscillates about the initial one)
+    centre = xi if centered else start.xi
+    predicted = area_rule(geom, centre, gait, CASE_ROOT)[n:]
     exact_d = exact_displacement(geom, start.xi, gait, steps)
-    eqs = first_order_equilibria(geom, start.xi[:3], gait, CASE_ROOT) if with_equilibria else []
+    eqs = first_order_equilibria(geom, centre[:3], gait, CASE_ROOT) if with_equilibria else []
     return TranslateDesign(req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings,
                            start.lead_in)
 
