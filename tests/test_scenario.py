@@ -9,9 +9,10 @@ descriptions, CONVENTIONS.md), never the implementation's own output.
 from __future__ import annotations
 
 import builtins
-import os
 import json
 import math
+import os
+import re
 import textwrap
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from trident_cli import scenario as scn
 from trident_cli.cli import app
 from trident_cli.scenario import (
     DEFAULT_TRANSLATE,
@@ -470,9 +472,7 @@ def test_shipped_scenarios_validate_against_the_schema(cli_schema, path):
 # one paragraph naming the file and the field, never in an exception from deeper down.  The bounds
 # asserted here are the documented ones (trident_cli/scenario.py's limits and field descriptions).
 
-from trident_cli import scenario as scn  # noqa: E402
-
-BIG_DIGITS = __import__("re").compile(r"\d{40}")
+BIG_DIGITS = re.compile(r"\d{40}")
 
 
 def message_is_readable(msg: str) -> None:
@@ -654,16 +654,19 @@ def test_a_fifo_is_refused_without_blocking(tmp_path, no_hang):
     assert "pipe" in msg or "FIFO" in msg, msg
 
 
-def test_unreadable_file_names_the_permission(tmp_path):
+def test_unreadable_file_names_the_permission(tmp_path, monkeypatch):
     p = write(tmp_path, GAIT)
-    p.chmod(0)
-    try:
-        if os.access(p, os.R_OK):  # root reads anything: make the open fail another way
-            pytest.skip("running with privileges that read any file")
-        msg = error_of(p)
-        assert "permission" in msg.lower()
-    finally:
-        p.chmod(0o644)
+    real_open = os.open
+
+    def denied(path, *a, **k):
+        # chmod 0 does not stop root, who runs CI here: refuse the open the way the kernel would
+        if Path(path) == p:
+            raise PermissionError(13, "Permission denied", str(path))
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(scn.os, "open", denied)
+    msg = error_of(p)
+    assert "permission" in msg.lower() and "cannot be read" in msg, msg
 
 
 def test_path_through_a_file_is_a_clear_error(tmp_path):
@@ -986,3 +989,49 @@ def test_huge_integer_is_not_an_internal_error(tmp_path):
     msg = error_of(write(tmp_path, GAIT + "cycles = " + "1" * 5000 + "\n"))
     assert "digits" in msg
     assert "set_int_max_str_digits" not in msg  # Python's advice to programmers is not the user's fix
+
+
+@pytest.mark.parametrize("threshold", [scn.MAX_MARGIN, 2.0, 1e300])
+def test_a_threshold_that_makes_every_posture_singular_is_an_error(threshold):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario({**EXPLICIT, "robot": {"singularity_threshold": threshold}}, "t.toml")
+    assert "robot.singularity_threshold" in str(exc.value) and "sqrt(3/2)" in str(exc.value)
+
+
+def test_no_posture_reaches_the_threshold_bound(rng):
+    """The reason for the bound, checked on random postures of robots at the corners of the supported range."""
+    from trident_cli import kinematics
+    from trident_cli.geometry import Geometry
+
+    for r, l, d in [(1.0, 2.0, 1.0), (1e3, 1e3, 1.0), (1e-3, 1.0, 1.0), (1.0, 1.0, 1e-3)]:
+        geom = Geometry(r, l, d)
+        margins = [kinematics.singularity_margin(geom, rng.uniform(-np.pi, np.pi, 6)) for _ in range(400)]
+        assert max(margins) < scn.MAX_MARGIN
+        assert max(margins) > 0.9 * scn.MAX_MARGIN  # and the bound is close to what postures reach
+
+
+@pytest.mark.parametrize("hinge", [3 * math.pi, -3 * math.pi + 0.01, math.pi + 2 * math.pi * 7])
+def test_a_folded_hinge_vicinity_is_folded_modulo_two_pi(hinge):
+    with pytest.raises(ScenarioError, match="folded"):
+        parse_scenario({"reshape": {"hinge_vicinity": hinge}}, "h.toml")
+    parse_scenario({"reshape": {"hinge_vicinity": -2.7 + 2 * math.pi}})  # the paper's value, one turn on
+
+
+def test_keys_with_control_characters_are_quoted_harmlessly(tmp_path):
+    msg = error_of(write(tmp_path, '"evil\\u001b[2J" = 1\n' + GAIT))
+    assert "\x1b" not in msg and "unknown key" in msg, msg
+
+
+def test_approach_cycles_is_bounded_like_cycles(tmp_path):
+    msg = error_of(write(tmp_path, "[reshape]\napproach_cycles = " + "9" * 39 + "\n"))
+    assert "reshape.approach_cycles" in msg
+    message_is_readable(msg)
+
+
+def test_load_toml_refuses_what_load_scenario_refuses(tmp_path, no_hang):
+    """The reader other formats (sweep files) build on: the same size, kind and encoding rules."""
+    assert scn.load_toml(write_bytes(tmp_path, b"\xef\xbb\xbf" + GAIT.encode()))["gait"]["K1"] == [0, -0.69, 0]
+    assert scn.load_toml(write(tmp_path, "[sweep]\nchunk = 5\n", "sweep.toml")) == {"sweep": {"chunk": 5}}
+    for bad in (Path("/dev/zero"), tmp_path):
+        with pytest.raises(ScenarioError):
+            scn.load_toml(bad)

@@ -71,6 +71,10 @@ MAX_DIRECTION = 1e3
 #: K1 x K2 finite (1e300 entries made kappa infinite).
 MAX_GAIN = 1e6
 MAX_KAPPA = 1e12
+#: No posture's singularity margin exceeds sqrt(3/2): the proximal block's first two columns hold three unit
+#: normals, so their squared norms add up to 3 and the smaller is at most sqrt(3/2), which bounds the
+#: smallest singular value.  A threshold at or above it would call every posture singular.
+MAX_MARGIN = math.sqrt(1.5)
 #: Other tolerances and step bounds of the requests (lengths or rad).
 MAX_REQUEST_BOUND = 1e6
 #: Text fields.  The name becomes the recording's file name (`recordings/<name>.rrd`, and a temporary
@@ -120,7 +124,8 @@ def _short(value: Any) -> str:
 # ---------------------------------------------------------------------------------------------
 # angle expressions
 
-_TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?)|(pi)|(.))")
+# ASCII: float() would also take other scripts' digits, which no angle is written in
+_TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?)|(pi)|(.))", re.ASCII)
 
 
 def parse_angle(text: str) -> float:
@@ -230,7 +235,7 @@ def _within(limit: float, what: str, why: str):
     return AfterValidator(check)
 
 
-_ANGLE_WHY = (f"beyond that the float spacing of an angle is no longer small against the simulator's accuracy; "
+_ANGLE_WHY = ("beyond that the float spacing of an angle is no longer small against the simulator's accuracy; "
               "write it wrapped into [-pi, pi)")
 Angle = Annotated[
     float,
@@ -278,12 +283,13 @@ def _check_entries(values: list[float] | None, where: str, angle_at: set[int]) -
                              f"({_ANGLE_WHY})")
 
 
+_LENGTH_NOTE = (f"; within [{LENGTH_RANGE[0]:g}, {LENGTH_RANGE[1]:g}] and within a factor {MAX_LENGTH_RATIO:g} of the "
+                "other two lengths, the range in which the model's hinge analysis is measured to work")
+
+
 class Robot(_Strict):
     """Robot dimensions (lengths in the paper's unit: the body's circumradius is 1 by default)."""
 
-    _LENGTH_NOTE = (f"; within [{LENGTH_RANGE[0]:g}, {LENGTH_RANGE[1]:g}] and within a factor "
-                    f"{MAX_LENGTH_RATIO:g} of the other two lengths, the range in which the model's hinge analysis "
-                    "is measured to work")
     body_radius: float = Field(1.0, gt=0, description="distance from the body centre P to a root joint (length)"
                                + _LENGTH_NOTE, json_schema_extra={"minimum": LENGTH_RANGE[0], "maximum": LENGTH_RANGE[1]})
     link_length: float = Field(2.0, gt=0, description="length L of every link (length)" + _LENGTH_NOTE,
@@ -292,7 +298,7 @@ class Robot(_Strict):
                                 "0 < d <= L" + _LENGTH_NOTE,
                                 json_schema_extra={"minimum": LENGTH_RANGE[0], "maximum": LENGTH_RANGE[1]})
     links_per_branch: int = Field(2, ge=1, le=8, description="links N per branch (2: the paper's robot; 1: single-linked)")
-    singularity_threshold: float = Field(1e-3, gt=0, description="stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a run pass through a singular posture)")
+    singularity_threshold: float = Field(1e-3, gt=0, json_schema_extra={"exclusiveMaximum": MAX_MARGIN}, description="stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a run pass through a singular posture) and < sqrt(3/2), the most any posture's margin can be (the block's first two columns hold three unit normals), so that some posture is not singular")
 
     @field_validator("body_radius", "link_length", "wheel_offset")
     @classmethod
@@ -302,6 +308,15 @@ class Robot(_Strict):
             raise ValueError(f"must be within [{lo:g}, {hi:g}] (lengths in a unit near the body radius, as the "
                              "paper's: the singularity threshold and gait.epsilon of Case 1 are lengths in that unit "
                              "too); rescale the robot's lengths")
+        return v
+
+    @field_validator("singularity_threshold")
+    @classmethod
+    def _threshold_below_the_largest_margin(cls, v: float) -> float:
+        if not v < MAX_MARGIN:
+            raise ValueError(f"must be below sqrt(3/2) = {MAX_MARGIN:.4f}: no posture's singularity margin reaches that "
+                             "(the proximal block's first two columns hold three unit normals), so every posture would "
+                             "count as singular; the default is 1e-3")
         return v
 
     @model_validator(mode="after")
@@ -410,9 +425,8 @@ class TranslateTable(_Strict):
     def _one_request(self) -> TranslateTable:
         if (self.direction is None) == (self.goal is None):
             raise ValueError("give exactly one of direction (displacement per cycle) or goal (closed loop)")
-        if self.direction is not None:
-            if np.linalg.norm(self.direction) == 0:
-                raise ValueError("direction must not be zero")
+        if self.direction is not None and np.linalg.norm(self.direction) == 0:
+            raise ValueError("direction must not be zero")
         return self
 
     @field_validator("direction")
@@ -438,7 +452,7 @@ class ReshapeTable(_Strict):
     hinge_vicinity: Angle = Field(-2.7, description="phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad); not +-pi, where a folded hinge cannot move")
     method: Literal["paper", "exact"] = Field("paper", description="\"paper\": Procedure 2; \"exact\": closed-loop shooting on the exact per-cycle map")
     tolerance: float = Field(1e-3, gt=0, le=MAX_REQUEST_BOUND, description="\"exact\": max joint error to stop at (rad)")
-    approach_cycles: int | None = Field(None, ge=1, description="\"paper\": cycles of the M1 approach (phase A); the rest of gait.cycles is the M2 transfer. Default gait.cycles // 6: a short approach leaves the transfer enough cycles near phi_.2^# for its O(eps^3) drift to reach phi_ref")
+    approach_cycles: int | None = Field(None, ge=1, le=1_000_000, description="\"paper\": cycles of the M1 approach (phase A); the rest of gait.cycles is the M2 transfer. Default gait.cycles // 6: a short approach leaves the transfer enough cycles near phi_.2^# for its O(eps^3) drift to reach phi_ref")
 
 
 def _text_field(v: str, limit: int, forbidden: re.Pattern, what: str) -> str:
@@ -497,7 +511,9 @@ class Scenario(_Strict):
             if self.reshape.method == "paper" and self.robot.links_per_branch != 2:
                 raise ValueError("reshape.method = \"paper\" (Procedure 2) is defined for two links per branch "
                                  "(roots and hinges); use method = \"exact\" for this robot")
-            if self.reshape.method == "paper" and abs(abs(self.reshape.hinge_vicinity) - math.pi) < 0.05:
+            # folded is +-pi modulo 2 pi: 3 pi is as folded as pi
+            wrapped = (self.reshape.hinge_vicinity + math.pi) % (2 * math.pi) - math.pi
+            if self.reshape.method == "paper" and abs(abs(wrapped) - math.pi) < 0.05:
                 raise ValueError(f"reshape.hinge_vicinity = {self.reshape.hinge_vicinity:.4g} is (nearly) folded: "
                                  "at +-pi a hinge cannot move (the paper uses -2.7); choose a value at least 0.05 from "
                                  "+-pi")
@@ -557,8 +573,9 @@ def _fmt_loc(loc: tuple) -> str:
             parts.append(f"[{p}]")
         else:
             s = str(p)
-            # a key is quoted back to the user: a hostile one must not fill the message
-            parts.append(s if len(s) <= MAX_KEY_CHARS else s[:MAX_KEY_CHARS] + "...")
+            # a key is quoted back to the user: a hostile one must neither fill the message nor drive the terminal
+            s = s if len(s) <= MAX_KEY_CHARS else s[:MAX_KEY_CHARS] + "..."
+            parts.append(s if s.isprintable() else repr(s)[1:-1])
     return ".".join(parts).replace(".[", "[")
 
 
@@ -768,15 +785,20 @@ def _short_text(text: str, limit: int = 300) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+def load_toml(path: str | Path) -> dict:
+    """The TOML document of a scenario-like file (a regular file of at most :data:`MAX_FILE_BYTES`,
+    UTF-8 with or without a byte-order mark), not yet validated; raises :class:`ScenarioError`.
+    Formats built on scenario files (a sweep file) read them with this, to refuse the same inputs."""
+    p = Path(path)
+    return _parse_toml(p, _decode(p, _read_bytes(p)))
+
+
 def load_scenario(path: str | Path, *, command: str | None = None) -> Scenario:
     """Read and validate a scenario file; raises :class:`ScenarioError` with a clear message.
 
     ``command``: see :func:`parse_scenario` (the command decides the mode of a file that names none).
     """
-    p = Path(path)
-    text = _decode(p, _read_bytes(p))
-    data = _parse_toml(p, text)
-    return parse_scenario(data, str(p), command=command)
+    return parse_scenario(load_toml(path), str(Path(path)), command=command)
 
 
 def default_scenario_path(name: str) -> Path:

@@ -406,6 +406,9 @@ def exact_reshape(
         scale = min(1.0, max_block_step * m / block / float(np.max(np.abs(err))))
         goal = x[:n] + scale * err
         p, xs, ok = _shoot(geom, x, goal, p[: 6 * m], epsilon, omega, m, steps, max_gain)
+        if not np.all(np.isfinite(xs[-1])):
+            raise DesignError(f"the shooting block starting at cycle {len(schedule)} diverges (its loops are too "
+                              "large for this robot's dimensions at this epsilon); reduce gait.epsilon")
         if not ok:
             warnings.append(f"shooting did not converge in the block starting at cycle {len(schedule)}")
         th = float(x[n + 2])
@@ -456,6 +459,8 @@ def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_i
     for _ in range(max_iter):
         if f < tol:
             return p, xs, True
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(Jp))):
+            return p, xs, False  # the block's loops diverge: no step to take (and LAPACK must not see a NaN)
         step = np.linalg.lstsq(Jp, -F, rcond=None)[0]
         lam = 1.0
         while lam > 1e-3:
@@ -463,7 +468,7 @@ def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_i
             xq, Jq = run(q)
             Fq = xq[-1][:n] - goal
             fq = float(np.max(np.abs(Fq)))
-            if np.all(np.isfinite(Fq)) and fq < f:
+            if np.all(np.isfinite(Fq)) and np.all(np.isfinite(Jq)) and (fq < f or not np.isfinite(f)):
                 p, xs, Jp, F, f = q, xq, Jq, Fq, fq
                 break
             lam *= 0.5
