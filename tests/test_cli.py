@@ -336,11 +336,15 @@ def test_default_translate_moves_as_the_paper_says():
     assert d["status"] == "ok" and d["name"] == "paper-fig3-translation" and "lead_in" in d
     P = np.array(d["poincare"])
     steps = np.diff(P[:, 6:], axis=0)
-    assert np.all(steps[:, 0] < -0.09)  # about 0.098 per cycle towards -x
-    assert np.max(np.abs(steps[:, 1])) < 1e-3 and np.max(np.abs(steps[:, 2])) < 1e-3
-    # the lead-in itself turns the robot before cycle 0 (said in the JSON, and in the recording's design text)
+    np.testing.assert_allclose(steps[:, 0], -0.098, atol=5e-4)  # the README: -0.098 per cycle towards -x
+    assert np.max(np.abs(steps[:, 1])) < 5e-5 and np.max(np.abs(steps[:, 2])) < 1e-12  # README: 3e-5 and 0
+    # the lead-in itself moves and turns the robot before cycle 0 (in the JSON and the recording's design text)
     np.testing.assert_allclose(P[0, 6:], d["lead_in"]["displacement"], atol=1e-12)
-    assert abs(d["lead_in"]["displacement"][2]) > 0.1
+    np.testing.assert_allclose(d["lead_in"]["displacement"], [0.015, -0.188, 0.163], atol=5e-4)
+    # the end pose of 60 cycles, and the literal file's (the README's numbers)
+    np.testing.assert_allclose(P[-1, 6:], [-5.863, -0.189, 0.163], atol=5e-4)
+    lit = json_of(invoke(["translate", LITERAL, "--no-record", "--json"]))
+    np.testing.assert_allclose(lit["final_state"][6:], [-4.07, 4.29, -0.95], atol=5e-3)
 
 
 def test_literal_scenario_drifts_sideways(translate_default):
@@ -755,3 +759,15 @@ def test_interrupted_exits_130(monkeypatch, cmd, target):
     monkeypatch.setattr(target, interrupted)
     args = [cmd, "--json"] + (["--no-record"] if cmd == "translate" else [])
     assert_failure(invoke(args), 130, "interrupted")
+
+
+def test_default_analyze_is_centred():
+    """The default analysis (the centred Fig. 3 file): first order at the loop's centre, [pi/3, 0, -pi/3], and
+    the exact orbit close to it (the README: [0.990, -0.056, -1.052], |multipliers| 0.906-0.917)."""
+    d = json_of(invoke(["analyze", "--json"]))
+    np.testing.assert_allclose(d["equilibrium"]["hinge"], [math.pi / 3, 0, -math.pi / 3], atol=1e-9)
+    np.testing.assert_allclose(d["predicted_displacement_per_cycle"], [-0.1005, 0, 0], atol=5e-5)
+    c = d["exact_cycle"]
+    np.testing.assert_allclose(c["hinge"], [0.990, -0.056, -1.052], atol=5e-4)
+    m = sorted(c["multipliers_abs"])
+    assert m[0] == pytest.approx(0.906, abs=5e-4) and m[-1] == pytest.approx(0.917, abs=5e-4)
