@@ -408,6 +408,6 @@ def test_an_even_split_shows_the_first_order_limit():
     against 0.0017 rad for the default 20 + 100."""
     r = reshape.procedure2(Geometry(), XI0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
     dist, warns, plan = r.distances, r.warnings, r.plan
-    assert 0.1 < dist["ref"][-1] < 0.3
+    assert dist["ref"][-1] == pytest.approx(0.217, abs=5e-4)  # the README's table
     assert plan["switch_residual"] < plan["switch_residual_first_order_plan"]
     assert any("solved only to" in w for w in warns)
