@@ -95,13 +95,14 @@ def test_real_signal_mid_run(tmp_path, sig, code, word):
     # warm the compiled code's cache so that the run is under way when the signal comes
     subprocess.run(_trident() + ["translate", "--cycles", "1", "--no-record"], cwd=tmp_path, capture_output=True,
                    timeout=300)
-    rc, so, se = _run_and_signal(["translate", "--cycles", "1000000", "--out", str(out), "--json"], sig, None, 3.0,
+    rc, so, se = _run_and_signal(["translate", "--cycles", "1000000", "--out", str(out), "--json"], sig, None, 4.0,
                                  tmp_path)
     assert rc == code, (rc, so[-500:], se[-500:])
     assert "Traceback" not in se
     d = json.loads(so)  # exactly one JSON object
     assert d["status"] == "interrupted" and word in d["message"]
-    assert 0 < d["cycles"] < 1_000_000
+    # (how far it got depends on the machine's load; the in-process test above pins the chunk it stops after)
+    assert 0 <= d["cycles"] < 1_000_000 and len(d["poincare"]) == d["cycles"] + 1
     assert d["recording"] == str(out) and out.stat().st_size > 0
     assert not list(tmp_path.glob(".*.tmp"))
 
