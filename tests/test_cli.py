@@ -771,3 +771,32 @@ def test_default_analyze_is_centred():
     np.testing.assert_allclose(c["hinge"], [0.990, -0.056, -1.052], atol=5e-4)
     m = sorted(c["multipliers_abs"])
     assert m[0] == pytest.approx(0.906, abs=5e-4) and m[-1] == pytest.approx(0.917, abs=5e-4)
+
+
+def test_analyze_reports_every_exact_orbit(analyze_default):
+    """The closed-form maps give all 2^3 orbits of the literal Fig. 3 gait; the one Newton's route converges to
+    (exact_cycle) is among them, to 1e-6 in the hinges and the multipliers, and it is the only stable one."""
+    d = analyze_default
+    cycles = d["exact_cycles"]
+    assert len(cycles) == 8 and sum(c["stable"] for c in cycles) == 1
+    stable = next(c for c in cycles if c["stable"])
+    np.testing.assert_allclose(stable["hinge"], d["exact_cycle"]["hinge"], atol=1e-6)
+    np.testing.assert_allclose(sorted(stable["multipliers_abs"]), sorted(d["exact_cycle"]["multipliers_abs"]),
+                               atol=1e-6)
+    # L = 2d: the folded hinge -pi is a fixed point of every branch's map; the maps are hyperbolic
+    for b in d["branch_maps"]:
+        assert b["class"] == "hyperbolic" and abs(abs(b["fixed_points"][1]) - math.pi) < 1e-9
+        assert b["multipliers"][0] * b["multipliers"][1] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_analyze_case1_reports_root_maps(tmp_path):
+    d = json_of(invoke(["analyze", SCEN / "paper_fig5_hinge_convergence.toml", "--json"]))
+    assert d["exact_cycles"] == [] and len(d["root_maps"]) == 3 and len(d["branch_maps"]) == 3
+    assert "Case 1" in d["exact_maps_reason"]
+
+
+def test_analyze_n3_says_why_no_maps(tmp_path):
+    doc = ('name = "n3"\n[robot]\nlinks_per_branch = 3\n[initial]\nshape = ["pi/2", 0, "-pi/2", 0, 0, 0, 0, 0, 0]\n'
+           '[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n')
+    d = json_of(invoke(["analyze", scenario_file(tmp_path, doc), "--json"]))
+    assert d["branch_maps"] == [] and "two links per branch" in d["exact_maps_reason"]

@@ -8,6 +8,7 @@ Pure numerics: a geometry, a state and a gait in (:func:`analyze_gait`), an :cla
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +57,26 @@ class AnalysisReport:
     exact_reason: str | None
     warnings: list[str] = field(default_factory=list)
     loop_min_margin: float | None = None  #: Case 2: the smallest margin on the roots' loop
+    exact_maps: Any = None  #: the closed-form one-cycle maps (:class:`trident_cli.maps.GaitAnalysis`), N = 2
+    exact_maps_reason: str | None = None  #: why there are none (N != 2), or what their status means
+
+    def maps_json(self) -> dict:
+        """The closed-form maps' part of the JSON: every exact orbit and every branch's map (Case 2), the roots'
+        and hinges' maps (Case 1: no orbit, the roots drift)."""
+        m = self.exact_maps
+        if m is None:
+            return {"exact_cycles": [], "branch_maps": [], "root_maps": [], "exact_maps": None,
+                    "exact_maps_reason": self.exact_maps_reason}
+        return {"exact_cycles": [c.as_dict() for c in m.exact_cycles],
+                "branch_maps": [b.as_dict() for b in m.branch_maps],
+                "root_maps": [b.as_dict() for b in m.root_maps],
+                "exact_maps": {"status": m.status, "message": m.message, "converge_cycles": m.converge_cycles,
+                               "basins": [b.basin() for b in m.branch_maps],
+                               "displacement_per_cycle": m.displacement_per_cycle.tolist(),
+                               "margin_min": m.margin_min,
+                               "shape_change_per_cycle": None if m.shape_change_per_cycle is None
+                               else m.shape_change_per_cycle.tolist()},
+                "exact_maps_reason": self.exact_maps_reason}
 
     def as_json(self) -> dict:
         def sv(r: lie.LarcResult | None):
@@ -86,6 +107,7 @@ class AnalysisReport:
             "equilibrium": None if near is None else near.as_dict(),
             "exact_cycle": None if self.exact_cycle is None else self.exact_cycle.as_dict(),
             "exact_cycle_reason": self.exact_reason,
+            **self.maps_json(),
             "warnings": list(self.warnings),
         }
 
@@ -155,5 +177,24 @@ def analyze_gait(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, *, name
         if loop_margin <= thr:
             warnings.append(f"the root-joint loop of this gait comes to a singular posture (margin {loop_margin:.1e} "
                             f"<= threshold {thr:g}) at t = {loop_t:.4g} into the first cycle: a run stops there")
+    maps_res, maps_reason = exact_maps(geom, start, gait, case, thr)
     return AnalysisReport(name, case, xi0, larc1, larc2, margin, note, gait, src, start, predicted, exact_d,
-                          eqs, orbit, reason, warnings, loop_margin)
+                          eqs, orbit, reason, warnings, loop_margin, maps_res, maps_reason)
+
+
+def exact_maps(geom: Geometry, start: np.ndarray, gait: Gait, case: int, threshold: float):
+    """The closed-form one-cycle maps of :mod:`trident_cli.maps` from ``start``, and a note: (result or None,
+    reason).  Two links per branch only; a Case-2 loop that reaches a singular posture has no maps."""
+    from . import maps
+
+    try:
+        res = maps.analyze_gait(geom, start, gait, case, threshold=threshold)
+    except maps.MapsUnavailable as e:
+        return None, str(e)
+    if res.status != "ok":
+        return res, res.message
+    if case == CASE_BASE:
+        return res, ("Case 1: the roots' maps are state-independent Mobius maps (generically elliptic: the roots keep "
+                     "turning, see their rotation numbers); the hinges' maps hold for this roots' start only, so "
+                     "there is no periodic orbit of the shape to report")
+    return res, None

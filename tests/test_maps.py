@@ -1,0 +1,512 @@
+"""The closed-form one-cycle maps (trident_cli.maps) against independent truths: the compiled right-hand
+side of the general model (the Riccati coefficients), the general integrator (simulate._one_cycle,
+simulate.simulate: cross ratios, per-cycle agreement, decoupling, long runs), Newton shooting
+(stability.exact_periodic_orbit), the first-order equilibria (stability.first_order_equilibria), and
+step doubling of the maps' own integration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trident_cli import maps
+from trident_cli import stability as sb
+from trident_cli._kernels import rhs
+from trident_cli.gait import Gait, Kappa
+from trident_cli.geometry import VERTEX_ANGLES, Geometry
+from trident_cli.simulate import _one_cycle, choose_steps, loop_min_margin, simulate
+
+PAPER = Geometry()
+PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
+PAPER_XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+FIG5 = Gait.from_kappa(Kappa(0.5, 0.0, 0.0), 0.1, 1.0)
+ELLIPTIC_GEOM = Geometry(body_radius=1.0, link_length=2.0, wheel_offset=0.5)
+
+
+def wrap(a):
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def general_cycle(geom, xi0, gait, case):
+    """One cycle of the general integrator, its step count chosen for 1e-12 per cycle."""
+    steps = choose_steps(geom, xi0, gait, case, tol=1e-12)
+    return _one_cycle(geom, np.ascontiguousarray(xi0, dtype=float), gait, case, steps)
+
+
+def cross_ratio(z):
+    return (z[0] - z[2]) * (z[1] - z[3]) / ((z[0] - z[3]) * (z[1] - z[2]))
+
+
+def random_case2(rng, geom, min_margin=0.2):
+    """A random gait and state whose root loop stays min_margin away from singular postures
+    (checked by simulate.loop_min_margin, a route independent of maps.py)."""
+    for _ in range(200):
+        gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.05, 0.35), rng.uniform(0.5, 2.0))
+        xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 1)])
+        if loop_min_margin(geom, xi0, gait, samples=181)[0] > min_margin:
+            return gait, xi0
+    raise RuntimeError("no regular loop found")  # pragma: no cover
+
+
+# ---------------------------------------------------------------------------------------------
+# the derivation: phidot = a + b cos phi + c sin phi with the coefficients of maps.py (M1), (M2)
+
+
+def test_hinge_and_root_coefficients_match_the_general_right_hand_side(rng):
+    """(M1) for the Case-2 hinges, (M2) and (M1) for the Case-1 roots and hinges, against _kernels.rhs."""
+    from trident_cli import _maps_kernels as mk
+
+    beta = np.stack([np.cos(VERTEX_ANGLES), np.sin(VERTEX_ANGLES)])
+    for geom in (PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)):
+        rb, L, d = geom.body_radius, geom.link_length, geom.wheel_offset
+        for _ in range(5):
+            xi = rng.uniform(-np.pi, np.pi, 9)
+            u = rng.uniform(-1, 1, 3)
+            out = np.empty(9)
+            rhs(xi, u, 2, 2, rb, L, d, VERTEX_ANGLES, out, np.empty((4, 3, 2)))
+            tw, cp, sp, cf, sf = (np.empty(3) for _ in range(5))
+            coef = np.empty(9)
+            mk.twist_case2(xi[:3], u, rb, d, beta, tw, cp, sp, cf, sf)
+            mk.hinge_abc(u, tw, cp, sp, sf, rb, L, d, coef)
+            a, b, c = coef.reshape(3, 3).T
+            np.testing.assert_allclose(a + b * np.cos(xi[3:6]) + c * np.sin(xi[3:6]), out[3:6], atol=1e-12)
+            # Case 1: the compiled Case-1 right-hand side of maps (24 states: root and hinge matrices)
+            out1 = np.empty(9)
+            rhs(xi, u, 1, 2, rb, L, d, VERTEX_ANGLES, out1, np.empty((4, 3, 2)))
+            # the base velocity u of _kernels.rhs is world-frame at heading xi[8]; _case1_rhs builds u from
+            # the gait: pick the gait and time that give this u and heading (eps = 1, omega = 1, t = 0: u = K2)
+            K2 = u
+            v0 = np.stack([np.sin(xi[:3] / 2), np.cos(xi[:3] / 2)], axis=1)
+            y = np.tile(np.eye(2).ravel(), 6)
+            dy = np.empty(24)
+            mk._case1_rhs(0.0, y, np.zeros(3), K2, 1.0, 1.0, xi[8], rb, L, d, beta, v0, dy)
+            for i in range(3):
+                X_root = dy[8 * i : 8 * i + 4].reshape(2, 2)
+                X_hinge = dy[8 * i + 4 : 8 * i + 8].reshape(2, 2)
+                for X, phi, rate in ((X_root, xi[i], out1[i]), (X_hinge, xi[3 + i], out1[3 + i])):
+                    # the Riccati vector field of X at z = tan(phi/2) is (1 + z^2)/2 phidot
+                    z = np.tan(phi / 2)
+                    zdot = X[0, 1] + (X[0, 0] - X[1, 1]) * z - X[1, 0] * z * z
+                    assert zdot == pytest.approx((1 + z * z) / 2 * rate, rel=1e-11, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# Mobius structure on the general integrator
+
+
+@pytest.mark.parametrize("case,joint", [(2, 3), (2, 5), (1, 0), (1, 4)])
+def test_cross_ratio_is_preserved_by_the_general_integrator(case, joint, rng):
+    """Four starts of one joint, everything else fixed: tan(phi/2)'s cross ratio survives one cycle."""
+    geom = Geometry(0.9, 1.7, 0.6)
+    gait = Gait([0.3, -0.5, 0.2], [0.4, 0.1, -0.3], 0.25, 1.0)
+    xi = np.array([1.2, 0.1, -1.0, 0.3, -0.2, 0.5, 0.0, 0.0, 0.4])
+    starts = np.array([-2.0, -0.4, 0.9, 2.5])
+    z0, z1 = [], []
+    for s in starts:
+        x = xi.copy()
+        x[joint] = s
+        x1 = general_cycle(geom, x, gait, case)
+        z0.append(np.tan(s / 2))
+        z1.append(np.tan(x1[joint] / 2))
+    assert cross_ratio(np.array(z1)) == pytest.approx(cross_ratio(np.array(z0)), rel=1e-10)
+
+
+def test_multipliers_are_reciprocal_and_matrices_unimodular(rng):
+    for _ in range(6):
+        gait, xi0 = random_case2(rng, PAPER)
+        an = maps.analyze_gait(PAPER, xi0, gait)
+        for m in an.branch_maps:
+            assert np.linalg.det(m.matrix) == pytest.approx(1.0, abs=1e-13)
+            if m.cls == "hyperbolic":
+                assert m.multipliers[0] * m.multipliers[1] == pytest.approx(1.0, abs=1e-12)
+                assert abs(m.multipliers[0]) < 1 < abs(m.multipliers[1])
+                # each fixed point is fixed by the map
+                np.testing.assert_allclose(wrap(m.apply(m.fixed_points) - m.fixed_points), 0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# agreement with the general integrator, per cycle
+
+
+@pytest.mark.parametrize("geom", [PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6), Geometry(1.3, 1.1, 1.1)],
+                         ids=["paper", "L2_d05", "odd", "d_eq_L"])
+def test_case2_maps_agree_with_the_general_integrator_per_cycle(geom, rng):
+    for _ in range(3):
+        gait, xi0 = random_case2(rng, geom)
+        an = maps.analyze_gait(geom, xi0, gait)
+        assert an.status == "ok"
+        x1 = general_cycle(geom, xi0, gait, 2)
+        hinge = np.array([m.apply(xi0[3 + i]) for i, m in enumerate(an.branch_maps)])
+        np.testing.assert_allclose(wrap(hinge - x1[3:6]), 0, atol=1e-10)
+        np.testing.assert_allclose(xi0[6:] + an.displacement_per_cycle, x1[6:], atol=1e-10)
+        # the SE(2) element composes with the start pose to the same end pose
+        c, s = np.cos(xi0[8]), np.sin(xi0[8])
+        W = np.array([[c, -s, xi0[6]], [s, c, xi0[7]], [0, 0, 1]]) @ an.pose_step
+        np.testing.assert_allclose(W[:2, 2], x1[6:8], atol=1e-10)
+
+
+def test_case1_maps_agree_with_the_general_integrator_per_cycle(rng):
+    for geom in (PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)):
+        for _ in range(2):
+            gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.05, 0.35), rng.uniform(0.5, 2))
+            xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 3)])
+            an = maps.analyze_gait(geom, xi0, gait, case=1)
+            x1 = general_cycle(geom, xi0, gait, 1)
+            np.testing.assert_allclose(an.shape_change_per_cycle, x1[:6] - xi0[:6], atol=1e-10)
+            np.testing.assert_allclose(x1[6:], xi0[6:], atol=1e-12)  # the pose returns (reported as 0)
+            roots = np.array([m.apply(xi0[i]) for i, m in enumerate(an.root_maps)])
+            hinges = np.array([m.apply(xi0[3 + i]) for i, m in enumerate(an.branch_maps)])
+            np.testing.assert_allclose(wrap(np.r_[roots, hinges] - x1[:6]), 0, atol=1e-10)
+
+
+def test_step_doubling_of_the_maps_own_integration(rng):
+    """The matrices and pose at the chosen step count against 256 steps (twice the ladder's top rung / 2)."""
+    from trident_cli import _maps_kernels as mk
+
+    for geom in (PAPER, ELLIPTIC_GEOM):
+        for _ in range(4):
+            gait, xi0 = random_case2(rng, geom)
+            an = maps.analyze_gait(geom, xi0, gait)
+            n = 256
+            Ys, poses = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
+            mk.case2_integrate(xi0[:3], gait.K1, gait.K2, gait.epsilon, gait.omega, geom.body_radius,
+                               geom.link_length, geom.wheel_offset, mk.BETA, mk.GL_C, mk.GL_A, mk.GL_B, n, Ys, poses,
+                               np.empty(n * 6), np.empty(n * 6), np.empty(n * 6))
+            for i, m in enumerate(an.branch_maps):
+                np.testing.assert_allclose(m.matrix, Ys[n, i], atol=1e-13 * max(1, np.abs(Ys[n, i]).max()))
+            np.testing.assert_allclose(an.pose_step[:2, 2], poses[n, :2], atol=1e-13)
+            assert an.error_estimate <= maps.CYCLE_TOL
+
+
+def test_decoupling_other_branches_and_pose_unaffected():
+    """Moving one hinge's start moves nothing else after a cycle (general integrator), in Case 2."""
+    geom = Geometry(0.9, 1.7, 0.6)
+    gait = Gait([0.3, -0.5, 0.2], [0.4, 0.1, -0.3], 0.25, 1.0)
+    xi = np.array([1.2, 0.1, -1.0, 0.3, -0.2, 0.5, 0.0, 0.0, 0.4])
+    base = general_cycle(geom, xi, gait, 2)
+    for j in (3, 4, 5):
+        x = xi.copy()
+        x[j] += 1.3
+        x1 = general_cycle(geom, x, gait, 2)
+        others = [q for q in range(9) if q != j]
+        np.testing.assert_allclose(x1[others], base[others], atol=1e-11)
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's gaits
+
+
+def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one():
+    xi0 = np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0])
+    an = maps.analyze_gait(PAPER, xi0, FIG5, case=1)
+    mu_at_pi, other = [], []
+    for m in an.branch_maps:
+        assert m.cls == "hyperbolic"
+        k = int(np.argmin(np.abs(np.abs(m.fixed_points) - np.pi)))
+        assert abs(abs(m.fixed_points[k]) - np.pi) < 1e-12  # z = infinity, exact (L = 2d)
+        assert abs(m.matrix[1, 0]) < 1e-13  # affine in z
+        mu_at_pi.append(m.multipliers[k])
+        other.append(m.fixed_points[1 - k])
+    # independent model's numbers (issue 9): 0.99955, 1.00109, 0.99975; second points 3.116, -3.071, 3.124
+    np.testing.assert_allclose(mu_at_pi, [0.99955, 1.00109, 0.99975], atol=2e-5)
+    np.testing.assert_allclose(other, [3.116, -3.071, 3.124], atol=2e-3)
+    # the roots' maps are state-independent: the same from another root start
+    an2 = maps.analyze_gait(PAPER, xi0 + np.r_[0.0, 0.0, 0.0, 0.4, -0.3, 0.2, 0, 0, 0], FIG5, case=1)
+    for m1, m2 in zip(an.root_maps, an2.root_maps):
+        np.testing.assert_allclose(m1.matrix, m2.matrix, atol=1e-15)
+        assert m1.cls == "elliptic"
+
+
+def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi():
+    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
+    newton = sb.exact_periodic_orbit(PAPER, PAPER_XI0[:3], PAPER_GAIT, np.array([np.pi / 3, 0.0, -np.pi / 3]))
+    assert newton.converged
+    att = an.attracting_cycle
+    assert att is not None and att.stable
+    np.testing.assert_allclose(att.hinge, newton.hinge, atol=1e-9)
+    np.testing.assert_allclose(np.sort(att.multipliers), np.sort(newton.multipliers.real), atol=1e-9)
+    np.testing.assert_allclose(att.hinge, [1.0272, 0.2820, -1.0122], atol=1e-4)
+    np.testing.assert_allclose(np.abs(att.multipliers), [0.8948, 0.9070, 0.9407], atol=1e-4)
+    for m in an.branch_maps:
+        assert m.cls == "hyperbolic" and abs(abs(m.fixed_points[1]) - np.pi) < 1e-12
+    assert len(an.exact_cycles) == 8 and sum(c.stable for c in an.exact_cycles) == 1
+    # every orbit is a fixed point of the general integrator's hinge map
+    for c in an.exact_cycles:
+        x = np.r_[PAPER_XI0[:3], c.hinge, 0.0, 0.0, 0.0]
+        np.testing.assert_allclose(wrap(general_cycle(PAPER, x, PAPER_GAIT, 2)[3:6] - c.hinge), 0, atol=1e-10)
+    np.testing.assert_allclose(an.displacement_per_cycle, newton.displacement_per_cycle, atol=1e-10)
+    assert an.margin_min == pytest.approx(loop_min_margin(PAPER, PAPER_XI0, PAPER_GAIT)[0], rel=1e-5)
+    d = an.as_dict()
+    assert set(d["exact_cycles"][0]) >= {"hinge", "multipliers", "multipliers_abs", "stable"}
+    assert set(d["branch_maps"][0]) >= {"class", "fixed_points", "multipliers", "rotation_number"}
+
+
+def test_long_simulation_converges_to_the_attractor_at_the_reported_rate():
+    res = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 80, 2, samples_per_cycle=1)
+    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
+    dev = np.abs(wrap(res.poincare[:, 3:6] - an.attracting_cycle.hinge))
+    assert np.all(dev[-1] < 1e-2 * dev[0] + 1e-12)
+    rate = dev[-1] / dev[-2]
+    np.testing.assert_allclose(rate, an.attracting_cycle.multipliers, rtol=1e-3)
+    assert an.converge_cycles == int(np.ceil(np.log(1e-6) / np.log(max(an.attracting_cycle.multipliers))))
+
+
+# ---------------------------------------------------------------------------------------------
+# elliptic maps and rotation numbers
+
+
+def _first_elliptic(rng, min_rotation=0.0):
+    for _ in range(100):
+        gait, xi0 = random_case2(rng, ELLIPTIC_GEOM, 0.3)
+        an = maps.analyze_gait(ELLIPTIC_GEOM, xi0, gait)
+        for i, m in enumerate(an.branch_maps):
+            if m.cls == "elliptic" and abs(m.rotation_number) > min_rotation:
+                return gait, xi0, an, i
+    raise RuntimeError("no elliptic map found")  # pragma: no cover
+
+
+def test_elliptic_hinge_on_L_neq_2d_has_the_rotation_number_of_a_long_run(rng):
+    gait, xi0, an, i = _first_elliptic(rng)
+    m = an.branch_maps[i]
+    assert abs(m.trace) < 2 and m.fixed_points.size == 0 and an.attracting_cycle is None
+    assert not any(True for _ in an.exact_cycles)
+    K = 150
+    res = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=16)
+    lifted = np.unwrap(res.xi[:, 3 + i])
+    rho_sim = (lifted[-1] - lifted[0]) / (2 * np.pi * K)
+    # a circle map's lift obeys |F^K(x) - x - K rho| < 1 turn
+    assert abs(rho_sim - m.rotation_number) < 1.0 / K
+    # and the closed form predicts the run exactly, cycle by cycle, for many cycles
+    np.testing.assert_allclose(wrap(m.apply(xi0[3 + i], K) - res.poincare[-1, 3 + i]), 0, atol=1e-8)
+
+
+# ---------------------------------------------------------------------------------------------
+# first order in closed form
+
+
+def test_first_order_increment_is_a_degree_one_trigonometric_polynomial(rng):
+    for geom in (PAPER, ELLIPTIC_GEOM):
+        gait, xi0 = random_case2(rng, geom)
+        an = maps.analyze_gait(geom, xi0, gait)
+        delta = sb.hinge_increment_function(geom, xi0[:3], gait, 2)
+        grid = np.linspace(-np.pi, np.pi, 13)
+        vals = np.array(delta([grid, grid, grid]), dtype=float)
+        A, B, C = an.first_order.coefficients.T
+        pred = A[:, None] + B[:, None] * np.cos(grid) + C[:, None] * np.sin(grid)
+        np.testing.assert_allclose(pred, vals, atol=1e-12 * max(1, np.abs(vals).max()))
+
+
+def test_first_order_nearest_stable_matches_stability(rng):
+    eqs = sb.first_order_equilibria(PAPER, PAPER_XI0[:3], PAPER_GAIT, 2)
+    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
+    near = sb.nearest_stable(eqs, an.attracting_cycle.hinge)
+    np.testing.assert_allclose(an.first_order.nearest_stable, near.hinge, atol=1e-10)
+    assert an.first_order.spectral_radius == pytest.approx(near.spectral_radius, rel=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------
+# batch
+
+
+def _batch_points(rng, P):
+    geoms = [PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)]
+    pts = []
+    for p in range(P):
+        g = geoms[p % 3]
+        gait, xi0 = random_case2(rng, g, 0.05)
+        pts.append((g, gait, xi0))
+    pts.append((PAPER, PAPER_GAIT, PAPER_XI0))
+    return pts
+
+
+def _run_batch(pts, case):
+    arr = lambda f: np.array([f(g, gait, x) for g, gait, x in pts])
+    return maps.analyze_batch(arr(lambda g, *_: g.body_radius), arr(lambda g, *_: g.link_length),
+                              arr(lambda g, *_: g.wheel_offset), arr(lambda g, gait, x: x),
+                              arr(lambda g, gait, x: gait.K1), arr(lambda g, gait, x: gait.K2),
+                              arr(lambda g, gait, x: gait.epsilon), arr(lambda g, gait, x: gait.omega), case=case)
+
+
+def test_batch_case2_matches_analyze_gait_and_first_order_equilibria(rng):
+    pts = _batch_points(rng, 11)
+    b = _run_batch(pts, 2)
+    assert len(b) == len(pts) and np.all(b.status == 0)
+    for p, (g, gait, x) in enumerate(pts):
+        an = maps.analyze_gait(g, x, gait)
+        assert [maps.CLASS_NAMES[c] for c in b.branch_class[p]] == [m.cls for m in an.branch_maps]
+        np.testing.assert_allclose(b.displacement_per_cycle[p], an.displacement_per_cycle, atol=1e-14)
+        assert b.margin_min[p] == pytest.approx(an.margin_min, rel=1e-12)
+        assert b.stable[p] == (an.attracting_cycle is not None)
+        if an.attracting_cycle is not None:
+            np.testing.assert_allclose(b.hinge_fixed_point[p], an.attracting_cycle.hinge, atol=1e-14)
+            np.testing.assert_allclose(b.multipliers_abs[p], np.abs(an.attracting_cycle.multipliers), atol=1e-14)
+            assert b.converge_cycles[p] == an.converge_cycles
+        else:
+            assert np.all(np.isnan(b.hinge_fixed_point[p])) and b.converge_cycles[p] == -1
+        eqs = sb.first_order_equilibria(g, x[:3], gait, 2)
+        near = sb.nearest_stable(eqs, an.attracting_cycle.hinge if an.attracting_cycle is not None else x[3:6])
+        if near is None:
+            assert np.isnan(b.first_order_rho[p])
+        else:
+            np.testing.assert_allclose(wrap(b.first_order_hinge[p] - near.hinge), 0, atol=1e-9)
+            assert b.first_order_rho[p] == pytest.approx(near.spectral_radius, rel=1e-9)
+
+
+def test_batch_case1_matches_analyze_gait(rng):
+    pts = [(PAPER, FIG5, np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0]))]
+    for _ in range(4):
+        pts.append((ELLIPTIC_GEOM, Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.2, 1.0),
+                    rng.uniform(-np.pi, np.pi, 9)))
+    b = _run_batch(pts, 1)
+    for p, (g, gait, x) in enumerate(pts):
+        an = maps.analyze_gait(g, x, gait, case=1)
+        np.testing.assert_allclose(b.shape_change_per_cycle[p], an.shape_change_per_cycle, atol=1e-14)
+        assert [maps.CLASS_NAMES[c] for c in b.root_class[p]] == [m.cls for m in an.root_maps]
+        np.testing.assert_allclose(b.root_rotation_number[p], [m.rotation_number for m in an.root_maps], atol=1e-14)
+    assert np.all(b.folded[0] == [True, False, True])  # Fig. 5: attractors -pi, -3.071, -pi
+
+
+def _singular_roots(geom):
+    """Roots phi_.1 with phi_11, phi_21 fixed and phi_31 where the proximal determinant changes sign
+    (kinematics.proximal_block, bisection): a singular posture."""
+    from trident_cli.kinematics import proximal_block
+
+    det = lambda p3: np.linalg.det(proximal_block(geom, np.array([0.3, -0.4, p3, 0, 0, 0])))
+    grid = np.linspace(-np.pi, np.pi, 721)
+    vals = np.array([det(p) for p in grid])
+    k = int(np.flatnonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0])
+    a, b = grid[k], grid[k + 1]
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        a, b = (a, m) if np.sign(det(m)) != np.sign(det(a)) else (m, b)
+    return np.array([0.3, -0.4, 0.5 * (a + b)])
+
+
+def test_batch_status_codes_singular_and_invalid():
+    geom = PAPER
+    # a loop through a singular posture: phi_.1(T/4) = phi_.1(0) + eps (K2 - K1) = the singular roots
+    gait = Gait([0.2, -0.1, 0.3], [0.1, 0.4, -0.2], 0.3, 1.0)
+    xi_sing = np.zeros(9)
+    xi_sing[:3] = _singular_roots(geom) - gait.epsilon * (gait.K2 - gait.K1)
+    assert loop_min_margin(geom, xi_sing, gait)[0] <= 1e-3
+    pts = [(geom, gait, xi_sing), (geom, PAPER_GAIT, PAPER_XI0)]
+    b = _run_batch(pts, 2)
+    assert list(b.status) == [1, 0]
+    assert b.margin_min[0] <= 1e-3 and np.all(np.isnan(b.hinge_fixed_point[0]))
+    an = maps.analyze_gait(geom, xi_sing, gait)
+    assert an.status == "singular" and an.exact_cycles == []
+    bad = maps.analyze_batch([1.0], [2.0], [1.0], [PAPER_XI0], [[np.nan, 0, 0]], [[0, 0, 0]], [0.1], [1.0])
+    assert list(bad.status) == [2]
+
+
+def test_n_not_two_is_unavailable():
+    with pytest.raises(maps.MapsUnavailable, match="two links per branch"):
+        maps.analyze_gait(Geometry(links_per_branch=3), np.zeros(12), PAPER_GAIT)
+
+
+# ---------------------------------------------------------------------------------------------
+# closed-form simulation
+
+
+def test_closed_form_run_matches_simulate_per_cycle_and_over_the_run():
+    from trident_cli.closed_form import simulate_closed
+
+    r = simulate_closed(PAPER, PAPER_XI0, PAPER_GAIT, 200, samples_per_cycle=1)
+    assert r.status == "ok" and r.cycles == 200 and r.poincare.shape == (201, 9)
+    # per cycle: each Poincare sample is one general-integrator cycle from the previous one
+    for kk in (0, 1, 57, 199):
+        np.testing.assert_allclose(general_cycle(PAPER, r.poincare[kk], PAPER_GAIT, 2), r.poincare[kk + 1], atol=1e-10)
+    s = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 200, 2, samples_per_cycle=1)
+    np.testing.assert_allclose(r.poincare, s.poincare, atol=1e-9)  # the orbit attracts: errors do not grow
+    np.testing.assert_allclose(r.xi_end, s.xi_end, atol=1e-9)
+
+
+def test_closed_form_trajectory_samples_match_simulate_at_common_times():
+    from trident_cli.closed_form import simulate_closed
+
+    geom = Geometry(0.9, 1.7, 0.6)
+    gait = Gait([0.3, -0.5, 0.2], [0.4, 0.1, -0.3], 0.25, 1.3)
+    xi = np.array([1.2, 0.1, -1.0, 0.3, -0.2, 0.5, 0.4, -0.2, 0.4])
+    r = simulate_closed(geom, xi, gait, 6, samples_per_cycle=8, t0=0.5)
+    s = simulate(geom, xi, gait, 6, 2, samples_per_cycle=8, t0=0.5, cycle_tol=1e-12)
+    rt, st = np.round(r.t, 10), np.round(s.t, 10)
+    common = np.intersect1d(rt, st)
+    assert common.size >= 20
+    i, j = np.searchsorted(rt, common), np.searchsorted(st, common)
+    np.testing.assert_allclose(r.xi[i], s.xi[j], atol=1e-9)
+    np.testing.assert_allclose(r.u[i], s.u[j], atol=1e-14)
+
+
+def test_closed_form_hinge_angles_are_continuous_through_full_turns(rng):
+    """An elliptic hinge keeps turning: the closed form's lifted angle equals the general integrator's."""
+    from trident_cli.closed_form import simulate_closed
+
+    gait, xi0, an, i = _first_elliptic(rng, 0.02)
+    K = int(np.ceil(1.5 / abs(an.branch_maps[i].rotation_number)))
+    r = simulate_closed(ELLIPTIC_GEOM, xi0, gait, K, samples_per_cycle=1)
+    s = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=1, cycle_tol=1e-12)
+    assert abs(r.poincare[-1, 3 + i] - r.poincare[0, 3 + i]) > 2 * np.pi  # it did turn
+    np.testing.assert_allclose(r.poincare, s.poincare, atol=1e-8)
+
+
+def test_closed_form_singular_loop_stops_at_the_first_hit_like_simulate():
+    from trident_cli.closed_form import simulate_closed
+
+    gait = Gait([0.2, -0.1, 0.3], [0.1, 0.4, -0.2], 0.3, 1.0)
+    xi0 = np.zeros(9)
+    xi0[:3] = _singular_roots(PAPER) - gait.epsilon * (gait.K2 - gait.K1)
+    xi0[3:6] = [0.2, -0.3, 0.1]
+    r = simulate_closed(PAPER, xi0, gait, 10, samples_per_cycle=16)
+    s = simulate(PAPER, xi0, gait, 10, 2)
+    assert r.status == s.status == "singular" and r.cycles == s.cycles == 0
+    assert r.t_end == pytest.approx(s.t_end, abs=1e-9)
+    np.testing.assert_allclose(r.xi_end, s.xi_end, atol=1e-7)
+    assert r.t[-1] == r.t_end and np.all(np.diff(r.t) > 0)
+
+
+def test_case1_root_maps_rotation_number_against_a_long_run(rng):
+    """Case 1 roots: state-independent maps, generically elliptic; their rotation number is the roots'
+    mean drift in turns per cycle (|lift_K - K rho| < 1 turn), and their K-th power predicts the run."""
+    geom = ELLIPTIC_GEOM
+    for _ in range(40):
+        gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.3, 1.0)
+        xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), [0.0, 0.0, rng.uniform(-np.pi, np.pi)]])
+        an = maps.analyze_gait(geom, xi0, gait, case=1)
+        ell = [i for i, m in enumerate(an.root_maps) if m.cls == "elliptic" and abs(m.rotation_number) > 0.03]
+        if ell:
+            break
+    i = ell[0]
+    m = an.root_maps[i]
+    K = 120
+    res = simulate(geom, xi0, gait, K, 1, samples_per_cycle=1, cycle_tol=1e-12)
+    drift = (res.poincare[-1, i] - res.poincare[0, i]) / (2 * np.pi * K)
+    assert abs(drift - m.rotation_number) < 1.0 / K
+    np.testing.assert_allclose(wrap(m.apply(xi0[i], K) - res.poincare[-1, i]), 0, atol=1e-8)
+    for mm in an.root_maps + an.branch_maps:
+        if mm.cls in ("hyperbolic", "parabolic"):
+            assert mm.rotation_number == pytest.approx(round(mm.rotation_number), abs=1e-12)
+
+
+def test_loop_margin_against_a_dense_scan(rng):
+    """The refined loop minimum is at most a dense scan's smallest sample (both are samples of the same
+    function: ours refined) and within the scan's resolution of it."""
+    for geom in (PAPER, ELLIPTIC_GEOM):
+        for _ in range(4):
+            gait, xi0 = random_case2(rng, geom, 0.05)
+            an = maps.analyze_gait(geom, xi0, gait)
+            scan = loop_min_margin(geom, xi0, gait, samples=4001)[0]
+            assert scan - 1e-6 * max(1.0, scan) <= an.margin_min <= scan + 1e-12
+
+
+@pytest.mark.parametrize("geom", [ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)], ids=["L2_d05", "odd"])
+def test_closed_form_lifted_angles_per_cycle_on_random_gaits(geom, rng):
+    """Each Poincare sample, angles not wrapped, is one general-integrator cycle from the previous one:
+    the lift (wrapped increment + the arc's integer turns) is right for every start it meets."""
+    from trident_cli.closed_form import simulate_closed
+
+    for _ in range(3):
+        gait, xi0 = random_case2(rng, geom)
+        r = simulate_closed(geom, xi0, gait, 40, samples_per_cycle=1)
+        for kk in (0, 13, 39):
+            np.testing.assert_allclose(general_cycle(geom, r.poincare[kk], gait, 2), r.poincare[kk + 1], atol=1e-10)
