@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,7 +43,10 @@ def test_ctrl_c_keeps_a_valid_recording(tmp_path, signal_during_second_chunk):
     from rerun.chunk import RrdReader
 
     out = tmp_path / "cut.rrd"
-    r = invoke(["translate", "--cycles", "1000", "--out", out, "--json"])
+    # a Case-1 run: the general integrator, chunk by chunk (a Case-2 gait of the paper's robot takes the closed
+    # form, which runs all its cycles at once)
+    fig5 = Path(__file__).resolve().parents[1] / "scenarios" / "paper_fig5_hinge_convergence.toml"
+    r = invoke(["reshape", fig5, "--cycles", "1000", "--out", out, "--json"])
     d = assert_failure(r, 130, "interrupted")
     assert d["cycles"] == 400  # the chunk under way completes; the run stops before the next one
     assert np.array(d["poincare"]).shape == (401, 9)

@@ -181,7 +181,7 @@ def test_a_run_shorter_than_planned(sim, tmp_path):
     k, _ = _entity_rows(path, "/cycles/extra/s", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(K + 1))
     _, v = _entity_rows(path, "/log/status", "TextLog:text")
-    assert v[-1] == ["status singular: completed 6 cycles"]
+    assert v[-1] == [f"status singular: {sim.message}"] and "completed 6 cycles" in sim.message
 
 
 def test_blueprint_is_in_the_file(rrd):

@@ -217,7 +217,8 @@ def test_trajectory_bookkeeping(paper_geom, paper_xi0, paper_gait):
     """Uniform sample times, the recorded input is the gait's, Poincare rows are the states at t = kT, and
     chunking does not change anything."""
     T = paper_gait.period
-    r = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8, chunk_cycles=3)
+    r = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8, chunk_cycles=3,
+                   route="general")
     s = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8,
                    steps_per_cycle=r.steps_per_cycle)
     uniform_step(r.t)
@@ -229,7 +230,7 @@ def test_trajectory_bookkeeping(paper_geom, paper_xi0, paper_gait):
     np.testing.assert_array_equal(r.t, s.t)
     np.testing.assert_array_equal(r.xi, s.xi)
     calls = []
-    S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, chunk_cycles=3,
+    S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, chunk_cycles=3, route="general",
                progress=lambda d, n: calls.append((d, n)))
     assert calls == [(3, 7), (6, 7), (7, 7)]
 
@@ -399,3 +400,25 @@ def test_singular_start_raises(paper_geom, paper_gait, phi1, kind):
     # Case 1 is never singular: the same start runs
     r = S.simulate(paper_geom, xi0, paper_gait, cycles=1, case=1)
     assert r.status == "ok" and np.all(np.isfinite(r.xi))
+
+
+def test_routes_agree(paper_geom, paper_xi0, paper_gait):
+    """The default route (the closed-form maps, for Case 2 with two links per branch and one gait) and the
+    general integrator give the same Poincare samples and trajectory, to the general integrator's accuracy."""
+    a = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=40, case=2, samples_per_cycle=8)
+    g = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=40, case=2, samples_per_cycle=8, route="general")
+    assert a.status == g.status == "ok" and a.cycles == g.cycles == 40
+    assert "closed form" in a.message and "closed form" not in g.message
+    np.testing.assert_allclose(a.poincare, g.poincare, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.interp(g.t, a.t, a.xi[:, 4]), g.xi[:, 4], rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="route"):
+        S.simulate(paper_geom, paper_xi0, paper_gait, cycles=1, case=2, route="fast")
+
+
+def test_accuracy_keyword_sets_the_step_count(paper_geom, paper_xi0, paper_gait):
+    """A looser per-cycle accuracy takes fewer steps, and the result is as accurate as asked (against a tight run)."""
+    tight = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=20, case=2, route="general")
+    loose = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=20, case=2, route="general", accuracy=1e-7)
+    assert loose.steps_per_cycle < tight.steps_per_cycle
+    assert loose.cycle_error <= 1e-7 * max(1.0, float(np.max(np.abs(loose.xi_end))))
+    assert np.max(np.abs(loose.poincare[1] - tight.poincare[1])) <= 1e-7 * 10

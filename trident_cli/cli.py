@@ -73,6 +73,7 @@ class _Signals:
 
     def __init__(self) -> None:
         self.received: int | None = None
+        self.count = 0  #: signals received (a served viewer waits for the next one)
         self.mode = "raise"
         self.installed = False
 
@@ -85,6 +86,7 @@ class _Signals:
             self.installed = True
 
     def _handle(self, signum, frame) -> None:
+        self.count += 1
         first = self.received is None
         if first:
             self.received = signum
@@ -153,6 +155,24 @@ NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="do not write a r
 OpenOpt = Annotated[bool, typer.Option("--open", help="open the recording in the Rerun viewer")]
 FigureOpt = Annotated[Path | None, typer.Option("--figure", help="also draw the run as a figure (.png, .svg or .pdf; "
                                                 "needs the figures extra)", show_default=False)]
+_LIVE = "Live viewing"
+SpawnOpt = Annotated[bool, typer.Option("--spawn", rich_help_panel=_LIVE,
+                                        help="start a Rerun viewer (the `rerun` that comes with rerun-sdk) and stream "
+                                             "the run to it while it goes")]
+ConnectOpt = Annotated[bool, typer.Option("--connect", rich_help_panel=_LIVE,
+                                          help="stream the run while it goes to a Rerun viewer that is already running, "
+                                               "at --url")]
+UrlOpt = Annotated[str | None, typer.Option("--url", rich_help_panel=_LIVE, show_default=False,
+                                            help="the viewer's address for --connect (default: "
+                                                 "rerun+http://127.0.0.1:9876/proxy, Rerun's local address)")]
+ServeOpt = Annotated[bool, typer.Option("--serve", rich_help_panel=_LIVE,
+                                        help="serve a web viewer and stream the run to it (for a machine without a "
+                                             "display); its URL is printed on stderr; it keeps serving after the run "
+                                             "until Ctrl-C")]
+GrpcPortOpt = Annotated[int, typer.Option("--grpc-port", rich_help_panel=_LIVE, min=1, max=65535,
+                                          help="port of the viewer that --spawn starts, or of --serve's gRPC server")]
+WebPortOpt = Annotated[int, typer.Option("--web-port", rich_help_panel=_LIVE, min=1, max=65535,
+                                         help="port of --serve's web viewer")]
 
 
 class CliFailure(Exception):
@@ -278,6 +298,27 @@ class _Progress:
             self.bar.stop()
 
 
+class _PointsProgress(_Progress):
+    """The sweep's bar: points done, points per second (of this run's computing) and the time left."""
+
+    def __call__(self, done: int, total: int, stage: str | None = None) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.first = done  # reused points come first: not part of the rate
+            self.bar = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[rate]}"), TimeRemainingColumn(),
+                                console=Console(stderr=True), transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=total, rate="")
+        dt = time.perf_counter() - self.t0
+        rate = f"{(done - self.first) / dt:,.0f} points/s" if dt > 0 and done > self.first else ""
+        self.bar.update(self.task, completed=done, total=total, rate=rate)
+
+
 def _open_viewer(path: Path) -> None:
     import subprocess
 
@@ -299,8 +340,13 @@ def version() -> None:
 
 
 @app.command()
-def schema() -> None:
-    """Print the JSON Schema of the scenario format (for editors)."""
+def schema(sweep_: Annotated[bool, typer.Option("--sweep", help="the schema of sweep files instead")] = False) -> None:
+    """Print the JSON Schema of the scenario format, or with --sweep of the sweep format (for editors)."""
+    if sweep_:
+        from .sweep import sweep_schema
+
+        typer.echo(json.dumps(sweep_schema(), indent=2))
+        return
     from .scenario import json_schema
 
     typer.echo(json.dumps(json_schema(), indent=2))
@@ -377,8 +423,38 @@ def _print_analysis(rep) -> None:
         con.print(x)
     else:
         con.print(f"Exact periodic orbit: none ({rep.exact_reason})")
+    _print_maps(con, rep)
     for w in d["warnings"]:
         con.print(f"[yellow]warning:[/yellow] {w}")
+
+
+def _print_maps(con, rep) -> None:
+    from rich.table import Table
+
+    m = rep.exact_maps
+    if m is None or m.status != "ok":
+        con.print(f"Closed-form maps: none ({rep.exact_maps_reason})")
+        return
+    for title, ms in (("roots", m.root_maps), ("hinges", m.branch_maps)):
+        if not ms:
+            continue
+        t = Table(title=f"Exact one-cycle maps of the {title} (Möbius maps of tan(φ/2), closed form)",
+                  header_style="bold")
+        for col in ("branch", "class", "fixed points", "multipliers", "rotation number"):
+            t.add_column(col)
+        for i, b in enumerate(ms):
+            t.add_row(str(i + 1), b.cls, _fmt_vec(b.fixed_points, 6), _fmt_vec(b.multipliers, 6),
+                      f"{b.rotation_number + 0.0:.6g}")
+        con.print(t)
+    if m.exact_cycles:
+        t = Table(title="Every exact periodic orbit of the hinges", header_style="bold")
+        for col in ("phi_.2", "multipliers", "stable"):
+            t.add_column(col)
+        for c in m.exact_cycles:
+            t.add_row(_fmt_vec(c.hinge, 6), _fmt_vec(c.multipliers, 6), "yes" if c.stable else "no")
+        con.print(t)
+    if rep.exact_maps_reason:
+        con.print(rep.exact_maps_reason)
 
 
 @app.command()
@@ -405,27 +481,72 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
 
 
 def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | None, no_record: bool, json_: bool,
-           open_: bool, figure: Path | None = None) -> None:
-    """What `translate` and `reshape` share: load the scenario, run it, record, report, exit."""
+           open_: bool, figure: Path | None = None, live: dict | None = None) -> None:
+    """What `translate` and `reshape` share: load the scenario, run it (streaming it live when asked), record,
+    report, exit."""
 
     def body() -> None:
         from . import runs
 
         runs.check_cycles(cycles)
+        want = _live_wanted(live)
         sc = runs.load(scenario, mode)
         path = None if no_record else runs.output_path(out, sc.name)
         fig_path = None if figure is None else _figure_path(figure)
-        prog = _Progress(not json_, mode)
-        _signals.mode = "flag"
+        stream = _open_live(live, sc.name, path) if want else None  # before the run: an unreachable viewer is exit 2
         try:
-            run = (runs.run_translate if mode == "translate" else runs.run_reshape)(
-                sc, cycles=cycles, progress=prog, cancel=_signals.cancel)
+            prog = _Progress(not json_, mode)
+            _signals.mode = "flag"
+            try:
+                run = (runs.run_translate if mode == "translate" else runs.run_reshape)(
+                    sc, cycles=cycles, progress=prog, cancel=_signals.cancel, **({"live": stream} if stream else {}))
+            finally:
+                prog.close()
+            _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
+            try:
+                _conclude(mode, run, path, json_, open_, fig_path, stream)
+            except typer.Exit:
+                if stream is not None and stream.serving:
+                    _serve_until_signal(stream)
+                raise
         finally:
-            prog.close()
-        _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
-        _conclude(mode, run, path, json_, open_, fig_path)
+            if stream is not None:
+                stream.close()
 
     _guard(json_, body)
+
+
+def _live_wanted(live: dict | None) -> bool:
+    """Whether a live stream is asked for (and the live options are consistent)."""
+    if not live:
+        return False
+    chosen = [f"--{k}" for k in ("spawn", "connect", "serve") if live.get(k)]
+    if len(chosen) > 1:
+        raise errors.InvalidInput(f"{' and '.join(chosen)}: choose one of --spawn, --connect and --serve.")
+    if live.get("url") is not None and not live.get("connect"):
+        raise errors.InvalidInput(f"--url {live['url']}: the address is for --connect; add --connect (or leave --url "
+                                  "out).")
+    return bool(chosen)
+
+
+def _open_live(live: dict, name: str, path: Path | None):
+    from . import record
+
+    stream = record.LiveRecording(
+        name, path, connect=(live.get("url") or record.DEFAULT_URL) if live.get("connect") else None,
+        spawn=bool(live.get("spawn")), serve=bool(live.get("serve")), grpc_port=live.get("grpc_port", 9876),
+        web_port=live.get("web_port", 9090), on_warning=lambda m: _err(f"warning: {m}"))
+    if stream.web_url is not None:
+        _err(f"web viewer: {stream.web_url} (the run streams to it; it keeps serving after the run until Ctrl-C)")
+    return stream
+
+
+def _serve_until_signal(stream) -> None:
+    """Keep a served web viewer up after the run, until the next Ctrl-C or SIGTERM."""
+    _err(f"serving the web viewer at {stream.web_url}; press Ctrl-C to stop")
+    seen = _signals.count
+    while _signals.count == seen and stream.serving:
+        time.sleep(0.1)
 
 
 def _figure_path(figure: Path) -> Path:
@@ -443,7 +564,8 @@ def _figure_path(figure: Path) -> Path:
     return runs.output_path(figure, "figure", suffix=figure.suffix, option="--figure")
 
 
-def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_path: Path | None = None) -> NoReturn:
+def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_path: Path | None = None,
+              live=None) -> NoReturn:
     from . import record
 
     if fig_path is not None:
@@ -453,7 +575,16 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
 
     if run.status == errors.INTERRUPTED and _signals.received is not None:
         run.message = f"{_signals.what()}: " + run.message
-    if path is not None:
+    if live is not None:
+        # the stream's own warnings (e.g. a viewer that went away) join the run's, in the recording too
+        run.warnings.extend(w for w in live.warnings if w not in run.warnings)
+        try:
+            run.recording = live.finish(run.recording_data())
+        except (OSError, ValueError, RuntimeError) as e:
+            raise CliFailure(errors.INVALID_INPUT, f"--out {path}: could not write the recording ({e}).",
+                             run.as_json()) from None
+        run.warnings.extend(w for w in live.warnings if w not in run.warnings)
+    elif path is not None:
         try:
             run.recording = record.write_recording(path, run.recording_data())
         except (OSError, ValueError, RuntimeError) as e:
@@ -474,9 +605,16 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
 
 @app.command()
 def translate(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
-              json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None) -> None:
-    """Procedure 1: design a translation gait (or run an explicit one, or reach a goal), simulate, record."""
-    _drive("translate", scenario, out, cycles, no_record, json_, open_, figure)
+              json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None, spawn: SpawnOpt = False,
+              connect: ConnectOpt = False, url: UrlOpt = None, serve: ServeOpt = False, grpc_port: GrpcPortOpt = 9876,
+              web_port: WebPortOpt = 9090) -> None:
+    """Procedure 1: design a translation gait (or run an explicit one, or reach a goal), simulate, record.
+
+    With --spawn, --connect or --serve the run streams to a Rerun viewer while it goes (the file is still
+    written, unless --no-record).
+    """
+    _drive("translate", scenario, out, cycles, no_record, json_, open_, figure,
+           dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port))
 
 
 def _print_translate(sc, run, payload: dict) -> None:
@@ -515,14 +653,18 @@ def _print_translate(sc, run, payload: dict) -> None:
 
 @app.command()
 def reshape(scenario: ScenarioArg = None, out: OutOpt = None, cycles: CyclesOpt = None, no_record: NoRecordOpt = False,
-            json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None) -> None:
+            json_: JsonOpt = False, open_: OpenOpt = False, figure: FigureOpt = None, spawn: SpawnOpt = False,
+            connect: ConnectOpt = False, url: UrlOpt = None, serve: ServeOpt = False, grpc_port: GrpcPortOpt = 9876,
+            web_port: WebPortOpt = 9090) -> None:
     """Procedure 2 (or the exact method, or an explicit gait): change the shape with the pose unchanged.
 
     Procedure 2 splits gait.cycles into an M1 approach of reshape.approach_cycles (default gait.cycles // 6, a
     split tuned on the paper's problem only) and an M2 transfer; it ends with status not_reached (exit 1) when
-    its final error exceeds reshape.tolerance. method = "exact" reaches a target exactly.
+    its final error exceeds reshape.tolerance. method = "exact" reaches a target exactly. With --spawn,
+    --connect or --serve the planning's progress and then the motion stream to a Rerun viewer as they come.
     """
-    _drive("reshape", scenario, out, cycles, no_record, json_, open_, figure)
+    _drive("reshape", scenario, out, cycles, no_record, json_, open_, figure,
+           dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port))
 
 
 def _print_reshape(sc, run, payload: dict) -> None:
@@ -590,6 +732,49 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
             for w in written:
                 typer.echo(str(w))
         _finish(errors.OK, msg, json_, {"figures": [str(w) for w in written], "format": fmt})
+
+    _guard(json_, body)
+
+
+# ---------------------------------------------------------------------------------------------
+# sweep
+
+
+@app.command()
+def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a scenario file with a [sweep] table")],
+          out: Annotated[Path | None, typer.Option("--out", help="the table (default: recordings/<name>.parquet)",
+                                                   show_default=False)] = None,
+          scheduler: Annotated[str | None, typer.Option("--scheduler", help="a running Dask scheduler, e.g. "
+                                                        "tcp://host:8786 (default: a local cluster)",
+                                                        show_default=False)] = None,
+          workers: Annotated[int | None, typer.Option("--workers", min=1, max=4096, help="local worker processes "
+                                                      "(default: one per core); with --scheduler, wait for this many",
+                                                      show_default=False)] = None,
+          resume: Annotated[bool, typer.Option("--resume", help="reuse the finished chunks of an interrupted run")] = False,
+          force: Annotated[bool, typer.Option("--force", help="run over 10^9 points, or discard old chunks")] = False,
+          json_: JsonOpt = False,
+          no_record: Annotated[bool, typer.Option("--no-record", help="do not write the atlas recording")] = False,
+          ) -> None:
+    """A stability atlas of the gait space: the exact analysis of every point of a sweep, on Dask, to Parquet."""
+
+    def body() -> None:
+        from .sweep import run_sweep
+
+        prog = _PointsProgress(not json_, "sweep")
+        _signals.mode = "flag"
+        try:
+            res = run_sweep(sweep_file, out=out, scheduler=scheduler, workers=workers, resume=resume, force=force,
+                            record=not no_record, progress=prog, cancel=_signals.cancel)
+        except KeyboardInterrupt:
+            raise CliFailure(errors.INTERRUPTED, f"{_signals.what()} twice: stopped at once; the chunks finished "
+                                                 "so far are kept, run again with --resume to finish") from None
+        finally:
+            prog.close()
+        _signals.mode = "defer"
+        payload = res.as_json()
+        if not json_:
+            typer.echo(res.message)
+        _finish(res.status, res.message, json_, payload)
 
     _guard(json_, body)
 

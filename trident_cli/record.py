@@ -37,15 +37,18 @@ from __future__ import annotations
 
 import math
 import os
+import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .errors import InvalidInput
 from .geometry import VERTEX_ANGLES, Geometry, link_headings, wrap
 
-__all__ = ["RecordingData", "write_recording", "robot_frames", "cycle_start_times", "TIMELINE", "CYCLE_TIMELINE"]
+__all__ = ["RecordingData", "write_recording", "robot_frames", "cycle_start_times", "TIMELINE", "CYCLE_TIMELINE",
+           "LiveRecording", "LiveError", "DEFAULT_URL", "viewer_executable"]
 
 #: The simulation-time timeline (a duration timeline, seconds).
 TIMELINE = "sim_time"
@@ -279,13 +282,18 @@ def write_recording(path: Path, data: RecordingData) -> Path:
     return path
 
 
+_COMPUTE = object()
+
+
 class _Context:
     """What the logging steps share: the stream, the data, derived arrays and the time columns."""
 
-    def __init__(self, rr, rec, data: RecordingData) -> None:
+    def __init__(self, rr, rec, data: RecordingData, *, cycle_times=_COMPUTE, styled: set | None = None) -> None:
         self.rr = rr
         self.rec = rec
         self.data = data
+        #: entities whose static style was logged (a live recording logs each style once, chunk after chunk)
+        self.styled = set() if styled is None else styled
         self.geom = data.geometry
         self.N = data.geometry.N
         self.times = np.asarray(data.times, dtype=float)
@@ -294,8 +302,11 @@ class _Context:
         self.poincare = np.asarray(data.poincare, dtype=float)
         self.K = len(self.poincare) - 1
         self.frames = robot_frames(self.geom, self.states)
-        ct = data.cycle_times if data.cycle_times is not None else cycle_start_times(
-            self.times, self.states, self.poincare)
+        if cycle_times is not _COMPUTE:
+            ct = cycle_times  # a window of a live recording: the cycle times of the whole run so far
+        else:
+            ct = data.cycle_times if data.cycle_times is not None else cycle_start_times(
+                self.times, self.states, self.poincare)
         self.cycle_times = None if ct is None else np.asarray(ct, dtype=float)
         self.extent = _scene_extent(self.frames, data.goal)
         # the cycle index of every sample: rows in ((k-1)T, kT] belong to k, so that at cycle k the
@@ -306,6 +317,12 @@ class _Context:
         )
         self.hinge_names = [f"phi_{i + 1}{j + 1}" for j in range(1, self.N) for i in range(3)]
         self.extra_groups = sorted({name.strip("/").split("/")[0] for name in data.cycle_series})
+
+    def style(self, entity: str, archetype) -> None:
+        """Log an entity's static style, once."""
+        if entity not in self.styled:
+            self.styled.add(entity)
+            self.rec.log(entity, archetype, static=True)
 
     # time columns -----------------------------------------------------------------------------
     def sample_index(self, sl: slice = slice(None)) -> list:
@@ -324,7 +341,8 @@ class _Context:
         return cols
 
     # the blueprint ----------------------------------------------------------------------------
-    def blueprint(self):
+    def blueprint(self, *, live: bool = False):
+        """The layout; ``live``: the time cursor follows the newest data (a provisional live blueprint)."""
         rrb = self.rr.blueprint
         x0, x1, y0, y1 = self.extent
         span = max(x1 - x0, y1 - y0, 1e-6)
@@ -395,7 +413,7 @@ class _Context:
                            column_shares=[1.15, 1.0]),
             rrb.BlueprintPanel(state="collapsed"),
             rrb.SelectionPanel(state="collapsed"),
-            rrb.TimePanel(state="expanded", timeline=TIMELINE, play_state="paused"),
+            rrb.TimePanel(state="expanded", timeline=TIMELINE, play_state="following" if live else "paused"),
         )
 
 
@@ -422,9 +440,13 @@ def _strips_column(rr, strips: np.ndarray):
     return [rr.ComponentColumn(rr.LineStrips2D.descriptor_strips(), rr.components.LineStrip2DBatch(arr))]
 
 
+def _log_transform(ctx: _Context) -> None:
+    ctx.style("world", ctx.rr.Transform3D(scale=[1.0, -1.0, 1.0]))
+
+
 def _log_static(ctx: _Context) -> None:
     rr, rec, data = ctx.rr, ctx.rec, ctx.data
-    rec.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+    _log_transform(ctx)
     x0, x1, y0, y1 = ctx.extent
     span = max(x1 - x0, y1 - y0, 1e-6)
     m = 0.08 * span + 0.5
@@ -462,71 +484,73 @@ def _log_static(ctx: _Context) -> None:
                                                       radii=rr.Radius.ui_points(2.0), draw_order=15.0), static=True)
 
 
-def _log_robot(ctx: _Context) -> None:
-    rr, rec, f, N = ctx.rr, ctx.rec, ctx.frames, ctx.N
-    index = ctx.sample_index()
-    # the body: a closed triangle through the three root joints
-    v = f["vertices"]
-    body = np.concatenate([v, v[:, :1]], axis=1)
-    rec.log("world/robot/body", rr.LineStrips2D.from_fields(colors=[_BODY_COLOR], radii=BODY_RADIUS,
-                                                            draw_order=30.0), static=True)
-    rec.send_columns("world/robot/body", indexes=index, columns=_strips_column(rr, body))
-    rec.log("world/robot/vertices", rr.Points2D.from_fields(labels=["1", "2", "3"], colors=[_BODY_COLOR],
-                                                            radii=0.09, show_labels=True, draw_order=31.0),
-            static=True)
-    rec.send_columns("world/robot/vertices", indexes=index,
-                     columns=rr.Points2D.columns(positions=v.reshape(-1, 2)).partition(np.full(len(v), 3)))
-    rec.log("world/robot/centre", rr.Points2D.from_fields(colors=[_CENTRE_COLOR], radii=0.1, labels=["P"],
-                                                          draw_order=32.0), static=True)
-    rec.send_columns("world/robot/centre", indexes=index, columns=rr.Points2D.columns(positions=f["centre"]))
-    j, w, h = f["joints"], f["wheels"], f["headings"]
-    half = 0.5 * WHEEL_LENGTH * np.stack([np.cos(h), np.sin(h)], axis=-1)
-    for i in range(3):
-        color = _BRANCH_COLORS[i]
-        for k in range(N):
-            link = f"world/robot/branch{i + 1}/link{k + 1}"
-            rec.log(link, rr.LineStrips2D.from_fields(colors=[color], radii=LINK_RADIUS, draw_order=40.0),
-                    static=True)
-            rec.send_columns(link, indexes=index, columns=_strips_column(rr, j[:, i, k : k + 2, :]))
-            wheel = f"world/robot/branch{i + 1}/wheel{k + 1}"
-            seg = np.stack([w[:, i, k] - half[:, i, k], w[:, i, k] + half[:, i, k]], axis=1)
-            rec.log(wheel, rr.LineStrips2D.from_fields(colors=[_WHEEL_COLOR], radii=WHEEL_RADIUS, draw_order=45.0),
-                    static=True)
-            rec.send_columns(wheel, indexes=index, columns=_strips_column(rr, seg))
-    # the path of P so far: one segment per sample, shown from the start up to the cursor (blueprint)
-    c = f["centre"]
-    rec.log("world/path", rr.LineStrips2D.from_fields(colors=[_PATH_COLOR], radii=PATH_RADIUS, draw_order=20.0),
-            static=True)
-    if len(c) >= 2:
-        seg = np.stack([c[:-1], c[1:]], axis=1)
-        rec.send_columns("world/path", indexes=ctx.sample_index(slice(1, None)), columns=_strips_column(rr, seg))
+def _log_robot(ctx: _Context, start: int = 0, k_start: int = 0) -> None:
+    """The robot's rows ``start ..`` (and the cycle starts ``k_start ..``), their styles once."""
+    rr, rec, N = ctx.rr, ctx.rec, ctx.N
+    f = {key: v[start:] for key, v in ctx.frames.items()}
+    index = ctx.sample_index(slice(start, None))
+    if len(f["centre"]):
+        # the body: a closed triangle through the three root joints
+        v = f["vertices"]
+        body = np.concatenate([v, v[:, :1]], axis=1)
+        ctx.style("world/robot/body", rr.LineStrips2D.from_fields(colors=[_BODY_COLOR], radii=BODY_RADIUS,
+                                                                  draw_order=30.0))
+        rec.send_columns("world/robot/body", indexes=index, columns=_strips_column(rr, body))
+        ctx.style("world/robot/vertices", rr.Points2D.from_fields(labels=["1", "2", "3"], colors=[_BODY_COLOR],
+                                                                  radii=0.09, show_labels=True, draw_order=31.0))
+        rec.send_columns("world/robot/vertices", indexes=index,
+                         columns=rr.Points2D.columns(positions=v.reshape(-1, 2)).partition(np.full(len(v), 3)))
+        ctx.style("world/robot/centre", rr.Points2D.from_fields(colors=[_CENTRE_COLOR], radii=0.1, labels=["P"],
+                                                                draw_order=32.0))
+        rec.send_columns("world/robot/centre", indexes=index, columns=rr.Points2D.columns(positions=f["centre"]))
+        j, w, h = f["joints"], f["wheels"], f["headings"]
+        half = 0.5 * WHEEL_LENGTH * np.stack([np.cos(h), np.sin(h)], axis=-1)
+        for i in range(3):
+            color = _BRANCH_COLORS[i]
+            for k in range(N):
+                link = f"world/robot/branch{i + 1}/link{k + 1}"
+                ctx.style(link, rr.LineStrips2D.from_fields(colors=[color], radii=LINK_RADIUS, draw_order=40.0))
+                rec.send_columns(link, indexes=index, columns=_strips_column(rr, j[:, i, k : k + 2, :]))
+                wheel = f"world/robot/branch{i + 1}/wheel{k + 1}"
+                seg = np.stack([w[:, i, k] - half[:, i, k], w[:, i, k] + half[:, i, k]], axis=1)
+                ctx.style(wheel, rr.LineStrips2D.from_fields(colors=[_WHEEL_COLOR], radii=WHEEL_RADIUS,
+                                                             draw_order=45.0))
+                rec.send_columns(wheel, indexes=index, columns=_strips_column(rr, seg))
+    # the path of P so far: one segment per sample (from the one before), shown from the start up to the cursor
+    c = ctx.frames["centre"]
+    ctx.style("world/path", rr.LineStrips2D.from_fields(colors=[_PATH_COLOR], radii=PATH_RADIUS, draw_order=20.0))
+    first = max(start, 1)
+    if len(c) > first:
+        seg = np.stack([c[first - 1 : -1], c[first:]], axis=1)
+        rec.send_columns("world/path", indexes=ctx.sample_index(slice(first, None)), columns=_strips_column(rr, seg))
     # P at the start of every cycle (the Poincare samples), shown the same way
-    if ctx.K >= 1:
+    if ctx.K >= 1 and ctx.K >= k_start:
         ix = ctx.geom.ix
-        rec.log("world/path/cycle_starts", rr.Points2D.from_fields(colors=[(190, 250, 255)], radii=0.05,
-                                                                    draw_order=21.0),
-                static=True)
-        rec.send_columns("world/path/cycle_starts", indexes=ctx.cycle_index(np.arange(ctx.K + 1)),
-                         columns=rr.Points2D.columns(positions=ctx.poincare[:, ix : ix + 2]))
+        ctx.style("world/path/cycle_starts", rr.Points2D.from_fields(colors=[(190, 250, 255)], radii=0.05,
+                                                                      draw_order=21.0))
+        rec.send_columns("world/path/cycle_starts", indexes=ctx.cycle_index(np.arange(k_start, ctx.K + 1)),
+                         columns=rr.Points2D.columns(positions=ctx.poincare[k_start:, ix : ix + 2]))
 
 
 def _series(ctx: _Context, entity: str, name: str, color, index, values, *, width: float = 1.5,
             points: bool = False, step: bool = False) -> None:
     rr, rec = ctx.rr, ctx.rec
     if points:
-        rec.log(entity, rr.SeriesPoints(names=[name], colors=[color], marker_sizes=[2.5]), static=True)
+        ctx.style(entity, rr.SeriesPoints(names=[name], colors=[color], marker_sizes=[2.5]))
     else:
         kw = {"interpolation_mode": "StepAfter"} if step else {}
         # zoomed out, many samples share a pixel: show their min-max envelope, not their average
         # (which would flatten the oscillation within a cycle)
-        rec.log(entity, rr.SeriesLines(names=[name], colors=[color], widths=[width], aggregation_policy="MinMax",
-                                       **kw), static=True)
+        ctx.style(entity, rr.SeriesLines(names=[name], colors=[color], widths=[width], aggregation_policy="MinMax",
+                                         **kw))
     rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
 
 
-def _log_time_series(ctx: _Context) -> None:
-    N, S, U = ctx.N, ctx.states, ctx.inputs
-    index = [ctx.rr.TimeColumn(TIMELINE, duration=ctx.times)]
+def _log_time_series(ctx: _Context, start: int = 0) -> None:
+    N, S, U = ctx.N, ctx.states[start:], ctx.inputs[start:]
+    if not len(S):
+        return
+    index = [ctx.rr.TimeColumn(TIMELINE, duration=ctx.times[start:])]
     for jj in range(N):
         for i in range(3):
             label = f"phi_{i + 1}{jj + 1}"
@@ -553,18 +577,22 @@ def _shade(color, level: int):
     return tuple(int(round(c + (255 - c) * t)) for c in color)
 
 
-def _log_cycles(ctx: _Context) -> None:
+def _log_cycles(ctx: _Context, k_start: int = 0, final: bool = True) -> None:
+    """The per-cycle data: the Poincare samples ``k_start ..`` (and the displacements they complete) and,
+    when ``final``, what needs the whole run (fixed point, distances, predictions, phases, extra series)."""
     data, N, K, P = ctx.data, ctx.N, ctx.K, ctx.poincare
     ks = np.arange(K + 1)
     all_idx = ctx.cycle_index(ks)
     if K >= 1 and N > 1:
-        fixed = None if data.hinge_fixed_point is None else np.asarray(data.hinge_fixed_point, dtype=float)
+        fixed = None if data.hinge_fixed_point is None or not final else np.asarray(data.hinge_fixed_point, dtype=float)
         ends = ctx.cycle_index(np.array([0, K]))
+        new = ctx.cycle_index(ks[k_start:])
         for h, label in enumerate(ctx.hinge_names):
             i = h % 3
             level = h // 3  # 0 for phi_i2, 1 for phi_i3, ...
-            _series(ctx, f"cycles/hinge/{label}", f"{label}(kT) [rad]", _shade(_BRANCH_COLORS[i], level), all_idx,
-                    P[:, 3 + h], points=True)
+            if k_start <= K:
+                _series(ctx, f"cycles/hinge/{label}", f"{label}(kT) [rad]", _shade(_BRANCH_COLORS[i], level), new,
+                        P[k_start:, 3 + h], points=True)
             if fixed is not None:
                 _series(ctx, f"cycles/hinge/{label}_fixed", f"{label}* [rad]",
                         _shade(_BRANCH_COLORS[i], level + 2), ends, [fixed[h], fixed[h]], width=1.0)
@@ -585,18 +613,21 @@ def _log_cycles(ctx: _Context) -> None:
         ix = ctx.geom.ix
         meas = P[1:, ix : ix + 3] - P[:-1, ix : ix + 3]
         kc = ks[:-1]
-        idx = ctx.cycle_index(kc)
+        d0 = max(k_start - 1, 0)  # displacement k needs sample k + 1: the ones the new samples complete
+        idx = ctx.cycle_index(kc[d0:])
         pred = None
-        if data.predicted_displacement is not None:
+        if data.predicted_displacement is not None and final:
             pd = np.asarray(data.predicted_displacement, dtype=float)
             # a run that stopped early has fewer cycles than were planned: show the ones it made
             pred = np.broadcast_to(pd, (K, 3)) if pd.ndim == 1 else pd[:K]
-        req = None if data.requested_displacement is None else np.asarray(data.requested_displacement, dtype=float)
-        ends = ctx.cycle_index(np.array([0, K - 1])) if K > 1 else idx
+        req = (None if data.requested_displacement is None or not final
+               else np.asarray(data.requested_displacement, dtype=float))
+        ends = ctx.cycle_index(np.array([0, K - 1])) if K > 1 else ctx.cycle_index(kc)
         for c, (key, unit) in enumerate([("dx", ""), ("dy", ""), ("dtheta", " [rad]")]):
             color = _XYZ_COLORS[c]
-            _series(ctx, f"cycles/displacement/{key}/measured", f"{key} measured{unit}", color, idx, meas[:, c],
-                    width=2.0)
+            if d0 < K:
+                _series(ctx, f"cycles/displacement/{key}/measured", f"{key} measured{unit}", color, idx,
+                        meas[d0:, c], width=2.0)
             if pred is not None and len(pred):
                 _series(ctx, f"cycles/displacement/{key}/predicted", f"{key} predicted{unit}",
                         _shade(color, 2), ctx.cycle_index(kc[: len(pred)]), pred[:, c], width=1.2)
@@ -604,6 +635,8 @@ def _log_cycles(ctx: _Context) -> None:
                 vals = [req[c]] * (2 if K > 1 else 1)
                 _series(ctx, f"cycles/displacement/{key}/requested", f"{key} requested{unit}", (200, 200, 200), ends,
                         vals, width=1.0)
+    if not final:
+        return
     if data.phases:
         starts = sorted((int(k), str(name)) for k, name in data.phases)
         phase_of = np.full(K + 1, np.nan)
@@ -671,6 +704,422 @@ def _log_text(ctx: _Context) -> None:
     rec.send_columns("log/status", indexes=index, columns=rr.TextLog.columns(text=[text], level=[level]))
 
 
+# ---------------------------------------------------------------------------------------------------
+# live streaming: the same recording, sent while the run goes
+# ---------------------------------------------------------------------------------------------------
+
+#: Rerun's local gRPC address (what a viewer started with `rerun` listens on).
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+#: The longest pause between two live emissions while rows arrive (seconds).
+LIVE_EMIT_S = 0.1
+
+
+class LiveError(InvalidInput):
+    """A viewer cannot be reached, started or served (before anything ran): bad input, exit 2 at the CLI."""
+
+
+def viewer_executable() -> str | None:
+    """The ``rerun`` viewer that comes with rerun-sdk: next to the running Python, else on PATH."""
+    import shutil
+    import sys
+
+    for name in ("rerun", "rerun.exe"):
+        sibling = Path(sys.executable).with_name(name)
+        if sibling.exists():
+            return str(sibling)
+    return shutil.which("rerun")
+
+
+def _grpc_address(url: str) -> tuple[str, int]:
+    """(host, port) of a ``rerun://``, ``rerun+http://`` or ``rerun+https://`` URL ending in ``/proxy``."""
+    from urllib.parse import urlsplit
+
+    try:
+        u = urlsplit(url)
+        port = u.port
+    except ValueError as e:
+        raise LiveError(f"--url {url}: not a Rerun address ({e}); give e.g. {DEFAULT_URL}.") from None
+    if u.scheme not in ("rerun", "rerun+http", "rerun+https") or not u.hostname or u.path.rstrip("/") != "/proxy":
+        raise LiveError(f"--url {url}: not a Rerun viewer address; give one of the form {DEFAULT_URL} "
+                        "(scheme rerun://, rerun+http:// or rerun+https://, path /proxy).")
+    return u.hostname, port or (443 if u.scheme == "rerun+https" else 9876 if u.scheme == "rerun" else 80)
+
+
+def _reachable(host: str, port: int, timeout: float) -> str | None:
+    """None if something accepts a TCP connection at host:port, else the reason."""
+    import socket
+
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return None
+    except OSError as e:
+        return e.strerror or str(e) or type(e).__name__
+
+
+class _Tee:
+    """Every logging call to each stream in turn: the file and the viewer get the same messages, in the same
+    order; a viewer that went away is dropped without touching the file's stream."""
+
+    def __init__(self, streams: list) -> None:
+        self.streams = streams
+
+    def _all(self, name: str, *args, **kw) -> None:
+        for s in list(self.streams):
+            getattr(s, name)(*args, **kw)
+
+    def log(self, *args, **kw) -> None:
+        self._all("log", *args, **kw)
+
+    def send_columns(self, *args, **kw) -> None:
+        self._all("send_columns", *args, **kw)
+
+    def send_recording_name(self, *args, **kw) -> None:
+        self._all("send_recording_name", *args, **kw)
+
+    def send_blueprint(self, *args, **kw) -> None:
+        self._all("send_blueprint", *args, **kw)
+
+
+class LiveRecording:
+    """A recording streamed to a Rerun viewer while the run goes, and written to a file at the same time.
+
+    One logging call goes to two :class:`rerun.RecordingStream` objects with the same application and
+    recording id: one saves to a temporary file next to ``path`` (renamed onto it by :meth:`finish`, as
+    :func:`write_recording` does), the other streams to the viewer (``connect``: a running viewer's gRPC
+    address; ``spawn``: a viewer started here; ``serve``: a gRPC server and a web viewer hosted here).  So the
+    file and the stream hold the same rows and the same blueprints.  What is sent when:
+
+    * :meth:`start` -- the recording name, the mirrored world frame and a provisional blueprint (the layout
+      of what the run is expected to show);
+    * :meth:`progress` -- planning progress, as text (``log/planning``, on ``sim_time`` at the start and on
+      the ``planning`` sequence timeline);
+    * :meth:`add` -- the trajectory and the Poincare samples as the simulation produces
+      them, sent at most every :data:`LIVE_EMIT_S` seconds: the robot, its path, the time series, the hinges
+      at the section, the displacement per cycle (rows that may still change -- the last one -- wait);
+    * :meth:`finish` -- with the run's :class:`RecordingData`: the rows not yet sent, everything that needs
+      the whole run (grid, goal, fixed point, distances, predictions, phases, design, status) and the final
+      blueprint (the same as :func:`write_recording`'s).  The rows sent before must be the beginning of the
+      data's rows; they are checked, and a difference is reported in :attr:`warnings`.
+
+    A viewer that goes away mid-run is noticed (its address stops answering, or a flush fails): the stream
+    to it stops, the run and the file go on, and a warning says so (:attr:`warnings`, and ``on_warning``).
+    """
+
+    def __init__(self, name: str, path: Path | None = None, *, connect: str | None = None, spawn: bool = False,
+                 serve: bool = False, grpc_port: int = 9876, web_port: int = 9090, on_warning=None,
+                 probe_timeout: float = 2.0) -> None:
+        import rerun as rr
+
+        if sum(map(bool, (connect, spawn, serve))) > 1:
+            raise LiveError("choose one of --spawn, --connect and --serve.")
+        self.name = name
+        self.path = None if path is None else Path(path)
+        self.warnings: list[str] = []
+        self.on_warning = on_warning
+        self.web_url: str | None = None
+        self.url: str | None = None
+        self.kind = "connect" if connect else "spawn" if spawn else "serve" if serve else None
+        self._address: tuple[str, int] | None = None
+        self._finished = False
+        self._viewer = None
+        self._file = None
+        self._tmp: Path | None = None
+        rid = str(uuid.uuid4())
+        cfg = rr.ChunkBatcherConfig(flush_tick=LIVE_EMIT_S)
+        if connect:
+            self.url = connect
+            self._address = _grpc_address(connect)
+            why = _reachable(*self._address, probe_timeout)
+            if why is not None:
+                raise LiveError(f"--connect: no Rerun viewer answers at {connect} ({why}). Start one first "
+                                f"(`rerun` listens on {DEFAULT_URL}), give its address with --url, or use --spawn "
+                                "to start one, or --serve for a web viewer. Nothing was run.")
+        elif spawn:
+            exe = viewer_executable()
+            if exe is None:
+                raise LiveError("--spawn: the Rerun viewer executable `rerun` (part of rerun-sdk) was found neither "
+                                "next to this Python nor on PATH; reinstall rerun-sdk, or start a viewer yourself "
+                                "and use --connect. Nothing was run.")
+            self.url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+            self._address = ("127.0.0.1", grpc_port)
+            if _reachable(*self._address, 0.5) is not None:  # else: a viewer already listens there, use it
+                try:
+                    rr.spawn(port=grpc_port, connect=False, executable_path=exe, detach_process=True)
+                except Exception as e:  # noqa: BLE001 - whatever the spawn says, one paragraph for the user
+                    raise LiveError(f"--spawn: could not start the Rerun viewer {exe} ({e}). Nothing was run.") from None
+                why = _reachable(*self._address, probe_timeout)
+                if why is not None:
+                    raise LiveError(f"--spawn: the Rerun viewer {exe} did not start listening on {self.url} ({why}); "
+                                    "is a graphics driver missing? Nothing was run.")
+        try:
+            if self.kind is not None:
+                self._viewer = rr.RecordingStream(name, recording_id=rid, batcher_config=cfg)
+                if self.kind == "serve":
+                    for port, what in ((grpc_port, "gRPC"), (web_port, "web viewer")):
+                        if _reachable("127.0.0.1", port, 0.3) is None:
+                            raise LiveError(f"--serve: port {port} (for the {what}) is already in use; stop what "
+                                            "listens there or choose other ports (--grpc-port, --web-port). "
+                                            "Nothing was run.")
+                    self.url = self._viewer.serve_grpc(grpc_port=grpc_port)
+                    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=self.url)
+                    from urllib.parse import quote
+
+                    self.web_url = f"http://127.0.0.1:{web_port}/?url={quote(self.url, safe='')}"
+                else:
+                    self._viewer.connect_grpc(self.url)
+            if self.path is not None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.tmp")
+                self._file = rr.RecordingStream(name, recording_id=rid, batcher_config=cfg)
+                self._file.save(self._tmp)
+        except LiveError:
+            self.close()
+            raise
+        except Exception as e:  # noqa: BLE001
+            self.close()
+            raise LiveError(f"could not open the live stream ({type(e).__name__}: {e}). Nothing was run.") from None
+        self.rec = _Tee([s for s in (self._file, self._viewer) if s is not None])
+        self.styled: set = set()
+        self._n = 0  # rows known (the last one may still change)
+        self._sent = 0  # rows sent
+        self._k_sent = 0  # Poincare samples sent (0 until there is a complete cycle)
+        self._T = np.empty(0)
+        self._X = np.empty((0, 0))
+        self._U = np.empty((0, 3))
+        self._P: list[np.ndarray] = []
+        self._sent_cycle: list[np.ndarray] = []
+        self._last_emit = 0.0
+        self._planning = 0
+        self._data: RecordingData | None = None
+
+    # ----------------------------------------------------------------------------------------------
+    @property
+    def streaming(self) -> bool:
+        """True while the viewer stream is open."""
+        return self._viewer is not None
+
+    @property
+    def serving(self) -> bool:
+        return self.kind == "serve" and self._viewer is not None
+
+    def warn(self, message: str) -> None:
+        if message not in self.warnings:
+            self.warnings.append(message)
+            if self.on_warning is not None:
+                self.on_warning(message)
+
+    def _viewer_gone(self, why: str) -> None:
+        if self._viewer is None:
+            return
+        viewer, self._viewer = self._viewer, None
+        self.rec.streams = [s for s in self.rec.streams if s is not viewer]
+        try:
+            viewer.disconnect()
+        except Exception:  # noqa: BLE001, S110 - it is gone already
+            pass
+        where = self.url or "the viewer"
+        self.warn(f"the Rerun viewer at {where} went away during the run ({why}) after {self._sent} samples and "
+                  f"{max(self._k_sent - 1, 0)} cycles; streaming stopped there, the run went on"
+                  + (f" and the recording {self.path} holds all of it" if self.path is not None else
+                     " (no file: --no-record)"))
+
+    def _check_viewer(self) -> None:
+        if self._viewer is None or self._address is None:
+            return
+        why = _reachable(*self._address, 0.5)
+        if why is not None:
+            self._viewer_gone(f"its address stopped answering: {why}")
+
+    def _flush(self) -> None:
+        for s in self.rec.streams:
+            try:
+                s.flush(timeout_sec=0.0)  # start sending now, do not wait
+            except Exception as e:  # noqa: BLE001
+                if s is self._viewer:
+                    self._viewer_gone(str(e))
+                else:
+                    raise
+
+    # ----------------------------------------------------------------------------------------------
+    def start(self, preview: RecordingData) -> None:
+        """The recording's name, the world frame and a provisional blueprint from ``preview`` (what the run is
+        expected to show: its start posture, the expected extent, the planned cycles)."""
+        import rerun as rr
+
+        ctx = _Context(rr, self.rec, preview, styled=self.styled)
+        self.rec.send_recording_name(self.name)
+        _log_transform(ctx)
+        self.rec.send_blueprint(ctx.blueprint(live=True), make_active=True, make_default=True)
+        self._geom, self._case = preview.geometry, preview.case
+        n = preview.geometry.n_state
+        self._X = np.empty((0, n))
+        self._flush()
+
+    def progress(self, done: int, total: int, stage: str | None = None) -> None:
+        """Planning progress (a named ``stage``) as a text log; cycle progress shows as motion instead."""
+        import rerun as rr
+
+        if stage is None or self._finished:
+            return
+        now = time.monotonic()
+        if done not in (1, total) and now - self._last_emit < LIVE_EMIT_S:
+            return
+        self._last_emit = now
+        self._planning += 1
+        text = f"{stage}: {done} of {total}"
+        self.rec.send_columns("log/planning", indexes=[rr.TimeColumn("planning", sequence=[self._planning]),
+                                                       rr.TimeColumn(TIMELINE, duration=[0.0])],
+                              columns=rr.TextLog.columns(text=[text], level=["INFO"]))
+        self._flush()
+        self._check_viewer()
+
+    def add(self, first: int | None = None, t=None, xi=None, u=None, k0: int | None = None, poincare=None, *,
+            emit: bool = True) -> None:
+        """Trajectory rows ``first ..`` of the recording (they replace the rows known from ``first`` on) and
+        Poincare samples ``k0 ..``; sent (``emit``) when :data:`LIVE_EMIT_S` has passed since the last emission."""
+        if self._finished:
+            return
+        if first is not None and len(t):
+            first = int(first)
+            if first < self._sent:
+                raise ValueError(f"rows from {first}: rows up to {self._sent} were sent already")
+            end = first + len(t)
+            if end > len(self._T):
+                cap = max(end, 2 * len(self._T), 256)
+                T, X, U = np.empty(cap), np.empty((cap, self._X.shape[1])), np.empty((cap, 3))
+                T[: self._n], X[: self._n], U[: self._n] = self._T[: self._n], self._X[: self._n], self._U[: self._n]
+                self._T, self._X, self._U = T, X, U
+            self._T[first:end], self._X[first:end], self._U[first:end] = t, xi, u
+            self._n = end
+        if k0 is not None:
+            if int(k0) < self._k_sent:
+                raise ValueError(f"Poincare samples from {k0}: samples up to {self._k_sent} were sent already")
+            del self._P[int(k0):]
+            self._P.extend(np.array(row, dtype=float) for row in np.asarray(poincare, dtype=float))
+        if emit:
+            self._maybe_emit()
+
+    def send(self) -> None:
+        """Send what is known now (e.g. when a simulation ended), whenever the last emission was."""
+        if not self._finished:
+            self._maybe_emit(force=True)
+
+    @property
+    def known(self) -> tuple[int, int]:
+        """(trajectory rows, Poincare samples) received so far."""
+        return self._n, len(self._P)
+
+    def _maybe_emit(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last_emit < LIVE_EMIT_S:
+            return
+        self._last_emit = now
+        self._emit()
+        self._flush()
+        self._check_viewer()
+
+    def _emit(self) -> None:
+        """Send the rows known except the last (it may change) and the Poincare samples known."""
+        import rerun as rr
+
+        settled = self._n - 1
+        if settled <= self._sent and len(self._P) <= self._k_sent:
+            return
+        T, X = self._T[: self._n], self._X[: self._n]
+        P = np.array(self._P) if self._P else np.empty((0, X.shape[1]))
+        ct = cycle_start_times(T, X, P) if len(P) else None
+        a0 = max(self._sent - 1, 0)
+        hi = max(settled, self._sent)
+        win = RecordingData(name=self.name, geometry=self._geom, case=self._case, times=T[a0:hi],
+                            states=X[a0:hi], inputs=self._U[a0:hi], poincare=P if len(P) else X[:1])
+        ctx = _Context(rr, self.rec, win, cycle_times=ct, styled=self.styled)
+        start = self._sent - a0
+        if hi > self._sent:
+            _log_robot(ctx, start=start, k_start=self._k_sent if len(P) else 10**12)
+            _log_time_series(ctx, start=start)
+            self._sent_cycle.append(np.full(hi - self._sent, -1) if ctx.sample_cycle is None
+                                    else ctx.sample_cycle[start:])
+            self._sent = hi
+        elif len(P):
+            _log_robot(ctx, start=len(ctx.times), k_start=self._k_sent)
+        if len(P) >= 2:
+            _log_cycles(ctx, k_start=self._k_sent, final=False)
+            self._k_sent = len(P)
+
+    # ----------------------------------------------------------------------------------------------
+    def finish(self, data: RecordingData) -> Path | None:
+        """Send what is left of ``data`` and the final blueprint; write the file (renamed onto ``path``) and
+        return its path (None without a file).  The viewer stream stays open until :meth:`close`."""
+        import rerun as rr
+        from rerun.error_utils import catch_and_log_exceptions
+
+        _check(data)
+        if self._finished:
+            raise RuntimeError("this live recording is finished already")
+        self._finished = True
+        try:
+            with catch_and_log_exceptions(context="trident.record.live", strict=True):
+                ctx = _Context(rr, self.rec, data, styled=self.styled)
+                n, k = self._sent, self._k_sent
+                same = (len(ctx.times) >= n and np.array_equal(ctx.times[:n], self._T[:n])
+                        and np.array_equal(ctx.states[:n], self._X[:n]) and np.array_equal(ctx.inputs[:n], self._U[:n])
+                        and (k == 0 or np.array_equal(ctx.poincare[:k], np.array(self._P[:k]))))
+                if same and n:
+                    sent_cycle = np.concatenate(self._sent_cycle)
+                    mine = np.full(n, -1) if ctx.sample_cycle is None else ctx.sample_cycle[:n]
+                    same = np.array_equal(sent_cycle, mine)
+                if not same:
+                    self.warn("the live stream's first samples differ from the run's final data (a bug in trident; "
+                              "please report it): the recording holds both")
+                self.rec.send_blueprint(ctx.blueprint(), make_active=True, make_default=True)
+                _log_static(ctx)
+                _log_robot(ctx, start=min(n, len(ctx.times)), k_start=k)
+                _log_time_series(ctx, start=min(n, len(ctx.times)))
+                _log_cycles(ctx, k_start=k, final=True)
+                _log_text(ctx)
+            self._data = data
+            if self._file is not None:
+                self._file.flush()
+                self._file.disconnect()
+                self._file = None
+                self.rec.streams = [s for s in self.rec.streams if s is self._viewer]
+                if not self._tmp.exists() or self._tmp.stat().st_size == 0:
+                    raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable "
+                                       "RERUN=off?)")
+                os.replace(self._tmp, self.path)
+                self._tmp = None
+        except BaseException:
+            self.close()
+            raise
+        if self._viewer is not None:
+            self._check_viewer()
+        if self._viewer is not None:
+            try:
+                self._viewer.flush(timeout_sec=5.0)
+            except Exception as e:  # noqa: BLE001
+                self._viewer_gone(f"the last data could not be sent: {e}")
+        return self.path
+
+    def close(self) -> None:
+        """End the stream (and a served viewer); without :meth:`finish`, remove the temporary file."""
+        for s in (self._file, self._viewer):
+            if s is not None:
+                try:
+                    s.disconnect()
+                except Exception:  # noqa: BLE001, S110 - closing anyway
+                    pass
+        self._file = self._viewer = None
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
+            self._tmp = None
+
+    def __enter__(self) -> LiveRecording:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 # ---- sweep atlas ----
 # The atlas recording of `trident sweep` (trident_cli.sweep computes the table and its summary; this
 # section only draws them).  Entity paths: atlas/<group>/stability/{unfolded_stable,folded,not_stable,
@@ -702,7 +1151,7 @@ def _atlas_norm(v: np.ndarray, lo: float, hi: float) -> np.ndarray:
 def _atlas_thin(idx: np.ndarray) -> np.ndarray:
     if idx.size <= ATLAS_MAX_POINTS:
         return idx
-    return idx[:: int(math.ceil(idx.size / ATLAS_MAX_POINTS))]
+    return idx[:: math.ceil(idx.size / ATLAS_MAX_POINTS)]
 
 
 def _atlas_slug(label: str) -> str:
@@ -738,13 +1187,13 @@ def _atlas_markdown(info: dict) -> str:
                          f", speed {p['speed']:.4g}{mm}")
         lines.append("")
     lines += ["## Legend", "",
-              "- sphere views: each point is a kappa direction (k12, k23, k31 on the x, y, z axes; the arrows are "
-              "the axes); the big yellow point is the paper's kappa",
-              "- stability: unfolded stable points coloured by max |mu| (yellow: fastest attraction, purple: slowest); "
-              "small grey: stable but a hinge attracted to the folded posture +-pi; small white: not stable; red: "
-              "singular root loop; magenta: invalid",
-              "- speed: every analysed point coloured by |(dx, dy)| / T (yellow: fastest); unfolded stable points drawn "
-              "larger", ""]
+              ("- sphere views: each point is a kappa direction (k12, k23, k31 on the x, y, z axes; the arrows are "
+               "the axes); the big cyan point is the paper's kappa"),
+              ("- stability: unfolded stable points coloured by log10(1 - max |mu|) (yellow: fastest attraction, "
+               "purple: slowest; 2nd to 98th percentile); small grey: stable but a hinge attracted to the folded "
+               "posture +-pi; small white: not stable; red: singular root loop; magenta: invalid"),
+              ("- speed: every analysed point coloured by |(dx, dy)| / T (yellow: fastest); unfolded stable points "
+               "drawn larger"), ""]
     return "\n".join(lines)
 
 
@@ -764,9 +1213,9 @@ def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict
                                         radii=radius), static=True)
 
     st = f"{base}/stability"
-    lo, hi = ranges["mult"]
+    lo, hi = ranges["rate"]
     points(f"{st}/unfolded_stable", sel[ok & ustable[sel]],
-           lambda i: _atlas_cmap(_atlas_norm(hi - cols["max_mult"][i], 0.0, hi - lo)), 0.022)
+           lambda i: _atlas_cmap(_atlas_norm(cols["rate"][i], lo, hi)), 0.022)
     points(f"{st}/folded", sel[ok & stable[sel] & ~ustable[sel]], (110, 110, 110), 0.011)
     points(f"{st}/not_stable", sel[ok & ~stable[sel]], (235, 235, 235), 0.011)
     points(f"{st}/singular", sel[status[sel] == "singular"], (255, 40, 40), 0.02)
@@ -777,7 +1226,7 @@ def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict
     points(f"{sp}/unfolded_stable", sel[ok & ustable[sel]],
            lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.022)
     for v in (st, sp):
-        rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(255, 220, 0)], radii=0.05, labels=["paper"],
+        rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(0, 230, 255)], radii=0.05, labels=["paper"],
                                           show_labels=True), static=True)
         rec.log(f"{v}/axes", axes, static=True)
     return [rrb.Spatial3DView(origin=f"/{st}", name=f"max |mu| -- {ranges['label']}"),
@@ -805,14 +1254,14 @@ def _atlas_grid(rr, rec, table, info: dict, cols: dict) -> list:
         # axis labels: rows are the first axis (top to bottom), columns the second (left to right)
         rows = sorted({0, n0 // 2, n0 - 1})
         colsx = sorted({0, n1 // 2, n1 - 1})
-        pos = [(-0.5, r + 0.5) for r in rows] + [(c + 0.5, n0 + 0.5) for c in colsx]
+        pos = [(-0.5, r + 0.5) for r in rows] + [(c + 0.5, n0 + 1.5) for c in colsx]
         labels = [f"{a0['key']} = {v0[r]:.4g}" for r in rows] + [f"{a1['key']} = {v1[c]:.4g}" for c in colsx]
         rec.log(f"{ent}/axis_labels", rr.Points2D(pos, labels=labels, radii=0.01, colors=[(255, 255, 255)] * len(pos),
                                                   show_labels=True), static=True)
         what = "max |mu| of unfolded stable points (yellow: fastest attraction; grey: none)" if invert else \
             "speed (yellow: fastest; grey: not ok)"
-        views.append(rrb.Spatial2DView(origin=f"/{ent}",
-                                       name=f"{what}; rows {a0['key']} {lo:.3g}..{hi:.3g}"[:120]))
+        views.append(rrb.Spatial2DView(origin=f"/{ent}", name=f"{what}, {lo:.4g} .. {hi:.4g}; rows: {a0['key']}, "
+                                                               f"columns: {a1['key']}"))
     return views
 
 
@@ -873,8 +1322,11 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
                 nk = np.linalg.norm(k, axis=1, keepdims=True)
                 u = np.divide(k, nk, out=np.zeros_like(k), where=nk > 0)
                 groups = (info.get("summary") or {}).get("groups") or [{"label": "all points", "values": {}}]
-                um = cols["unfolded_stable"] & np.isfinite(cols["max_mult"])
-                mlo, mhi = ((float(cols["max_mult"][um].min()), float(cols["max_mult"][um].max())) if um.any()
+                # attraction rate log10(1 - max|mu|), larger is faster (yellow), over its 2nd..98th percentiles
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    cols["rate"] = np.log10(np.maximum(1e-16, 1.0 - cols["max_mult"]))
+                um = cols["unfolded_stable"] & np.isfinite(cols["rate"])
+                mlo, mhi = (tuple(float(q) for q in np.percentile(cols["rate"][um], [2, 98])) if um.any()
                             else (0.0, 1.0))
                 okm = (cols["status"] == "ok") & np.isfinite(cols["speed"])
                 slo, shi = ((float(cols["speed"][okm].min()), float(cols["speed"][okm].max())) if okm.any()
@@ -885,7 +1337,7 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
                         mask &= col(c) == v
                     base = f"atlas/{_atlas_slug(g['label'])}"
                     views += _atlas_sphere(rr, rec, base, u, np.flatnonzero(mask), cols, info,
-                                           {"mult": (mlo, mhi), "speed": (slo, shi), "label": g["label"]})
+                                           {"rate": (mlo, mhi), "speed": (slo, shi), "label": g["label"]})
             if len(info.get("axes") or []) == 2 and all(len(a["columns"]) == 1 for a in info["axes"]) and P:
                 views += _atlas_grid(rr, rec, table, info, cols)
             summary = rrb.TextDocumentView(origin="/atlas/summary", name="summary")

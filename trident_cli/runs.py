@@ -37,6 +37,9 @@ Cancel = Callable[[], bool]
 
 #: The largest number of cycles a run may be asked for (gait.cycles and --cycles alike).
 MAX_CYCLES = 1_000_000
+#: Cycles per simulation chunk when a run streams live (a few milliseconds of work each: the viewer sees
+#: the robot move; the stream itself sends at most every ``record.LIVE_EMIT_S``).
+LIVE_CHUNK_CYCLES = 8
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -401,20 +404,125 @@ class ReshapeRun(RunResult):
 
 
 # ---------------------------------------------------------------------------------------------------
+# live streaming (what runs hand to a trident_cli.record.LiveRecording while they go)
+
+
+class _LiveFeed:
+    """``simulate(on_chunk=...)``: the chunks of a simulation as rows of the run's recording.
+
+    The recording's rows are those of :meth:`RunResult.recording_data`: a lead-in's (``prefix``), then the
+    cycles' without their first row (it repeats the lead-in's last, as :func:`~trident_cli.simulate.concatenate`
+    drops it); the Poincare samples are the cycles'.
+    """
+
+    def __init__(self, live, prefix: SimulationResult | None = None) -> None:
+        self.live = live
+        self.prefix = prefix
+        self.offset = 0  #: recording row of the simulation's row 0
+        self.drop = 0  #: leading rows of the simulation's first chunk that the recording does not have
+
+    def __call__(self, first: int, t, xi, u, k0: int, poincare) -> None:
+        if first == 0 and self.prefix is not None:
+            p = self.prefix
+            self.live.add(0, p.t, p.xi, p.u, emit=False)  # sent with the cycles' start
+            self.offset, self.drop = len(p.t) - 1, 1
+        d = self.drop if first == 0 else 0
+        self.live.add(self.offset + first + d, t[d:], xi[d:], u[d:], k0, poincare)
+
+
+def _live_chunks(live, prefix: SimulationResult | None = None) -> dict:
+    """The ``simulate`` keywords of a live run (none without one)."""
+    if live is None:
+        return {}
+    return {"on_chunk": _LiveFeed(live, prefix), "chunk_cycles": LIVE_CHUNK_CYCLES}
+
+
+def _live_progress(progress: Progress | None, live, what: str) -> Progress:
+    """``progress`` that also streams to ``live`` as text (``what``: the name of an unnamed stage)."""
+
+    def both(done: int, total: int, stage: str | None = None) -> None:
+        if progress is not None:
+            if stage is None:
+                progress(done, total)
+            else:
+                progress(done, total, stage)
+        live.progress(done, total, stage or what)
+
+    return both
+
+
+def _live_preview(sc, cycles: int):
+    """What a live recording expects to show before the run has anything (its provisional blueprint):
+    the start posture, an extent from the first-order prediction or the goal, the planned cycles, phases
+    and per-cycle plots."""
+    from .record import RecordingData
+
+    geom, xi0 = sc.geometry(), sc.xi0()
+    n = geom.n_shape
+    states = [xi0]
+    goal, phases, series, fixed = None, [], {}, None
+    if sc.mode == "translate":
+        case = CASE_ROOT
+        fixed = np.zeros(3 * (geom.N - 1)) if geom.N > 1 else None
+        if sc.translate is not None and sc.translate.goal is not None:
+            goal = np.array(sc.translate.goal, dtype=float)
+        else:
+            step = None
+            if sc.translate is not None and sc.translate.direction is not None:
+                step = np.zeros(3)
+                step[: len(sc.translate.direction)] = sc.translate.direction
+            elif sc.explicit_gait() is not None:
+                try:
+                    step = area_rule(geom, xi0, sc.explicit_gait(), CASE_ROOT)[n:]
+                except Exception:  # noqa: BLE001 - only a preview
+                    step = None
+            if step is not None and np.all(np.isfinite(step)):
+                end = xi0.copy()
+                end[n : n + 2] += cycles * step[:2]
+                states.append(end)
+    else:
+        case = CASE_BASE
+        r = sc.reshape
+        if r is None or sc.explicit_gait() is not None:
+            phases = [(0, "open loop")]
+            if geom.N >= 2:
+                series = {"hinge_spread": np.zeros(0), "hinge_to_minus_pi": np.zeros(0)}
+        elif r.method == "paper":
+            from .control.reshape import approach_cycles
+
+            phases = [(0, "M1 approach"), (approach_cycles(r.approach_cycles, cycles), "M2 transfer")]
+            series = {f"distance/log10_{k}": np.zeros(0) for k in ("M1", "M2", "ref")}
+        else:
+            phases = [(0, "exact")]
+            series = {"distance/log10_ref": np.zeros(0)}
+    states = np.array(states)
+    return RecordingData(name=sc.name, geometry=geom, case=case, times=np.zeros(len(states)), states=states,
+                         inputs=np.zeros((len(states), 3)), poincare=np.array([xi0] * (2 if cycles >= 1 else 1)),
+                         hinge_fixed_point=fixed, goal=goal, phases=phases, cycle_series=series)
+
+
+# ---------------------------------------------------------------------------------------------------
 # translate
 
 
 def run_translate(sc, cycles: int | None = None, progress: Progress | None = None, cancel: Cancel | None = None,
-                  samples_per_cycle: int = 32) -> TranslateRun:
+                  samples_per_cycle: int = 32, live=None) -> TranslateRun:
     """Run a translate scenario: an explicit gait open loop, a direction by Procedure 1 (exact), or a goal
-    in closed loop.  ``cycles`` overrides ``gait.cycles``."""
+    in closed loop.  ``cycles`` overrides ``gait.cycles``.  ``live``: a :class:`trident_cli.record.LiveRecording`
+    to stream the run to while it goes (the caller finishes it with :meth:`RunResult.recording_data`)."""
     check_cycles(cycles)
     ncyc = sc.gait.cycles if cycles is None else int(cycles)
     t_start = time.perf_counter()
+    if live is not None:
+        live.start(_live_preview(sc, ncyc))
     if sc.translate is not None and sc.translate.goal is not None:
+        # the goal mode designs and runs one cycle at a time inside control.translate.run_goal, which has no
+        # chunk hook: its progress streams live (as text), its motion when the run ends
+        if live is not None:
+            progress = _live_progress(progress, live, "goal mode: cycles designed and run")
         run = _translate_goal(sc, ncyc, progress, cancel, samples_per_cycle)
     else:
-        run = _translate_open_loop(sc, ncyc, progress, cancel, samples_per_cycle)
+        run = _translate_open_loop(sc, ncyc, progress, cancel, samples_per_cycle, live)
     run.run_s = time.perf_counter() - t_start
     _finish_warnings(run)
     return run
@@ -458,7 +566,7 @@ def _translate_goal(sc, ncyc: int, progress, cancel, samples_per_cycle: int) -> 
                         goal=goal, reached=g.reached, goal_errors=g.errors, predicted_per_cycle=per_cycle)
 
 
-def _translate_open_loop(sc, ncyc: int, progress, cancel, samples_per_cycle: int) -> TranslateRun:
+def _translate_open_loop(sc, ncyc: int, progress, cancel, samples_per_cycle: int, live=None) -> TranslateRun:
     from .control.translate import CycleStart, design, start_of_cycles
 
     geom, xi0 = sc.geometry(), sc.xi0()
@@ -484,7 +592,10 @@ def _translate_open_loop(sc, ncyc: int, progress, cancel, samples_per_cycle: int
                             warnings, lead_in=lead, lead_in_gait=lead_gait, gait_source=source, design=design_,
                             requested=requested)
     res = simulate(geom, start.xi, g, ncyc, CASE_ROOT, threshold=thr, samples_per_cycle=samples_per_cycle,
-                   progress=progress, t0=lead.t_end if lead is not None else 0.0, cancel=cancel)
+                   progress=progress, t0=lead.t_end if lead is not None else 0.0, cancel=cancel,
+                   **_live_chunks(live, prefix=lead))
+    if live is not None:
+        live.send()  # the closed-form route hands the whole run over at once
     # first order at the loop's centre: the cycle start, or for a centred gait the initial posture
     centre = xi0 if centered else start.xi
     eqs = design_.equilibria if design_ is not None else first_order_equilibria(geom, centre[:3], g, CASE_ROOT)
@@ -526,11 +637,15 @@ class _ReshapeDesign:
 
 
 def run_reshape(sc, cycles: int | None = None, progress: Progress | None = None, cancel: Cancel | None = None,
-                samples_per_cycle: int = 32) -> ReshapeRun:
-    """Run a reshape scenario: an explicit gait open loop (no [reshape] table), Procedure 2, or the exact method."""
+                samples_per_cycle: int = 32, live=None) -> ReshapeRun:
+    """Run a reshape scenario: an explicit gait open loop (no [reshape] table), Procedure 2, or the exact method.
+    ``live``: as for :func:`run_translate` (the planning's progress streams as it goes, then the motion)."""
     check_cycles(cycles)
     geom, xi0 = sc.geometry(), sc.xi0()
     max_cycles = sc.gait.cycles if cycles is None else int(cycles)
+    if live is not None:
+        live.start(_live_preview(sc, max_cycles))
+        progress = _live_progress(progress, live, "designing the schedule: cycles")
     t0 = time.perf_counter()
     dsn = _design_reshape(sc, max_cycles, progress, cancel)
     if sc.gait.centered:
@@ -538,8 +653,10 @@ def run_reshape(sc, cycles: int | None = None, progress: Progress | None = None,
     design_s = time.perf_counter() - t0
     eps, om = sc.gait.epsilon, sc.gait.omega
     res = (simulate(geom, xi0, dsn.schedule, len(dsn.schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
-                    cancel=cancel) if dsn.schedule else
+                    cancel=cancel, **_live_chunks(live)) if dsn.schedule else
            simulate(geom, xi0, Gait(np.zeros(3), np.zeros(3), eps, om), 0, CASE_BASE))
+    if live is not None:
+        live.send()
     run = _reshape_outcome(sc, dsn, res, max_cycles)
     run.design_s = design_s
     _finish_warnings(run)

@@ -282,27 +282,78 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     t0: float = 0.0,
     cancel: Callable[[], bool] | None = None,
+    on_chunk: Callable[..., None] | None = None,
+    route: str = "auto",
+    accuracy: float | None = None,
 ) -> SimulationResult:
     """Integrate eq. (8) (``case=2``, u = root rates) or eq. (4) (``case=1``, u = base velocity).
+
+    ``route``: "general" (the compiled fixed-step integrator, any N, any schedule), "closed" (the
+    closed-form maps of :mod:`trident_cli.closed_form`: Case 2, two links per branch, one gait), or
+    "auto" (the default: the closed form where it applies and the samples fit ``max_samples``, else the
+    general integrator).  ``accuracy``: the general integrator's error target per cycle (max-norm change
+    under step doubling, relative to max(1, |xi|)); default :data:`DEFAULT_CYCLE_TOL` = 1e-11, which the
+    reports' exact numbers need (pass e.g. 1e-8 for speed).  The closed form is exact to ~1e-13 per cycle.
 
     ``gait``: one :class:`~trident_cli.gait.Gait` repeated for ``cycles`` cycles, or a schedule
     (one gait per cycle; ``cycles`` then defaults to its length).  ``xi0`` (n,) with n = 3N+3.
     ``progress(done, total)`` is called after every chunk of ``chunk_cycles`` cycles, ``cancel()``
     before every chunk (True ends the run there, status "interrupted").
+    ``on_chunk(first, t, xi, u, k0, poincare)`` is called after every integrated chunk with copies of the
+    trajectory rows it wrote, rows ``first ..`` of this run's samples (for every chunk after the first,
+    row ``first`` is the previous chunk's last row written again: the same time and state, the input
+    of the gait that follows), and the Poincare samples ``k0 ..`` it completed (the first chunk's start
+    with them, k0 = 0).  Rows before ``first`` are final; the result may add one last row (the end
+    state of a thinned trajectory, or the singular stop).
     A Case-2 start at or below ``threshold`` raises :class:`~trident_cli.kinematics.SingularPostureError`.
     """
     _check_case(case)
     xi0 = np.ascontiguousarray(np.asarray(xi0, dtype=float).reshape(-1))
     if xi0.size != geom.n_state or not np.all(np.isfinite(xi0)):
         raise ValueError(f"xi0 must be {geom.n_state} finite numbers, got shape {xi0.shape}")
+    if accuracy is not None:
+        cycle_tol = float(accuracy)
+    if route not in ("auto", "closed", "general"):
+        raise ValueError(f"route must be 'auto', 'closed' or 'general', got {route!r}")
+    closed = _closed_route(geom, xi0, gait, cycles, case, route, steps_per_cycle, samples_per_cycle, max_samples,
+                           threshold, t0)
+    if closed is not None:
+        for hook in (on_chunk,):
+            if hook is not None:
+                hook(0, closed.t.copy(), closed.xi.copy(), closed.u.copy(), 0, closed.poincare.copy())
+        if progress is not None:
+            progress(closed.cycles, closed.cycles)
+        return closed
     sched = _Schedule(gait, cycles)
     _check_start(geom, xi0, case, threshold)
     if sched.cycles == 0:
         return _empty_result(geom, xi0, case, t0)
     choice = _steps_for(geom, xi0, sched, case, steps_per_cycle, cycle_tol)
     run = _run_chunks(geom, xi0, sched, case, choice.steps, samples_per_cycle, max_samples,
-                      threshold if case == CASE_ROOT else 0.0, chunk_cycles, progress, t0, cancel)
+                      threshold if case == CASE_ROOT else 0.0, chunk_cycles, progress, t0, cancel, on_chunk)
     return _result(geom, sched, case, choice, run, threshold, t0)
+
+
+def _closed_route(geom, xi0, gait, cycles, case, route, steps_per_cycle, samples_per_cycle, max_samples, threshold,
+                  t0) -> SimulationResult | None:
+    """The closed-form run, when the route asks for it or "auto" finds it applies; else None."""
+    if route == "general":
+        return None
+    fits = (case == CASE_ROOT and isinstance(gait, Gait) and geom.N == 2 and steps_per_cycle is None)
+    n_cyc = 1 if cycles is None else int(cycles)
+    per = max(1, min(int(samples_per_cycle), (max_samples - 1) // max(n_cyc, 1)))
+    if route == "auto" and not (fits and n_cyc >= 1 and (max_samples - 1) >= n_cyc):
+        return None
+    if route == "closed" and not (case == CASE_ROOT and isinstance(gait, Gait)):
+        raise ValueError("route='closed' needs Case 2 (case=2) and one gait")
+    from . import closed_form, maps
+
+    try:
+        return closed_form.simulate_closed(geom, xi0, gait, n_cyc, samples_per_cycle=per, threshold=threshold, t0=t0)
+    except maps.MapsUnavailable:
+        if route == "closed":
+            raise
+        return None  # N != 2, or a loop so near a singular posture that the maps are not resolved
 
 
 def _check_start(geom: Geometry, xi0: np.ndarray, case: int, threshold: float) -> None:
@@ -327,7 +378,7 @@ def _steps_for(geom, xi0, sched: _Schedule, case, steps_per_cycle, cycle_tol) ->
 
 
 def _run_chunks(geom, xi0, sched: _Schedule, case, steps, samples_per_cycle, max_samples, threshold,
-                chunk_cycles, progress, t0, cancel) -> _Run:
+                chunk_cycles, progress, t0, cancel, on_chunk=None) -> _Run:
     """The kernel over the cycles, chunk by chunk (progress and cancel between chunks)."""
     k, tab = _kernels()
     g_args = kernel_geometry(geom)
@@ -358,7 +409,11 @@ def _run_chunks(geom, xi0, sched: _Schedule, case, steps, samples_per_cycle, max
         run.integrate_s += time.perf_counter() - tic
         run.nt = first + w
         run.P[run.done + 1 : run.done + 1 + c_done] = Pc[1 : c_done + 1]
+        k0 = 0 if run.done == 0 else run.done + 1
         run.done += c_done
+        if on_chunk is not None:
+            on_chunk(first, run.tt[first : run.nt].copy(), run.tx[first : run.nt].copy(),
+                     run.tu[first : run.nt].copy(), k0, run.P[k0 : run.done + 1].copy())
         xi = Pc[c_done].copy() if run.status == k.STATUS_OK else run.tx[run.nt - 1].copy()
         if progress is not None:
             progress(run.done, cycles)
