@@ -52,11 +52,11 @@ def test_fraction_with_an_unfolded_stable_cycle(atlas, eps, count):
     assert int(stable.sum()) >= 3990  # nearly all have an attractor: it is folded, not missing
 
 
-@pytest.mark.parametrize("eps, kappa, speed, ratio, angle", [
-    (0.1, (0.3198, -0.3321, 0.1263), 0.005355, 1.33, 15.4),
-    (0.2, (0.3059, -0.3303, 0.1607), 0.021713, 1.33, 19.8),
+@pytest.mark.parametrize("eps, kappa, speed, ratio, angle, mu", [
+    (0.1, (0.3198, -0.3321, 0.1263), 0.005355, 1.33, 15.4, 0.9991),
+    (0.2, (0.3059, -0.3303, 0.1607), 0.021713, 1.33, 19.8, 0.9957),
 ])
-def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle):
+def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle, mu):
     """README: the fastest unfolded-stable direction, its speed (length per unit time) and the ratio to the paper
     gait's speed at the same amplitude, and its angle from the paper's kappa."""
     _, c = atlas
@@ -68,6 +68,7 @@ def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle):
     k = np.array([c[f"gait.kappa.{s}"][j] for s in ("k12", "k23", "k31")])
     np.testing.assert_allclose(k, kappa, atol=5e-5)
     assert sp[j] == pytest.approx(speed, abs=5e-7)
+    assert max(c["multipliers_abs"][j]) == pytest.approx(mu, abs=5e-5)  # it attracts slowly
     g = Gait.from_kappa(Kappa(0.338, -0.338, 0.0), eps, 1.0)
     xi0 = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0])
     paper = maps.analyze_gait(PAPER_GEOMETRY, xi0, g)
