@@ -532,6 +532,10 @@ def _live_wanted(live: dict | None) -> bool:
 def _open_live(live: dict, name: str, path: Path | None):
     from . import record
 
+    if "RUST_LOG" not in os.environ and "rerun_bindings" not in sys.modules:
+        # a viewer that goes away is reported once, in the run's warnings; not by Rerun on every flush tick
+        os.environ["RUST_LOG"] = "warn,re_sdk::recording_stream=off,re_grpc_client=off"
+
     stream = record.LiveRecording(
         name, path, connect=(live.get("url") or record.DEFAULT_URL) if live.get("connect") else None,
         spawn=bool(live.get("spawn")), serve=bool(live.get("serve")), grpc_port=live.get("grpc_port", 9876),

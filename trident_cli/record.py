@@ -844,13 +844,16 @@ class LiveRecording:
             self._address = ("127.0.0.1", grpc_port)
             if _reachable(*self._address, 0.5) is not None:  # else: a viewer already listens there, use it
                 try:
-                    rr.spawn(port=grpc_port, connect=False, executable_path=exe, detach_process=True)
+                    # (spawn() reads whether logging is enabled from a recording: give it one, not the global)
+                    rr.spawn(port=grpc_port, connect=False, executable_path=exe, detach_process=True,
+                             recording=rr.RecordingStream(name, recording_id=rid))
                 except Exception as e:  # noqa: BLE001 - whatever the spawn says, one paragraph for the user
                     raise LiveError(f"--spawn: could not start the Rerun viewer {exe} ({e}). Nothing was run.") from None
                 why = _reachable(*self._address, probe_timeout)
                 if why is not None:
-                    raise LiveError(f"--spawn: the Rerun viewer {exe} did not start listening on {self.url} ({why}); "
-                                    "is a graphics driver missing? Nothing was run.")
+                    raise LiveError(f"--spawn: the Rerun viewer {exe} did not start listening on {self.url} ({why}): "
+                                    "is there no display (DISPLAY, WAYLAND_DISPLAY) or no graphics driver? On a machine "
+                                    "without a display use --serve and open its URL elsewhere. Nothing was run.")
         try:
             if self.kind is not None:
                 self._viewer = rr.RecordingStream(name, recording_id=rid, batcher_config=cfg)

@@ -1,0 +1,368 @@
+"""Live streaming to a Rerun viewer (``--spawn`` / ``--connect`` / ``--serve``), tested the way a user sees it.
+
+A headless viewer (``rerun.experimental.ViewerClient.spawn(headless=True)``) receives a `trident translate
+--connect` run that goes on in a subprocess; its state (``get_state``) must show the ``sim_time`` timeline
+growing before the command has finished, and at the end the run's entities and blueprint.  Failures: an
+unreachable address (exit 2 before the run, nothing written), a viewer killed mid-run (the run and the file
+go on, a warning says what happened).  The live file itself equals :func:`write_recording`'s file of the
+same run, row for row.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import glob
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rr = pytest.importorskip("rerun")
+pa = pytest.importorskip("pyarrow")
+
+from trident_cli import record, runs  # noqa: E402
+
+TRIDENT = str(Path(sys.executable).with_name("trident"))
+
+#: Three links per branch: the general integrator, in chunks (the paper's robot runs the closed form, which
+#: hands a whole run over in milliseconds).  Centred: a lead-in comes before the cycles.
+N3_SCENARIO = """\
+name = "live-three-links"
+description = "explicit gait, three links per branch, centred"
+
+[robot]
+links_per_branch = 3
+
+[initial]
+shape = ["pi/2", 0, "-pi/2", 0, 0, 0, 0, 0, 0]
+pose = [0, 0, 0]
+
+[gait]
+epsilon = 0.2
+omega = 1.0
+cycles = 40
+K1 = [0, -0.69, 0]
+K2 = [0.49, 0, 0.49]
+centered = true
+"""
+
+
+@pytest.fixture
+def n3(tmp_path) -> Path:
+    p = tmp_path / "n3.toml"
+    p.write_text(N3_SCENARIO)
+    return p
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _vulkan_missing() -> str | None:
+    if os.environ.get("VK_ICD_FILENAMES") or os.environ.get("VK_DRIVER_FILES"):
+        return None
+    if ctypes.util.find_library("vulkan") is None:
+        return "the Vulkan loader (libvulkan1) is not installed"
+    dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
+    if not any(glob.glob(os.path.join(d, "*.json")) for d in dirs):
+        return "no Vulkan ICD is installed (e.g. mesa-vulkan-drivers)"
+    return None
+
+
+@pytest.fixture
+def viewer():
+    """A headless Rerun viewer on a free port (skipped only where the Vulkan renderer is missing)."""
+    from rerun.experimental import ViewerClient
+
+    missing = _vulkan_missing() or (None if record.viewer_executable() else "the rerun viewer executable is not found")
+    if missing:
+        if "CI" in os.environ:
+            pytest.fail(f"CI is set, so the live viewer tests must run: {missing}")
+        pytest.skip(missing)
+    v = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
+                           executable_path=record.viewer_executable())
+    try:
+        yield v
+    finally:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a test may have quit it already
+            try:
+                v.quit()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def _start(args: list, tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
+    out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    proc = subprocess.Popen([TRIDENT, *map(str, args)], stdout=out.open("w"), stderr=err.open("w"),
+                            cwd=tmp_path, start_new_session=True)
+    return proc, out, err
+
+
+def _one_json(path: Path) -> dict:
+    text = path.read_text().strip()
+    assert len(text.splitlines()) == 1, f"stdout must be exactly one JSON object, got: {text[:500]}"
+    return json.loads(text)
+
+
+def _sim_time_end(state, name: str) -> int | None:
+    for r in state.recordings:
+        if name in str(r.store_id):
+            for tl in r.timelines:
+                if tl.name == record.TIMELINE:
+                    return tl.end
+    return None
+
+
+def _blueprint_view_names(path: Path) -> set[str]:
+    """The view names of the last blueprint in a recording file."""
+    reader = rr.chunk.RrdReader(path)
+    bps = reader.blueprints()
+    names: set[str] = set()
+    for chunk in reader.stream(store=bps[-1]):
+        rb = chunk.to_record_batch()
+        for col in rb.schema.names:
+            if col.endswith("display_name"):
+                names.update(x[0] for x in rb.column(col).to_pylist() if x)
+    return names
+
+
+def _content(path: Path) -> dict:
+    """Every entity's rows (components and timelines), order-free, without the recording's start time."""
+    out: dict = {}
+    for ch in rr.chunk.RrdReader(path).stream():
+        if ch.entity_path == "/__properties":
+            continue
+        rb = ch.to_record_batch()
+        cols = sorted(n for n in rb.schema.names if n not in ("log_time", "log_tick") and not n.startswith("rerun."))
+        rows = out.setdefault((ch.entity_path, ch.is_static), [])
+        for c in cols:
+            col = rb.column(c)
+            if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
+                col = col.cast(pa.int64())
+            rb = rb.set_column(rb.schema.get_field_index(c), c, col)
+        for row in rb.select(cols).to_pylist():
+            rows.append(json.dumps(row, sort_keys=True, default=str))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+# --- the live file is the file -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode,scenario,cycles", [("translate", "n3", 40), ("reshape", "reshape_exact.toml", None),
+                                                  ("reshape", None, 30)])
+def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path):
+    """Streamed chunk by chunk (a lead-in, then the cycles), the live file holds exactly the rows and the
+    blueprint that write_recording writes for the same run, plus the planning log (Procedure 2's progress)."""
+    from trident_cli.scenario import default_scenario_path
+
+    path = n3 if scenario == "n3" else None if scenario is None else default_scenario_path(scenario)
+    sc = runs.load(path, mode)
+    live = record.LiveRecording(sc.name, tmp_path / "live.rrd")
+    run = (runs.run_translate if mode == "translate" else runs.run_reshape)(sc, cycles=cycles, live=live)
+    assert live.known[0] > 1
+    data = run.recording_data()
+    assert live.finish(data) == tmp_path / "live.rrd"
+    live.close()
+    assert live.warnings == []
+    record.write_recording(tmp_path / "batch.rrd", data)
+    a, b = _content(tmp_path / "live.rrd"), _content(tmp_path / "batch.rrd")
+    assert set(a) - set(b) <= {("/log/planning", False)}
+    assert set(b) <= set(a)
+    for key in b:
+        assert a[key] == b[key], f"{key}: the live file differs from the written file"
+    assert _blueprint_view_names(tmp_path / "live.rrd") == _blueprint_view_names(tmp_path / "batch.rrd")
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")) == []
+    planning = [json.loads(r)["TextLog:text"][0] for r in a.get(("/log/planning", False), [])]
+    if mode == "reshape" and scenario is None:  # Procedure 2: its Gauss-Newton iterations, then its cycles
+        assert any("planning the switch onto M2" in t for t in planning), planning
+        assert "cycles: 30 of 30" in planning, planning
+    elif mode == "reshape":
+        assert any("designing the schedule" in t for t in planning), planning
+
+
+def test_live_without_a_finish_leaves_no_file(tmp_path):
+    target = tmp_path / "run.rrd"
+    target.write_bytes(b"old recording")
+    with record.LiveRecording("x", target):
+        pass
+    assert target.read_bytes() == b"old recording"
+    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
+
+
+# --- failures before the run -------------------------------------------------------------------------
+
+
+def test_unreachable_connect_is_exit_2_before_the_run(tmp_path):
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    t0 = time.monotonic()
+    proc = subprocess.run([TRIDENT, "translate", "--connect", "--url", url, "--out", tmp_path / "x.rrd", "--json"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert time.monotonic() - t0 < 20
+    obj = json.loads(proc.stdout)
+    assert len(proc.stdout.strip().splitlines()) == 1
+    assert obj["status"] == "invalid_input"
+    assert url in obj["message"] and "Nothing was run" in obj["message"]
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--spawn", "--connect"], "choose one of"),
+    (["--url", "rerun+http://127.0.0.1:9/proxy"], "add --connect"),
+    (["--connect", "--url", "http://example.org"], "not a Rerun viewer address"),
+])
+def test_inconsistent_live_options_are_exit_2(args, needle, tmp_path):
+    from cli_helpers import invoke
+
+    res = invoke(["translate", *args, "--out", tmp_path / "x.rrd", "--json"])
+    assert res.exit_code == 2, res.output
+    obj = json.loads(res.stdout)
+    assert obj["status"] == "invalid_input" and needle in obj["message"]
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- the way a user sees it: a headless viewer --------------------------------------------------------
+
+
+def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
+    # 1500 cycles: ~48,000 samples, streamed over a few seconds (the simulation alone takes ~0.2 s)
+    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 1500,
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+    seen: list[int] = []
+    mid_shot = None
+    try:
+        deadline = time.monotonic() + 50
+        while proc.poll() is None and time.monotonic() < deadline:
+            end = _sim_time_end(viewer.get_state(), "live-three-links")
+            if proc.poll() is None and end is not None and (not seen or end != seen[-1]):
+                seen.append(end)
+                if mid_shot is None and len(seen) >= 2:
+                    mid_shot = viewer.take_screenshot()
+            time.sleep(0.1)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err.read_text()
+    assert len(seen) >= 2 and seen == sorted(seen), f"sim_time did not grow while the run went: {seen}"
+    obj = _one_json(out)
+    assert obj["status"] == "ok" and obj["recording"] == str(tmp_path / "live.rrd") and obj["warnings"] == []
+    # the finished state: the run's entities, the final blueprint (the same as the file's)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        st = viewer.get_state()
+        names = {v.name for v in st.views}
+        if "robot (x right, y up)" in names and "design" in names:
+            break
+        time.sleep(0.2)
+    (rec,) = [r for r in st.recordings if "live-three-links" in str(r.store_id)]
+    schema = viewer.get_recording_schema(rec.store_id)
+    ents = {e.entity_path for e in schema.entities}
+    for e in ("/world/robot/body", "/world/robot/branch1/link3", "/world/path", "/world/grid", "/joints/root/phi_11",
+              "/cycles/hinge/phi_13", "/design", "/log/status"):
+        assert e in ents, f"{e} missing from the viewer; has {sorted(ents)[:20]}…"
+    # the viewer's views are the file's blueprint's (whose names also include its two tabs)
+    in_file = _blueprint_view_names(tmp_path / "live.rrd") - {"motion (sim_time)", "limit cycle (per cycle)"}
+    assert names == in_file
+    assert _sim_time_end(st, "live-three-links") > seen[0]
+    views = [v for v in st.views if v.view_class == "2D"]
+    assert views and all(v.reports == [] for v in views)
+    (tmp_path / "end.png").write_bytes(viewer.take_screenshot())
+    if mid_shot is not None:
+        (tmp_path / "mid.png").write_bytes(mid_shot)
+    if os.environ.get("TRIDENT_LIVE_SHOTS"):
+        for name in ("mid.png", "end.png"):
+            if (tmp_path / name).exists():
+                Path(os.environ["TRIDENT_LIVE_SHOTS"], name).write_bytes((tmp_path / name).read_bytes())
+
+
+def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
+    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000,
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+    try:
+        deadline = time.monotonic() + 40
+        while proc.poll() is None and time.monotonic() < deadline:
+            if _sim_time_end(viewer.get_state(), "live-three-links") is not None:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, "the run ended before the viewer could be closed"
+        viewer.quit()  # the user closes the viewer (the fixture's quit() then finds none: fine)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err.read_text()
+    obj = _one_json(out)
+    assert obj["status"] == "ok" and obj["cycles"] == 2000
+    warns = [w for w in obj["warnings"] if "went away" in w]
+    assert len(warns) == 1 and viewer.url in warns[0] and str(tmp_path / "live.rrd") in warns[0]
+    text = err.read_text()
+    assert "warning: the Rerun viewer at" in text
+    if "RUST_LOG" not in os.environ:  # said once by trident, not by Rerun on every flush tick
+        assert "Failed to flush" not in text and "ERROR" not in text, text
+    path = tmp_path / "live.rrd"
+    assert path.stat().st_size > 0 and obj["recording"] == str(path)
+    # the file holds the whole run
+    k = []
+    for ch in rr.chunk.RrdReader(path).stream():
+        if ch.entity_path == "/world/path/cycle_starts" and not ch.is_static:
+            k.extend(ch.to_record_batch().column(record.CYCLE_TIMELINE).to_pylist())
+    assert sorted(k) == list(range(2001))
+
+
+def test_serve_keeps_serving_until_ctrl_c(viewer, tmp_path):
+    grpc_port, web_port = _free_port(), _free_port()
+    proc, out, err = _start(["translate", "--serve", "--grpc-port", grpc_port, "--web-port", web_port, "--cycles", 20,
+                             "--no-record", "--json"], tmp_path)
+    try:
+        deadline = time.monotonic() + 40
+        while "press Ctrl-C" not in err.read_text() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None, err.read_text()
+        text = err.read_text()
+        assert f"http://127.0.0.1:{web_port}/?url=" in text
+        obj = _one_json(out)  # the report is out, the server still up
+        assert obj["status"] == "ok" and obj["recording"] is None
+        viewer.open(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
+        deadline = time.monotonic() + 20
+        while _sim_time_end(viewer.get_state(), "paper-fig3-translation") is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _sim_time_end(viewer.get_state(), "paper-fig3-translation") is not None
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0
+    assert list(p.name for p in tmp_path.iterdir() if p.suffix == ".rrd") == []
+
+
+def test_ctrl_c_mid_stream_keeps_the_run_and_the_file(viewer, n3, tmp_path):
+    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 3000,
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+    try:
+        deadline = time.monotonic() + 40
+        while _sim_time_end(viewer.get_state(), "live-three-links") is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err.read_text()
+    obj = _one_json(out)
+    assert obj["status"] == "interrupted" and 0 < obj["cycles"] < 3000
+    assert (tmp_path / "live.rrd").stat().st_size > 0 and not list(tmp_path.glob(".*.tmp"))
