@@ -529,19 +529,22 @@ def _live_wanted(live: dict | None) -> bool:
     return bool(chosen)
 
 
-def _open_live(live: dict, name: str, path: Path | None):
+def _open_live(live: dict, name: str, path: Path | None, kind: str = "run"):
+    """The live stream (``kind`` "run": a :class:`~trident_cli.record.LiveRecording`, "atlas": a sweep's
+    :class:`~trident_cli.record.LiveAtlas`); an unreachable viewer is a :class:`~trident_cli.record.LiveError`."""
     from . import record
 
     if "RUST_LOG" not in os.environ and "rerun_bindings" not in sys.modules:
         # a viewer that goes away is reported once, in the run's warnings; not by Rerun on every flush tick
         os.environ["RUST_LOG"] = "warn,re_sdk::recording_stream=off,re_grpc_client=off"
 
-    stream = record.LiveRecording(
+    stream = (record.LiveAtlas if kind == "atlas" else record.LiveRecording)(
         name, path, connect=(live.get("url") or record.DEFAULT_URL) if live.get("connect") else None,
         spawn=bool(live.get("spawn")), serve=bool(live.get("serve")), grpc_port=live.get("grpc_port", 9876),
         web_port=live.get("web_port", 9090), on_warning=lambda m: _err(f"warning: {m}"))
     if stream.web_url is not None:
-        _err(f"web viewer: {stream.web_url} (the run streams to it; it keeps serving after the run until Ctrl-C)")
+        _err(f"web viewer: {stream.web_url} (the {'sweep' if kind == 'atlas' else 'run'} streams to it; it keeps "
+             f"serving after the {'sweep' if kind == 'atlas' else 'run'} until Ctrl-C)")
     return stream
 
 
@@ -758,27 +761,67 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
           force: Annotated[bool, typer.Option("--force", help="run over 10^9 points, or discard old chunks")] = False,
           json_: JsonOpt = False,
           no_record: Annotated[bool, typer.Option("--no-record", help="do not write the atlas recording")] = False,
+          spawn: SpawnOpt = False, connect: ConnectOpt = False, url: UrlOpt = None, serve: ServeOpt = False,
+          grpc_port: GrpcPortOpt = 9876, web_port: WebPortOpt = 9090,
           ) -> None:
-    """A stability atlas of the gait space: the exact analysis of every point of a sweep, on Dask, to Parquet."""
+    """A stability atlas of the gait space: the exact analysis of every point of a sweep, on Dask, to Parquet.
+
+    With --spawn, --connect or --serve the atlas streams to a Rerun viewer as chunks finish (the atlas file is
+    still written, unless --no-record).
+    """
+    live = dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port)
 
     def body() -> None:
-        from .sweep import run_sweep
+        from . import sweep as sw
 
-        prog = _PointsProgress(not json_, "sweep")
-        _signals.mode = "flag"
+        want = _live_wanted(live)
+        stream = None
+        if want:
+            spec = sw.load_sweep(sweep_file)
+            table_out = Path(out) if out is not None else sw.default_output(spec)
+            # before the sweep: an unreachable viewer is exit 2, nothing computed
+            stream = _open_live(live, f"{spec.name}-atlas", None if no_record or table_out.suffix != ".parquet"
+                                else table_out.with_suffix(".rrd"), kind="atlas")
         try:
-            res = run_sweep(sweep_file, out=out, scheduler=scheduler, workers=workers, resume=resume, force=force,
-                            record=not no_record, progress=prog, cancel=_signals.cancel)
-        except KeyboardInterrupt:
-            raise CliFailure(errors.INTERRUPTED, f"{_signals.what()} twice: stopped at once; the chunks finished "
-                                                 "so far are kept, run again with --resume to finish") from None
+            if stream is not None:
+                info = sw.spec_info(spec)
+                info["groups"] = sw.atlas_groups(spec)
+                stream.start(info)
+            prog = _PointsProgress(not json_, "sweep")
+            _signals.mode = "flag"
+            try:
+                res = sw.run_sweep(spec if stream is not None else sweep_file, out=out, scheduler=scheduler,
+                                   workers=workers, resume=resume, force=force, record=not no_record and stream is None,
+                                   progress=prog, cancel=_signals.cancel,
+                                   on_chunk=None if stream is None else stream.add)
+            except KeyboardInterrupt:
+                raise CliFailure(errors.INTERRUPTED, f"{_signals.what()} twice: stopped at once; the chunks finished "
+                                                     "so far are kept, run again with --resume to finish") from None
+            finally:
+                prog.close()
+            _signals.mode = "defer"
+            if stream is not None and res.status == errors.OK:
+                table, info = sw.atlas_inputs(spec, Path(res.output))
+                try:
+                    path = stream.finish(table, info)
+                except (OSError, ValueError, RuntimeError) as e:
+                    raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
+                                     res.as_json()) from None
+                res.recording = None if path is None else str(path)
+            payload = res.as_json()
+            if stream is not None:
+                payload["warnings"] = list(stream.warnings)
+            if not json_:
+                typer.echo(res.message)
+            try:
+                _finish(res.status, res.message, json_, payload)
+            except typer.Exit:
+                if stream is not None and stream.serving:
+                    _serve_until_signal(stream)
+                raise
         finally:
-            prog.close()
-        _signals.mode = "defer"
-        payload = res.as_json()
-        if not json_:
-            typer.echo(res.message)
-        _finish(res.status, res.message, json_, payload)
+            if stream is not None:
+                stream.close()
 
     _guard(json_, body)
 

@@ -48,7 +48,8 @@ from .errors import InvalidInput
 from .geometry import VERTEX_ANGLES, Geometry, link_headings, wrap
 
 __all__ = ["RecordingData", "write_recording", "robot_frames", "cycle_start_times", "TIMELINE", "CYCLE_TIMELINE",
-           "LiveRecording", "LiveError", "DEFAULT_URL", "viewer_executable"]
+           "LiveRecording", "LiveAtlas", "LiveError", "DEFAULT_URL", "viewer_executable", "write_atlas_recording",
+           "ATLAS_TIMELINE"]
 
 #: The simulation-time timeline (a duration timeline, seconds).
 TIMELINE = "sim_time"
@@ -921,10 +922,14 @@ class LiveRecording:
         except Exception:  # noqa: BLE001, S110 - it is gone already
             pass
         where = self.url or "the viewer"
-        self.warn(f"the Rerun viewer at {where} went away during the run ({why}) after {self._sent} samples and "
-                  f"{max(self._k_sent - 1, 0)} cycles; streaming stopped there, the run went on"
+        self.warn(f"the Rerun viewer at {where} went away during the run ({why}) after {self._sent_note()}; "
+                  "streaming stopped there, the run went on"
                   + (f" and the recording {self.path} holds all of it" if self.path is not None else
                      " (no file: --no-record)"))
+
+    def _sent_note(self) -> str:
+        """What had been sent (for the warning of a viewer that went away)."""
+        return f"{self._sent} samples and {max(self._k_sent - 1, 0)} cycles"
 
     def _check_viewer(self) -> None:
         if self._viewer is None or self._address is None:
@@ -1081,6 +1086,14 @@ class LiveRecording:
                 _log_cycles(ctx, k_start=k, final=True)
                 _log_text(ctx)
             self._data = data
+        except BaseException:
+            self.close()
+            raise
+        return self._end_streams()
+
+    def _end_streams(self) -> Path | None:
+        """Write the file (renamed onto ``path``) and send the viewer what is left; returns the file's path."""
+        try:
             if self._file is not None:
                 self._file.flush()
                 self._file.disconnect()
@@ -1200,20 +1213,50 @@ def _atlas_markdown(info: dict) -> str:
     return "\n".join(lines)
 
 
-def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict, info: dict, ranges: dict) -> list:
-    rrb = rr.blueprint
-    status, stable, ustable = cols["status"], cols["stable"], cols["unfolded_stable"]
+def _atlas_static_emit(rr, rec):
+    """Log an atlas entity's points once, static (the finished atlas)."""
+
+    def emit(entity: str, positions: np.ndarray, colors: np.ndarray, radius: float) -> None:
+        rec.log(entity, rr.Points3D(positions, colors=colors, radii=radius), static=True)
+
+    return emit
+
+
+def _atlas_markers(rr, rec, base: str, info: dict) -> None:
+    """The paper's kappa and the axes in a group's two sphere views."""
     paper = np.asarray(info.get("paper_kappa") or [0.3381, -0.3381, 0.0], dtype=float)
     paper = paper / np.linalg.norm(paper) * 1.04
     axes = rr.Arrows3D(vectors=np.eye(3) * 1.3, origins=np.zeros((3, 3)), colors=[(200, 200, 200)] * 3,
                        labels=["k12", "k23", "k31"], radii=0.006)
+    for v in (f"{base}/stability", f"{base}/speed"):
+        rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(0, 230, 255)], radii=0.05, labels=["paper"],
+                                          show_labels=True), static=True)
+        rec.log(f"{v}/axes", axes, static=True)
+
+
+def _atlas_sphere_views(rr, base: str, label: str, live: bool = False) -> list:
+    rrb = rr.blueprint
+    # live: the points of every chunk so far (logged on ATLAS_TIMELINE), whatever the time cursor
+    kw = ({"time_ranges": [rrb.VisibleTimeRange(ATLAS_TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                                 end=rrb.TimeRangeBoundary.infinite())]} if live else {})
+    return [rrb.Spatial3DView(origin=f"/{base}/stability", name=f"max |mu| -- {label}", **kw),
+            rrb.Spatial3DView(origin=f"/{base}/speed", name=f"speed -- {label}", **kw)]
+
+
+def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict, info: dict, ranges: dict, *,
+                  emit=None, markers: bool = True) -> list:
+    """A group's points on the sphere of kappa directions (``sel``: its rows), by stability and by speed;
+    ``emit(entity, positions, colors, radius)`` logs them (default: static), ``markers``: also the paper's
+    kappa and the axes.  Returns the group's two views."""
+    status, stable, ustable = cols["status"], cols["stable"], cols["unfolded_stable"]
+    emit = emit or _atlas_static_emit(rr, rec)
     ok = status[sel] == "ok"
 
     def points(entity: str, idx: np.ndarray, colors, radius: float) -> None:
         idx = _atlas_thin(idx)
         if idx.size:
-            rec.log(entity, rr.Points3D(u[idx], colors=colors(idx) if callable(colors) else [colors] * idx.size,
-                                        radii=radius), static=True)
+            emit(entity, u[idx], colors(idx) if callable(colors) else np.array([colors] * idx.size, dtype=np.uint8),
+                 radius)
 
     st = f"{base}/stability"
     lo, hi = ranges["rate"]
@@ -1228,12 +1271,9 @@ def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict
     points(f"{sp}/points", sel[ok & ~ustable[sel]], lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.012)
     points(f"{sp}/unfolded_stable", sel[ok & ustable[sel]],
            lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.022)
-    for v in (st, sp):
-        rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(0, 230, 255)], radii=0.05, labels=["paper"],
-                                          show_labels=True), static=True)
-        rec.log(f"{v}/axes", axes, static=True)
-    return [rrb.Spatial3DView(origin=f"/{st}", name=f"max |mu| -- {ranges['label']}"),
-            rrb.Spatial3DView(origin=f"/{sp}", name=f"speed -- {ranges['label']}")]
+    if markers:
+        _atlas_markers(rr, rec, base, info)
+    return _atlas_sphere_views(rr, base, ranges["label"])
 
 
 def _atlas_grid(rr, rec, table, info: dict, cols: dict) -> list:
@@ -1268,6 +1308,101 @@ def _atlas_grid(rr, rec, table, info: dict, cols: dict) -> list:
     return views
 
 
+#: The timeline of a live atlas: how many points were finished when a chunk's points were logged.
+ATLAS_TIMELINE = "sweep_points"
+_KAPPA_COLS = ["gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"]
+
+
+def _tcol(table, name, fill=np.nan):
+    c = table.column(name).combine_chunks()
+    if c.null_count:
+        c = c.fill_null(fill)
+    return np.asarray(c.to_numpy(zero_copy_only=False))
+
+
+def _tlcol(table, name, width):
+    c = table.column(name).combine_chunks()
+    out = np.full((len(c), width), np.nan)
+    valid = ~np.asarray(c.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+    if valid.any():
+        out[valid] = np.asarray(c.flatten().to_numpy(zero_copy_only=False), dtype=float).reshape(-1, width)
+    return out
+
+
+def _atlas_cols(table, info: dict) -> dict:
+    """The columns the atlas draws, as arrays (rows of ``table``); ``u``: the unit kappa directions (or None)."""
+    P = table.num_rows
+    cols = {"status": _tcol(table, "status", "")}
+    if info["mode"] != "reshape":
+        cols["stable"] = _tcol(table, "stable", False).astype(bool)
+        cols["unfolded_stable"] = _tcol(table, "unfolded_stable", False).astype(bool)
+        cols["speed"] = _tcol(table, "speed")
+        mult = _tlcol(table, "multipliers_abs", 3)
+        with np.errstate(invalid="ignore"):
+            cols["max_mult"] = np.where(np.all(np.isnan(mult), axis=1), np.nan, np.nanmax(np.nan_to_num(mult, nan=-1), 1))
+    else:
+        sc = _tlcol(table, "shape_change_per_cycle", 6)
+        cols["stable"] = np.zeros(P, bool)
+        cols["unfolded_stable"] = np.zeros(P, bool)
+        cols["speed"] = np.linalg.norm(sc, axis=1)  # the picture's "speed": |shape change| per cycle
+        cols["max_mult"] = np.full(P, np.nan)
+    # attraction rate log10(1 - max|mu|), larger is faster (yellow)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cols["rate"] = np.log10(np.maximum(1e-16, 1.0 - cols["max_mult"]))
+    cols["u"] = None
+    if all(c in table.column_names for c in _KAPPA_COLS) and P:
+        k = np.stack([_tcol(table, c) for c in _KAPPA_COLS], axis=1)
+        nk = np.linalg.norm(k, axis=1, keepdims=True)
+        cols["u"] = np.divide(k, nk, out=np.zeros_like(k), where=nk > 0)
+    return cols
+
+
+def _atlas_ranges(cols: dict) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The colour ranges: the rate over its 2nd..98th percentiles (unfolded stable points), the speed of ok points."""
+    um = cols["unfolded_stable"] & np.isfinite(cols["rate"])
+    mlo, mhi = (tuple(float(q) for q in np.percentile(cols["rate"][um], [2, 98])) if um.any() else (0.0, 1.0))
+    okm = (cols["status"] == "ok") & np.isfinite(cols["speed"])
+    slo, shi = ((float(cols["speed"][okm].min()), float(cols["speed"][okm].max())) if okm.any() else (0.0, 1.0))
+    return (mlo, mhi), (slo, shi)
+
+
+def _atlas_groups(info: dict) -> list[dict]:
+    return (info.get("summary") or {}).get("groups") or info.get("groups") or [{"label": "all points", "values": {}}]
+
+
+def _atlas_group_mask(table, g: dict) -> np.ndarray:
+    mask = np.ones(table.num_rows, bool)
+    for c, v in g["values"].items():
+        mask &= _tcol(table, c) == v
+    return mask
+
+
+def _atlas_log(rr, rec, table, info: dict, *, markers: bool = True) -> list:
+    """Log the finished atlas of ``table`` (static) and return its views."""
+    P = table.num_rows
+    cols = _atlas_cols(table, info)
+    views: list = []
+    if cols["u"] is not None:
+        (mlo, mhi), (slo, shi) = _atlas_ranges(cols)
+        for g in _atlas_groups(info):
+            base = f"atlas/{_atlas_slug(g['label'])}"
+            views += _atlas_sphere(rr, rec, base, cols["u"], np.flatnonzero(_atlas_group_mask(table, g)), cols, info,
+                                   {"rate": (mlo, mhi), "speed": (slo, shi), "label": g["label"]}, markers=markers)
+    if len(info.get("axes") or []) == 2 and all(len(a["columns"]) == 1 for a in info["axes"]) and P:
+        views += _atlas_grid(rr, rec, table, info, cols)
+    return views
+
+
+def _atlas_blueprint(rr, views: list, *, live: bool = False):
+    rrb = rr.blueprint
+    summary = rrb.TextDocumentView(origin="/atlas/summary", name="summary")
+    layout = rrb.Horizontal(rrb.Grid(*views), summary, column_shares=[3, 1]) if views else summary
+    if not live:
+        return rrb.Blueprint(layout, collapse_panels=True)
+    return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(state="collapsed", timeline=ATLAS_TIMELINE))
+
+
 def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
     """Write the atlas of a sweep table (see ``trident_cli.sweep``) as a Rerun recording; returns the path.
 
@@ -1278,74 +1413,15 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
     import rerun as rr
     from rerun.error_utils import catch_and_log_exceptions
 
-    rrb = rr.blueprint
     info = spec_info
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    names = table.column_names
-
-    def col(name, fill=np.nan):
-        c = table.column(name).combine_chunks()
-        if c.null_count:
-            c = c.fill_null(fill)
-        return np.asarray(c.to_numpy(zero_copy_only=False))
-
-    def lcol(name, width):
-        c = table.column(name).combine_chunks()
-        out = np.full((len(c), width), np.nan)
-        valid = ~np.asarray(c.is_null().to_numpy(zero_copy_only=False), dtype=bool)
-        if valid.any():
-            out[valid] = np.asarray(c.flatten().to_numpy(zero_copy_only=False), dtype=float).reshape(-1, width)
-        return out
-
-    translate = info["mode"] != "reshape"
-    P = table.num_rows
-    cols = {"status": col("status", "")}
-    if translate:
-        cols["stable"] = col("stable", False).astype(bool)
-        cols["unfolded_stable"] = col("unfolded_stable", False).astype(bool)
-        cols["speed"] = col("speed")
-        mult = lcol("multipliers_abs", 3)
-        with np.errstate(invalid="ignore"):
-            cols["max_mult"] = np.where(np.all(np.isnan(mult), axis=1), np.nan, np.nanmax(np.nan_to_num(mult, nan=-1), 1))
-    else:
-        sc = lcol("shape_change_per_cycle", 6)
-        cols["stable"] = np.zeros(P, bool)
-        cols["unfolded_stable"] = np.zeros(P, bool)
-        cols["speed"] = np.linalg.norm(sc, axis=1)  # the picture's "speed": |shape change| per cycle
-        cols["max_mult"] = np.full(P, np.nan)
     rec = rr.RecordingStream(f"{info['name']}-atlas", recording_id=uuid.uuid4())
-    views: list = []
-    kcols = ["gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"]
     try:
         with catch_and_log_exceptions(context="trident.record.atlas", strict=True):
-            if all(c in names for c in kcols) and P:
-                k = np.stack([col(c) for c in kcols], axis=1)
-                nk = np.linalg.norm(k, axis=1, keepdims=True)
-                u = np.divide(k, nk, out=np.zeros_like(k), where=nk > 0)
-                groups = (info.get("summary") or {}).get("groups") or [{"label": "all points", "values": {}}]
-                # attraction rate log10(1 - max|mu|), larger is faster (yellow), over its 2nd..98th percentiles
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    cols["rate"] = np.log10(np.maximum(1e-16, 1.0 - cols["max_mult"]))
-                um = cols["unfolded_stable"] & np.isfinite(cols["rate"])
-                mlo, mhi = (tuple(float(q) for q in np.percentile(cols["rate"][um], [2, 98])) if um.any()
-                            else (0.0, 1.0))
-                okm = (cols["status"] == "ok") & np.isfinite(cols["speed"])
-                slo, shi = ((float(cols["speed"][okm].min()), float(cols["speed"][okm].max())) if okm.any()
-                            else (0.0, 1.0))
-                for g in groups:
-                    mask = np.ones(P, bool)
-                    for c, v in g["values"].items():
-                        mask &= col(c) == v
-                    base = f"atlas/{_atlas_slug(g['label'])}"
-                    views += _atlas_sphere(rr, rec, base, u, np.flatnonzero(mask), cols, info,
-                                           {"rate": (mlo, mhi), "speed": (slo, shi), "label": g["label"]})
-            if len(info.get("axes") or []) == 2 and all(len(a["columns"]) == 1 for a in info["axes"]) and P:
-                views += _atlas_grid(rr, rec, table, info, cols)
-            summary = rrb.TextDocumentView(origin="/atlas/summary", name="summary")
-            layout = rrb.Horizontal(rrb.Grid(*views), summary, column_shares=[3, 1]) if views else summary
-            rec.save(tmp, default_blueprint=rrb.Blueprint(layout, collapse_panels=True))
+            views = _atlas_log(rr, rec, table, info)
+            rec.save(tmp, default_blueprint=_atlas_blueprint(rr, views))
             rec.send_recording_name(f"{info['name']} atlas")
             # the logging calls above were buffered in memory; save() writes them and what follows
             rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
@@ -1362,3 +1438,138 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
             tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+class LiveAtlas(LiveRecording):
+    """A sweep's atlas streamed to a Rerun viewer as its chunks finish, and written to a file at the same time
+    (the viewer and file streams of :class:`LiveRecording`: the same rows, the same blueprints).
+
+    * :meth:`start` -- the recording name, the paper's kappa and the axes of every group, a provisional
+      blueprint (the sphere views show the points of every chunk so far) and a first summary;
+    * :meth:`add` -- one finished chunk's table: its points on the kappa sphere of their group, logged on
+      the :data:`ATLAS_TIMELINE` sequence (the points finished so far) with the colour ranges of the points
+      seen so far (at most :data:`ATLAS_MAX_POINTS` per sweep: larger sweeps are thinned by point index),
+      and the running counts in the summary; the stream is flushed at once (Rerun's batcher sends at least
+      every :data:`LIVE_EMIT_S` seconds);
+    * :meth:`finish` -- the whole table: the finished atlas, static and exactly as
+      :func:`write_atlas_recording` logs it (static data shadow the provisional rows of the same entities,
+      so the viewer and the file show the finished atlas), its blueprint and summary; then the file is
+      renamed onto ``path``.
+
+    A viewer that goes away mid-sweep stops the stream only: the sweep and the file go on, and a warning
+    says so.  The grid views of a 2-D sweep (heat maps) come with :meth:`finish`.
+    """
+
+    def __init__(self, name: str, path: Path | None = None, **kw) -> None:
+        super().__init__(name, path, **kw)
+        self._points = 0  # points received
+        self._chunks = 0
+        self._info: dict | None = None
+        self._stride = 1
+        self._seen: dict[str, list] = {"rate": [], "speed": []}  # thinned values of the points so far
+        self._counts = {"ok": 0, "singular": 0, "invalid": 0, "stable": 0, "unfolded_stable": 0}
+        self._last_check = 0.0
+
+    def _sent_note(self) -> str:
+        return f"{self._points:,} points in {self._chunks} chunk(s)"
+
+    def start(self, info: dict) -> None:
+        """``info``: :func:`trident_cli.sweep.spec_info` with ``groups`` (:func:`trident_cli.sweep.atlas_groups`)."""
+        import rerun as rr
+
+        self._info = info
+        self._stride = max(1, math.ceil(int(info.get("points") or 0) / ATLAS_MAX_POINTS))
+        self.rec.send_recording_name(f"{info['name']} atlas")
+        views: list = []
+        if all(c in (info.get("swept_columns") or []) for c in _KAPPA_COLS):
+            for g in _atlas_groups(info):
+                base = f"atlas/{_atlas_slug(g['label'])}"
+                _atlas_markers(rr, self.rec, base, info)
+                views += _atlas_sphere_views(rr, base, g["label"], live=True)
+        self.rec.send_blueprint(_atlas_blueprint(rr, views, live=True), make_active=True, make_default=True)
+        self._summary()
+        self._flush()
+
+    def _summary(self) -> None:
+        import rerun as rr
+
+        info, c = self._info, self._counts
+        total = int(info.get("points") or 0)
+        lines = [f"# {info['name']}: stability atlas (running)", "",
+                 f"- {self._points:,} of {total:,} points done ({self._chunks} chunk(s)): {info['describe']}",
+                 f"- {c['ok']:,} ok, {c['singular']:,} singular, {c['invalid']:,} invalid"]
+        if info["mode"] != "reshape":
+            lines.append(f"- stable: {c['stable']:,}; unfolded stable: {c['unfolded_stable']:,}")
+        lines += ["", "Colours use the ranges of the points done so far; the finished atlas replaces them."]
+        self.rec.send_columns("atlas/summary", indexes=[rr.TimeColumn(ATLAS_TIMELINE, sequence=[self._points])],
+                              columns=rr.TextDocument.columns(text=["\n".join(lines)],
+                                                              media_type=[rr.MediaType.MARKDOWN]))
+
+    def add(self, table) -> None:  # type: ignore[override]
+        """One finished chunk's table (rows of the sweep's table, in any order of chunks)."""
+        import rerun as rr
+
+        if self._finished or self._info is None or table.num_rows == 0:
+            return
+        info = self._info
+        cols = _atlas_cols(table, info)
+        self._points += table.num_rows
+        self._chunks += 1
+        for key in ("ok", "singular", "invalid"):
+            self._counts[key] += int(np.sum(cols["status"] == key))
+        self._counts["stable"] += int(cols["stable"].sum())
+        self._counts["unfolded_stable"] += int(cols["unfolded_stable"].sum())
+        if cols["u"] is not None:
+            keep = (_tcol(table, "point").astype(np.int64) % self._stride) == 0
+            um = keep & cols["unfolded_stable"] & np.isfinite(cols["rate"])
+            okm = keep & (cols["status"] == "ok") & np.isfinite(cols["speed"])
+            self._seen["rate"].append(cols["rate"][um])
+            self._seen["speed"].append(cols["speed"][okm])
+            rates, speeds = np.concatenate(self._seen["rate"]), np.concatenate(self._seen["speed"])
+            ranges = ((tuple(float(q) for q in np.percentile(rates, [2, 98])) if rates.size else (0.0, 1.0)),
+                      ((float(speeds.min()), float(speeds.max())) if speeds.size else (0.0, 1.0)))
+            index = [rr.TimeColumn(ATLAS_TIMELINE, sequence=[self._points])]
+
+            def emit(entity: str, positions: np.ndarray, colors: np.ndarray, radius: float) -> None:
+                n = len(positions)
+                self.rec.send_columns(entity, indexes=index, columns=rr.Points3D.columns(
+                    positions=positions, colors=colors, radii=np.full(n, radius, dtype=np.float32)).partition([n]))
+
+            for g in _atlas_groups(info):
+                sel = np.flatnonzero(keep & _atlas_group_mask(table, g))
+                if sel.size:
+                    _atlas_sphere(rr, self.rec, f"atlas/{_atlas_slug(g['label'])}", cols["u"], sel, cols, info,
+                                  {"rate": ranges[0], "speed": ranges[1], "label": g["label"]}, emit=emit,
+                                  markers=False)
+        self._summary()
+        self._flush()
+        now = time.monotonic()
+        if now - self._last_check >= LIVE_EMIT_S:
+            self._last_check = now
+            self._check_viewer()
+
+    def send(self) -> None:  # nothing is held back: every chunk is sent when it arrives
+        return
+
+    def finish(self, table, info: dict) -> Path | None:  # type: ignore[override]
+        """The finished atlas of the whole ``table`` (``info`` with its ``summary``, as for
+        :func:`write_atlas_recording`) and its blueprint; write the file and return its path (None without)."""
+        import rerun as rr
+        from rerun.error_utils import catch_and_log_exceptions
+
+        if self._finished:
+            raise RuntimeError("this live atlas is finished already")
+        self._finished = True
+        try:
+            with catch_and_log_exceptions(context="trident.record.live_atlas", strict=True):
+                started = self._info is not None
+                views = _atlas_log(rr, self.rec, table, info, markers=not started)
+                self.rec.send_blueprint(_atlas_blueprint(rr, views), make_active=True, make_default=True)
+                if not started:
+                    self.rec.send_recording_name(f"{info['name']} atlas")
+                self.rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
+                             static=True)
+        except BaseException:
+            self.close()
+            raise
+        return self._end_streams()

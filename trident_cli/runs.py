@@ -516,11 +516,11 @@ def run_translate(sc, cycles: int | None = None, progress: Progress | None = Non
     if live is not None:
         live.start(_live_preview(sc, ncyc))
     if sc.translate is not None and sc.translate.goal is not None:
-        # the goal mode designs and runs one cycle at a time inside control.translate.run_goal, which has no
-        # chunk hook: its progress streams live (as text), its motion when the run ends
+        # the goal mode designs and runs one cycle at a time inside control.translate.run_goal: its motion streams
+        # cycle by cycle (each cycle's simulation hands its rows over), its progress as text
         if live is not None:
             progress = _live_progress(progress, live, "goal mode: cycles designed and run")
-        run = _translate_goal(sc, ncyc, progress, cancel, samples_per_cycle)
+        run = _translate_goal(sc, ncyc, progress, cancel, samples_per_cycle, live)
     else:
         run = _translate_open_loop(sc, ncyc, progress, cancel, samples_per_cycle, live)
     run.run_s = time.perf_counter() - t_start
@@ -540,7 +540,7 @@ def _finish_warnings(run: RunResult) -> None:
         run.message = run.message.rstrip(". ") + ". Warning: " + acc[0] + "."
 
 
-def _translate_goal(sc, ncyc: int, progress, cancel, samples_per_cycle: int) -> TranslateRun:
+def _translate_goal(sc, ncyc: int, progress, cancel, samples_per_cycle: int, live=None) -> TranslateRun:
     from .control.translate import run_goal
 
     geom, xi0, t = sc.geometry(), sc.xi0(), sc.translate
@@ -550,7 +550,10 @@ def _translate_goal(sc, ncyc: int, progress, cancel, samples_per_cycle: int) -> 
     warnings = ["gait.centered is ignored in goal mode (the gait changes every cycle)"] if sc.gait.centered else []
     g = run_goal(geom, xi0, goal, eps, om, ncyc, tolerance=t.tolerance, heading_tolerance=t.heading_tolerance,
                  max_step=t.max_step, max_turn=t.max_turn, threshold=sc.robot.singularity_threshold,
-                 samples_per_cycle=samples_per_cycle, progress=progress, cancel=cancel)
+                 samples_per_cycle=samples_per_cycle, progress=progress, cancel=cancel,
+                 on_chunk=None if live is None else _LiveFeed(live))
+    if live is not None:
+        live.send()
     res = g.result
     d0 = g.designs[0] if g.designs else None
     status = (errors.OK if g.reached else errors.NOT_REACHED) if res.status == errors.OK else res.status

@@ -1423,6 +1423,7 @@ def run_sweep(
     progress: Callable[[int, int], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     evaluator: Callable[[Points], Any] | None = None,
+    on_chunk: Callable[[Any], None] | None = None,
 ) -> SweepResult:
     """Run a sweep to a Parquet table (and an atlas recording); see the module docstring.
 
@@ -1430,7 +1431,11 @@ def run_sweep(
     every chunk).  ``cancel()`` is polled while chunks run: when it returns True the chunks in flight are
     cancelled and a result with status ``"interrupted"`` is returned (finished chunks are kept in the
     parts folder for ``resume``).  ``evaluator`` (default :func:`evaluate_chunk`) maps a
-    :class:`Points` to its table; it is for tests.  Raises :class:`ScenarioError` for bad input (exit 2).
+    :class:`Points` to its table; it is for tests.  ``on_chunk(table)`` is called here, in the caller's process,
+    with every finished chunk's :class:`pyarrow.Table` (rows of the final table, without its metadata) as it
+    arrives: first the chunks reused by ``resume`` (or, when the table is complete already, its chunks), then each
+    chunk computed, in the order they finish (e.g. to stream the atlas while the sweep goes).  Raises
+    :class:`ScenarioError` for bad input (exit 2).
     """
     t0 = time.perf_counter()
     spec = spec_path_or_model if isinstance(spec_path_or_model, SweepSpec) else load_sweep(spec_path_or_model)
@@ -1450,6 +1455,10 @@ def run_sweep(
 
         counts = _counts(pq.read_table(out, columns=[c for c in ("status", "stable", "unfolded_stable")
                                                      if c in spec.schema().names]))
+        if on_chunk is not None:
+            f = pq.ParquetFile(out)
+            for g in range(f.num_row_groups):  # one row group per chunk
+                on_chunk(f.read_row_group(g).replace_schema_metadata(None))
         if progress is not None:
             progress(spec.n_points, spec.n_points)
         recording = str(write_atlas(spec, out)) if record else None
@@ -1467,6 +1476,11 @@ def run_sweep(
     reused = sum(spec.chunk_range(i)[1] - spec.chunk_range(i)[0] for i in reuse)
     total = spec.n_points
     done = reused
+    if on_chunk is not None and reuse:
+        import pyarrow.parquet as pq
+
+        for i in sorted(reuse):
+            on_chunk(pq.read_table(reuse[i]).replace_schema_metadata(None))
     if progress is not None:
         progress(done, total)
     computed_chunks: list[int] = []
@@ -1521,6 +1535,12 @@ def run_sweep(
                         assert j == i
                         if not isinstance(table, int):  # the worker could not write the part itself
                             _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(parts, i))
+                        if on_chunk is not None:
+                            if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
+                                import pyarrow.parquet as pq
+
+                                table = pq.read_table(_part_path(parts, i))
+                            on_chunk(table.replace_schema_metadata(None))
                         del table
                         f.release()
                         computed_chunks.append(i)
@@ -1674,13 +1694,51 @@ def atlas_summary(table, info: dict) -> dict:
     return {"groups": groups, "group_columns": others, "kappa": has_k}
 
 
-def write_atlas(spec: SweepSpec, out: Path) -> Path:
-    """Write the atlas recording next to the table (``<out>.rrd``) and return its path."""
-    import pyarrow.parquet as pq
+def atlas_groups(spec: SweepSpec) -> list[dict]:
+    """The groups of the atlas before any point is computed: those :func:`atlas_summary` finds in the finished
+    table (labels and values), for a product sweep; "all points" when they cannot be known in advance (a
+    random sweep of more than 8 points)."""
+    kcols = {"gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"}
+    single = [{"label": "all points", "values": {}}]
+    if spec.axes:
+        cols, blocks = [], []
+        for a in spec.axes:
+            keep = [j for j, c in enumerate(a.param.columns) if c not in kcols]
+            if keep:
+                cols += [a.param.columns[j] for j in keep]
+                blocks.append(np.unique(np.asarray(a.values, dtype=float)[:, keep], axis=0))
+        if not cols:
+            return single
+        if math.prod(len(b) for b in blocks) > 8:
+            return single
+        import itertools
 
-    from .record import write_atlas_recording
+        combos = np.array([np.concatenate(rows) for rows in itertools.product(*blocks)])
+    else:
+        cols = [c for r in spec.random for c in r.param.columns if c not in kcols]
+        if not cols or spec.n_points > 8:
+            return single
+        vals = dict(zip(spec.swept_columns, np.concatenate(spec.swept_values(0, spec.n_points), axis=1).T))
+        combos = np.unique(np.stack([vals[c] for c in cols], axis=1), axis=0)
+        if len(combos) > 8:
+            return single
+    return [{"label": ", ".join(f"{c} = {v:g}" for c, v in zip(cols, row)), "values": dict(zip(cols, map(float, row)))}
+            for row in combos]
+
+
+def atlas_inputs(spec: SweepSpec, out: Path) -> tuple[Any, dict]:
+    """The finished table ``out`` and the atlas' ``info`` (:func:`spec_info` with its :func:`atlas_summary`)."""
+    import pyarrow.parquet as pq
 
     table = pq.read_table(out)
     info = spec_info(spec)
     info["summary"] = atlas_summary(table, info)
+    return table, info
+
+
+def write_atlas(spec: SweepSpec, out: Path) -> Path:
+    """Write the atlas recording next to the table (``<out>.rrd``) and return its path."""
+    from .record import write_atlas_recording
+
+    table, info = atlas_inputs(spec, out)
     return write_atlas_recording(out.with_suffix(".rrd"), table, info)

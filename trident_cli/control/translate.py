@@ -227,11 +227,17 @@ def run_goal(
     samples_per_cycle: int = 32,
     progress: Callable[[int, int], None] | None = None,
     cancel: Callable[[], bool] | None = None,
+    on_chunk: Callable[..., None] | None = None,
 ) -> GoalRun:
     """Closed loop, cycle by cycle: at each Poincare sample request the pose error, bounded to
     ``max_step`` (length) and ``max_turn`` (rad) per cycle, design exactly, run one cycle; stop when
     within ``tolerance`` (and ``heading_tolerance`` when the goal has a heading).  ``cancel()`` is
-    read before every cycle: True ends the run there (status "interrupted"), keeping the cycles run."""
+    read before every cycle: True ends the run there (status "interrupted"), keeping the cycles run.
+
+    ``on_chunk(first, t, xi, u, k0, poincare)``: as :func:`~trident_cli.simulate.simulate`'s, with the rows
+    and Poincare samples of the merged result (row 0 of a later cycle repeats the previous cycle's end and
+    is left out, as :func:`~trident_cli.simulate.concatenate` drops it); called as every cycle's simulation
+    goes, then with the cycle's end (a row the chunks did not have, e.g. a singular stop)."""
     goal = np.asarray(goal, dtype=float)
     n = geom.n_shape
     xi = np.asarray(xi0, dtype=float).copy()
@@ -240,6 +246,7 @@ def run_goal(
     errs, herrs = [], []
     reached, interrupted, stopped = False, False, False
     steps = 0
+    rows = cycles_done = 0  # rows and cycles of the merged result so far (for on_chunk)
     for k in range(max_cycles + 1):
         dist, herr = goal_errors(goal, xi, n)
         errs.append(dist)
@@ -254,8 +261,13 @@ def run_goal(
             break
         d = design(geom, xi, goal_request(goal, xi, n, max_step, max_turn), epsilon, omega, threshold=threshold,
                    with_equilibria=(k == 0))
+        feed = None if on_chunk is None else _GoalFeed(on_chunk, rows, cycles_done, bool(parts))
         part, steps = _goal_cycle(geom, xi, d.gait, steps, samples_per_cycle, threshold,
-                                  parts[-1].t_end if parts else 0.0)
+                                  parts[-1].t_end if parts else 0.0, feed)
+        if feed is not None:
+            feed.end(part)
+        rows += len(part.t) - (1 if parts else 0)
+        cycles_done += part.cycles
         parts.append(part)
         designs.append(d)
         if part.status != errors.OK:
@@ -276,14 +288,40 @@ def run_goal(
     return GoalRun(merged, schedule, designs, reached, np.array(errs), np.array(herrs))
 
 
+class _GoalFeed:
+    """One goal cycle's ``simulate(on_chunk=...)`` as rows of the merged run (see :func:`run_goal`)."""
+
+    def __init__(self, on_chunk: Callable[..., None], rows: int, cycles: int, later: bool) -> None:
+        self.on_chunk = on_chunk
+        self.drop = 1 if later else 0  # a later cycle's row 0 and Poincare sample 0 repeat the previous end
+        self.row0 = rows - self.drop  # merged row of the part's row 0
+        self.k00 = cycles  # merged Poincare sample of the part's sample 0
+        self.rows_seen = 0  # part rows handed over so far
+        self.k_seen = 0  # part Poincare samples handed over so far
+
+    def __call__(self, first: int, t, xi, u, k0: int, poincare) -> None:
+        d = max(self.drop - first, 0)
+        dk = max(self.drop - k0, 0)
+        self.on_chunk(self.row0 + first + d, t[d:], xi[d:], u[d:], self.k00 + k0 + dk, poincare[dk:])
+        self.rows_seen = first + len(t)
+        self.k_seen = k0 + len(poincare)
+
+    def end(self, part: SimulationResult) -> None:
+        """The part's rows from the last one handed over (it may have changed) and any samples not yet given."""
+        a = max(self.rows_seen - 1, self.drop)
+        ka = max(self.k_seen, self.drop)
+        if a < len(part.t) or ka < len(part.poincare):
+            self.on_chunk(self.row0 + a, part.t[a:], part.xi[a:], part.u[a:], self.k00 + ka, part.poincare[ka:])
+
+
 def _goal_cycle(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int, samples_per_cycle: int, threshold: float,
-                t0: float) -> tuple[SimulationResult, int]:
+                t0: float, on_chunk: Callable[..., None] | None = None) -> tuple[SimulationResult, int]:
     """One cycle of the goal mode.  Every cycle's loop differs, so each gets its own step count, never
     fewer than before (so that the trajectory's sampling stays at least as fine)."""
     choice = step_choice(geom, xi, gait, CASE_ROOT)
     steps = max(steps, choice.steps)
     part = simulate(geom, xi, gait, 1, CASE_ROOT, steps_per_cycle=steps, samples_per_cycle=samples_per_cycle,
-                    threshold=threshold, t0=t0)
+                    threshold=threshold, t0=t0, on_chunk=on_chunk)
     if not choice.met:
         part.warnings.append(accuracy_warning(choice))
     part.cycle_error = choice.error
