@@ -97,9 +97,37 @@ def start_of_cycles(geom: Geometry, xi: np.ndarray, gait: Gait, centered: bool, 
 
 
 def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | None = None) -> np.ndarray:
-    """World-frame [dx, dy, dtheta0] of one cycle of ``gait`` from ``xi`` (the exact flow)."""
+    """World-frame [dx, dy, dtheta0] of one cycle of ``gait`` from ``xi`` (the exact flow).
+
+    Two links per branch: from the closed-form SE(2) step of :mod:`trident_cli.maps` (one integration of the
+    body twist, which depends on phi_.1 alone); otherwise, or when ``steps`` is given, or where the maps are
+    not resolved (a loop at a singular posture), one cycle of the general integrator."""
     xi = np.asarray(xi, dtype=float)
+    if geom.N == 2 and steps is None:
+        from .. import maps
+
+        a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=0.0)
+        if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
+            return np.array(a.displacement_per_cycle, dtype=float)
     return (one_cycle(geom, xi, gait, CASE_ROOT, steps) - xi)[geom.n_shape :]
+
+
+def _checked_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, threshold: float, steps: int | None
+                          ) -> np.ndarray | None:
+    """The exact world displacement of one cycle, or None when the cycle's root loop reaches a singular posture
+    (margin at or below ``threshold``).  Two links per branch: one compiled call of the closed-form maps settles
+    both (the margin over the loop and the SE(2) step); otherwise a scan of the loop and one integrated cycle."""
+    if geom.N == 2 and steps is None:
+        from .. import maps
+
+        a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=threshold)
+        if a.status == "singular" or not a.margin_min > threshold:
+            return None
+        if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
+            return np.array(a.displacement_per_cycle, dtype=float)
+    if loop_min_margin(geom, xi, gait, 181)[0] <= threshold:
+        return None
+    return exact_displacement(geom, xi, gait, steps)
 
 
 @dataclass
@@ -147,16 +175,19 @@ def design(
     start = start_of_cycles(geom, xi, gait, centered, threshold)
     it, converged = 0, not exact
     warnings: list[str] = []
-    steps = choose_steps(geom, start.xi, gait, CASE_ROOT)
+    # two links per branch: the closed-form SE(2) step needs no step count
+    steps = None if geom.N == 2 else choose_steps(geom, start.xi, gait, CASE_ROOT)
     M = eq24_matrix(geom, start.xi[:3], epsilon)
     if exact:
         best = None  # (error, kappa): the iteration keeps its best iterate and never runs away
         for it in range(1, max_iter + 1):
             # an iterate whose root loop reaches a singular posture, or too large a loop, ends the correction
             loop = epsilon * np.sqrt(np.linalg.norm(kap.pairs))
-            if not loop <= MAX_LOOP or loop_min_margin(geom, start.xi, gait, 181)[0] <= threshold:
+            if not loop <= MAX_LOOP:
                 break
-            d = exact_displacement(geom, start.xi, gait, steps)
+            d = _checked_displacement(geom, start.xi, gait, threshold, steps)
+            if d is None:
+                break
             err = req - d
             e = float(np.max(np.abs(err))) if np.all(np.isfinite(err)) else np.inf
             if best is not None and not e < 2.0 * best[0]:
@@ -316,8 +347,17 @@ class _GoalFeed:
 
 def _goal_cycle(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int, samples_per_cycle: int, threshold: float,
                 t0: float, on_chunk: Callable[..., None] | None = None) -> tuple[SimulationResult, int]:
-    """One cycle of the goal mode.  Every cycle's loop differs, so each gets its own step count, never
-    fewer than before (so that the trajectory's sampling stays at least as fine)."""
+    """One cycle of the goal mode: one closed-form integration of its gait (two links per branch), or with the
+    general integrator a step count of its own, never fewer than before (so that the trajectory's sampling
+    stays at least as fine)."""
+    if geom.N == 2:
+        from ..maps import MapsUnavailable
+
+        try:
+            return simulate(geom, xi, gait, 1, CASE_ROOT, samples_per_cycle=samples_per_cycle, threshold=threshold,
+                            t0=t0, on_chunk=on_chunk, route="closed"), steps
+        except MapsUnavailable:
+            pass  # a loop so near a singular posture that the maps are not resolved: integrate it
     choice = step_choice(geom, xi, gait, CASE_ROOT)
     steps = max(steps, choice.steps)
     part = simulate(geom, xi, gait, 1, CASE_ROOT, steps_per_cycle=steps, samples_per_cycle=samples_per_cycle,
