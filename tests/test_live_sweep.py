@@ -309,8 +309,13 @@ def test_goal_mode_live_file_equals_the_written_file(tmp_path):
 
 
 def test_goal_mode_connect_moves_cycle_by_cycle(viewer, tmp_path):  # noqa: F811
-    proc, out, err = _start(["translate", default_scenario_path("translate_goal.toml"), "--connect", "--url",
-                             viewer.url, "--out", tmp_path / "goal.rrd", "--json"], tmp_path)
+    # the shipped goal run with a farther goal and shorter steps: long enough (about 100 cycles) to be watched
+    text = default_scenario_path("translate_goal.toml").read_text()
+    text = text.replace("goal = [1.0, -0.6, 0.0]", "goal = [3.0, -1.8, 0.0]").replace("cycles = 100", "cycles = 200")
+    far = tmp_path / "far_goal.toml"
+    far.write_text(text.replace("max_step = 0.05", "max_step = 0.04"))
+    proc, out, err = _start(["translate", far, "--connect", "--url", viewer.url, "--out", tmp_path / "goal.rrd",
+                             "--json"], tmp_path)
     seen: list[int] = []
     try:
         deadline = time.monotonic() + 50

@@ -503,17 +503,22 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
             finally:
                 prog.close()
             _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
-            try:
-                _conclude(mode, run, path, json_, open_, fig_path, stream)
-            except typer.Exit:
-                if stream is not None and stream.serving:
-                    _serve_until_signal(stream)
-                raise
+            _then_serve(stream, lambda: _conclude(mode, run, path, json_, open_, fig_path, stream))
         finally:
             if stream is not None:
                 stream.close()
 
     _guard(json_, body)
+
+
+def _then_serve(stream, report: Callable[[], NoReturn]) -> NoReturn:
+    """Report (which exits); with --serve, keep serving the web viewer first, until the next signal."""
+    try:
+        report()
+    except typer.Exit:
+        if stream is not None and stream.serving:
+            _serve_until_signal(stream)
+        raise
 
 
 def _live_wanted(live: dict | None) -> bool:
@@ -813,12 +818,7 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 payload["warnings"] = list(stream.warnings)
             if not json_:
                 typer.echo(res.message)
-            try:
-                _finish(res.status, res.message, json_, payload)
-            except typer.Exit:
-                if stream is not None and stream.serving:
-                    _serve_until_signal(stream)
-                raise
+            _then_serve(stream, lambda: _finish(res.status, res.message, json_, payload))
         finally:
             if stream is not None:
                 stream.close()

@@ -249,30 +249,39 @@ def write_recording(path: Path, data: RecordingData) -> Path:
     removed and an existing file at ``path`` is left as it was.
     """
     import rerun as rr
-    from rerun.error_utils import catch_and_log_exceptions
 
     _check(data)
-    path = Path(path)
+
+    def log(rec, tmp: Path) -> None:
+        ctx = _Context(rr, rec, data)
+        rec.save(tmp, default_blueprint=ctx.blueprint())
+        rec.send_recording_name(data.name)
+        _log_static(ctx)
+        _log_robot(ctx)
+        _log_time_series(ctx)
+        _log_cycles(ctx)
+        _log_text(ctx)
+
+    return _write_atomically(Path(path), data.name, "trident.record", log)
+
+
+def _write_atomically(path: Path, name: str, context: str, log) -> Path:
+    """Run ``log(rec, tmp)`` on a new stream that saves to a temporary file next to ``path``, then rename it
+    onto ``path``; on any failure remove the temporary file and leave an existing ``path`` as it was."""
+    import rerun as rr
+    from rerun.error_utils import catch_and_log_exceptions
+
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    rec = rr.RecordingStream(data.name, recording_id=uuid.uuid4())
+    rec = rr.RecordingStream(name, recording_id=uuid.uuid4())
     try:
         # strict: a Rerun usage error raises (and aborts the write) instead of becoming a warning
-        with catch_and_log_exceptions(context="trident.record", strict=True):
-            ctx = _Context(rr, rec, data)
-            rec.save(tmp, default_blueprint=ctx.blueprint())
-            rec.send_recording_name(data.name)
-            _log_static(ctx)
-            _log_robot(ctx)
-            _log_time_series(ctx)
-            _log_cycles(ctx)
-            _log_text(ctx)
+        with catch_and_log_exceptions(context=context, strict=True):
+            log(rec, tmp)
             rec.flush()
         rec.disconnect()
         if not tmp.exists() or tmp.stat().st_size == 0:
-            raise RuntimeError(
-                "Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)"
-            )
+            raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)")
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -1411,33 +1420,18 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
     :func:`write_recording`.
     """
     import rerun as rr
-    from rerun.error_utils import catch_and_log_exceptions
 
     info = spec_info
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    rec = rr.RecordingStream(f"{info['name']}-atlas", recording_id=uuid.uuid4())
-    try:
-        with catch_and_log_exceptions(context="trident.record.atlas", strict=True):
-            views = _atlas_log(rr, rec, table, info)
-            rec.save(tmp, default_blueprint=_atlas_blueprint(rr, views))
-            rec.send_recording_name(f"{info['name']} atlas")
-            # the logging calls above were buffered in memory; save() writes them and what follows
-            rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
-                    static=True)
-            rec.flush()
-        rec.disconnect()
-        if not tmp.exists() or tmp.stat().st_size == 0:
-            raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            rec.disconnect()
-        finally:
-            tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    def log(rec, tmp: Path) -> None:
+        views = _atlas_log(rr, rec, table, info)
+        rec.save(tmp, default_blueprint=_atlas_blueprint(rr, views))
+        rec.send_recording_name(f"{info['name']} atlas")
+        # the logging calls above were buffered in memory; save() writes them and what follows
+        rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
+                static=True)
+
+    return _write_atomically(Path(path), f"{info['name']}-atlas", "trident.record.atlas", log)
 
 
 class LiveAtlas(LiveRecording):
