@@ -800,3 +800,9 @@ def test_analyze_n3_says_why_no_maps(tmp_path):
            '[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n')
     d = json_of(invoke(["analyze", scenario_file(tmp_path, doc), "--json"]))
     assert d["branch_maps"] == [] and "two links per branch" in d["exact_maps_reason"]
+
+
+def test_analyze_human_report_says_which_starts_converge():
+    r = invoke(["analyze"])
+    assert r.exit_code == 0 and "Traceback" not in r.output
+    assert "Every exact periodic orbit" in r.stdout and r.stdout.count("converges to") == 3

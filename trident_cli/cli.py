@@ -446,6 +446,9 @@ def _print_maps(con, rep) -> None:
             t.add_row(str(i + 1), b.cls, _fmt_vec(b.fixed_points, 6), _fmt_vec(b.multipliers, 6),
                       f"{b.rotation_number + 0.0:.6g}")
         con.print(t)
+        if title == "hinges":
+            for i, b in enumerate(ms):
+                con.print(f"  branch {i + 1}: {b.basin()}")
     if m.exact_cycles:
         t = Table(title="Every exact periodic orbit of the hinges", header_style="bold")
         for col in ("phi_.2", "multipliers", "stable"):
