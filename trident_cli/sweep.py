@@ -1498,7 +1498,9 @@ def run_sweep(
             client = cl.client
             window = max(4, 3 * n_workers)
             run = uuid.uuid4().hex[:8]
-            spec_f = spec  # small (the file's text and a few axes): sent with each task
+            # the spec holds every axis' values (a 20,000-direction sphere pickles to ~0.5 MB): sent to every
+            # worker once, not with each task
+            spec_f = client.scatter(spec, broadcast=True, hash=False)
             if evaluator is evaluate_chunk:
                 client.run(warm_worker, spec)  # every worker at once: part of starting them, not of the compute
             # workers that share this file system (a local cluster, one machine, a shared disk) write their
