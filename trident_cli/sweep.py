@@ -1529,7 +1529,7 @@ def run_sweep(
                         break
                     batch = ac.next_batch(block=False) if ac.has_ready() else []
                     if not batch:
-                        time.sleep(0.005)
+                        time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
                         continue
                     for f in batch:
                         i = live.pop(f)
