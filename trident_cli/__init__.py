@@ -7,7 +7,13 @@ that the command line starts fast):
 * :mod:`trident_cli.kinematics` A(phi), B(phi), the fields g (Case 1) and h (Case 2), singular postures
 * :mod:`trident_cli.lie`        exact Lie brackets and the LARC rank test (eq. (10))
 * :mod:`trident_cli.gait`       gaits (eq. (11), (14)), kappa <-> (K1, K2) (eq. (18)), the area rule
-* :mod:`trident_cli.simulate`   the fast simulator and its named result
+* :mod:`trident_cli.simulate`   the simulator (closed-form or general route) and its named result
+* :mod:`trident_cli.maps`       the exact one-cycle joint maps in closed form, every exact orbit, the batch engine
+* :mod:`trident_cli.stability`  first-order equilibria, Newton shooting, Floquet multipliers
+* :mod:`trident_cli.control`    Procedure 1 (translate) and Procedure 2 / the exact reshape (arrays in, dataclasses out)
+* :mod:`trident_cli.runs`       the application layer: a scenario in, a named run result out
+* :mod:`trident_cli.sweep`      sweeps of the gait space on Dask, to Parquet
+* :mod:`trident_cli.record`, :mod:`trident_cli.figures`  Rerun recordings and live streams; publication figures
 """
 
 import os as _os
