@@ -48,3 +48,13 @@ def test_schema_sweep():
     assert r.exit_code == 0
     s = json.loads(r.stdout)
     assert "sweep" in json.dumps(s)
+
+
+def test_sweep_after_a_run_that_finished_no_chunk(tmp_path):
+    """An interrupted run that finished no chunk leaves an empty parts folder: the next run starts afresh
+    instead of asking for --resume or --force."""
+    out = tmp_path / "t.parquet"
+    (tmp_path / "t.parquet.parts").mkdir()
+    d = json_of(invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", out, "--workers", "1", "--no-record",
+                        "--json"]))
+    assert d["status"] == "ok" and d["computed"] == 12

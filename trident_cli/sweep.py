@@ -1207,8 +1207,8 @@ def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool, force: bool) -> d
 
     man_path = parts / "manifest.json"
     if parts.exists() and not resume:
-        if not force:
-            n = len(list(parts.glob("chunk-*.parquet")))
+        n = len(list(parts.glob("chunk-*.parquet")))
+        if not force and n:  # nothing finished (stopped before its first chunk): nothing to keep
             raise ScenarioError(f"{spec.source}: {parts} holds {n} finished chunk(s) of an earlier run; pass --resume "
                                 "to reuse them and compute only the rest, or --force to discard them and start again.")
         shutil.rmtree(parts)
