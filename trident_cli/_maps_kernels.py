@@ -685,6 +685,15 @@ def case2_point(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, phases
                      M_out, pose_out, cls_out, fp_out, mult_out, lam_out, rot_out, abc_out, scal, work, nodes, pwork)
 
 
+@njit(cache=True)
+def point_buffers(s):
+    """Scratch and outputs of one :func:`case2_point_work` call, for ``s``-stage collocation (one set per
+    thread, reused point after point): work, nodes, pwork, M, pose, cls, fp, mult, lam, rot, abc, scal."""
+    return (np.empty((2, MAX_STEPS + 1, 3, 2, 2)), np.empty((3, MAX_STEPS * s)), np.empty((2, MAX_STEPS + 1, 3)),
+            np.empty((3, 2, 2)), np.empty(3), np.empty(3, dtype=np.int64), np.empty((3, 2)), np.empty((3, 2)),
+            np.empty((3, 2)), np.empty(3), np.empty((3, 3)), np.empty(N_SCAL))
+
+
 @njit(cache=True, error_model="numpy")
 def case2_point_work(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, phases, threshold, tol, ptol,
                      M_out, pose_out, cls_out, fp_out, mult_out, lam_out, rot_out, abc_out, scal, work, nodes,
@@ -830,18 +839,7 @@ def case2_batch(rb, L, d, xi0, K1, K2, eps, om, beta, gl_c, gl_a, gl_b, phases, 
     for ch in prange(chunks):
         lo = (P * ch) // chunks
         hi = (P * (ch + 1)) // chunks
-        work = np.empty((2, MAX_STEPS + 1, 3, 2, 2))
-        nodes = np.empty((3, MAX_STEPS * s))
-        pwork = np.empty((2, MAX_STEPS + 1, 3))
-        M = np.empty((3, 2, 2))
-        pose = np.empty(3)
-        cls = np.empty(3, dtype=np.int64)
-        fp = np.empty((3, 2))
-        mult = np.empty((3, 2))
-        lam = np.empty((3, 2))
-        rot = np.empty(3)
-        abc = np.empty((3, 3))
-        scal = np.empty(N_SCAL)
+        work, nodes, pwork, M, pose, cls, fp, mult, lam, rot, abc, scal = point_buffers(s)
         near = np.empty(3)
         for p in range(lo, hi):
             case2_point_work(xi0[p, :3], K1[p], K2[p], eps[p], om[p], rb[p], L[p], d[p], beta, gl_c, gl_a, gl_b,
@@ -1272,18 +1270,7 @@ def closed_run(par, S, K, t0, Tt, X, U, Pn, info):
     A status other than ok writes nothing but ``info``.
     """
     s = GL_B.shape[0]
-    work = np.empty((2, MAX_STEPS + 1, 3, 2, 2))
-    nodes = np.empty((3, MAX_STEPS * s))
-    pwork = np.empty((2, MAX_STEPS + 1, 3))
-    M = np.empty((3, 2, 2))
-    pose = np.empty(3)
-    cls = np.empty(3, dtype=np.int64)
-    fp = np.empty((3, 2))
-    mult = np.empty((3, 2))
-    lam = np.empty((3, 2))
-    rot = np.empty(3)
-    abc = np.empty((3, 3))
-    scal = np.empty(N_SCAL)
+    work, nodes, pwork, M, pose, cls, fp, mult, lam, rot, abc, scal = point_buffers(s)
     phi10 = par[0:3]
     K1 = par[3:6]
     K2 = par[6:9]
