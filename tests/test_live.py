@@ -10,12 +10,9 @@ same run, row for row.
 
 from __future__ import annotations
 
-import ctypes.util
-import glob
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,6 +24,7 @@ rr = pytest.importorskip("rerun")
 pa = pytest.importorskip("pyarrow")
 
 from trident_cli import record, runs  # noqa: E402
+from env_helpers import free_port as _free_port, vulkan_missing as _vulkan_missing  # noqa: E402
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
 
@@ -60,23 +58,6 @@ def n3(tmp_path) -> Path:
     return p
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _vulkan_missing() -> str | None:
-    if os.environ.get("VK_ICD_FILENAMES") or os.environ.get("VK_DRIVER_FILES"):
-        return None
-    if ctypes.util.find_library("vulkan") is None:
-        return "the Vulkan loader (libvulkan1) is not installed"
-    dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
-    if not any(glob.glob(os.path.join(d, "*.json")) for d in dirs):
-        return "no Vulkan ICD is installed (e.g. mesa-vulkan-drivers)"
-    return None
-
-
 @pytest.fixture
 def viewer():
     """A headless Rerun viewer on a free port (skipped only where the Vulkan renderer is missing)."""
@@ -107,6 +88,28 @@ def _start(args: list, tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
     proc = subprocess.Popen([TRIDENT, *map(str, args)], stdout=out.open("w"), stderr=err.open("w"),
                             cwd=tmp_path, start_new_session=True)
     return proc, out, err
+
+
+def _watch(proc: subprocess.Popen, end_of, shoot=None, viewer=None) -> tuple[list, bytes | None]:
+    """Poll ``end_of()`` (how far the viewer's data reach) while the command runs: the distinct positive values
+    seen before it finished, in order, and a screenshot of ``viewer`` at the first value ``shoot(value, seen)``
+    accepts.  The command is killed if it outlives 50 s (+ 30 s to finish)."""
+    seen: list = []
+    shot = None
+    try:
+        deadline = time.monotonic() + 50
+        while proc.poll() is None and time.monotonic() < deadline:
+            end = end_of()
+            if proc.poll() is None and end is not None and end > 0 and (not seen or end != seen[-1]):
+                seen.append(end)
+                if shoot is not None and shot is None and shoot(end, seen):
+                    shot = viewer.take_screenshot()
+            time.sleep(0.1)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return seen, shot
 
 
 def _one_json(path: Path) -> dict:
@@ -240,21 +243,8 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
     # 1500 cycles: ~48,000 samples, streamed over a few seconds (the simulation alone takes ~0.2 s)
     proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 1500,
                              "--out", tmp_path / "live.rrd", "--json"], tmp_path)
-    seen: list[int] = []
-    mid_shot = None
-    try:
-        deadline = time.monotonic() + 50
-        while proc.poll() is None and time.monotonic() < deadline:
-            end = _sim_time_end(viewer.get_state(), "live-three-links")
-            if proc.poll() is None and end is not None and (not seen or end != seen[-1]):
-                seen.append(end)
-                if mid_shot is None and len(seen) >= 2:
-                    mid_shot = viewer.take_screenshot()
-            time.sleep(0.1)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    seen, mid_shot = _watch(proc, lambda: _sim_time_end(viewer.get_state(), "live-three-links"),
+                            lambda end, seen: len(seen) >= 2, viewer)
     assert proc.returncode == 0, err.read_text()
     assert len(seen) >= 2 and seen == sorted(seen), f"sim_time did not grow while the run went: {seen}"
     obj = _one_json(out)

@@ -21,7 +21,7 @@ rr = pytest.importorskip("rerun")
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from test_live import TRIDENT, _content, _free_port, _one_json, _sim_time_end, viewer  # noqa: F401
+from test_live import TRIDENT, _content, _free_port, _one_json, _sim_time_end, _start, _watch, viewer  # noqa: F401
 from test_sweep import SMALL, fake_evaluator, write
 
 from trident_cli import record, runs, sweep
@@ -69,13 +69,6 @@ def _atlas_end(state, name: str) -> int | None:
                 if tl.name == record.ATLAS_TIMELINE:
                     return tl.end
     return None
-
-
-def _start(args: list, cwd: Path) -> tuple[subprocess.Popen, Path, Path]:
-    out, err = cwd / "stdout.txt", cwd / "stderr.txt"
-    proc = subprocess.Popen([TRIDENT, *map(str, args)], stdout=out.open("w"), stderr=err.open("w"), cwd=cwd,
-                            start_new_session=True)
-    return proc, out, err
 
 
 # --- the live atlas file is the atlas file ---------------------------------------------------------------
@@ -201,21 +194,8 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     p = write(tmp_path, LIVE_SWEEP)
     proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
                              "--out", tmp_path / "live.parquet", "--json"], tmp_path)
-    seen: list[int] = []
-    mid_shot = None
-    try:
-        deadline = time.monotonic() + 50
-        while proc.poll() is None and time.monotonic() < deadline:
-            end = _atlas_end(viewer.get_state(), "live-sweep-atlas")
-            if proc.poll() is None and end is not None and (not seen or end != seen[-1]):
-                seen.append(end)
-                if mid_shot is None and 0 < end < 40000:
-                    mid_shot = viewer.take_screenshot()
-            time.sleep(0.1)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    seen, mid_shot = _watch(proc, lambda: _atlas_end(viewer.get_state(), "live-sweep-atlas"),
+                            lambda end, seen: end < 40000, viewer)
     assert proc.returncode == 0, err.read_text()
     grown = [e for e in seen if 0 < e < 40000]
     assert len(grown) >= 2 and seen == sorted(seen), f"the atlas did not fill while the sweep went: {seen}"
@@ -316,18 +296,7 @@ def test_goal_mode_connect_moves_cycle_by_cycle(viewer, tmp_path):  # noqa: F811
     far.write_text(text.replace("max_step = 0.05", "max_step = 0.04"))
     proc, out, err = _start(["translate", far, "--connect", "--url", viewer.url, "--out", tmp_path / "goal.rrd",
                              "--json"], tmp_path)
-    seen: list[int] = []
-    try:
-        deadline = time.monotonic() + 50
-        while proc.poll() is None and time.monotonic() < deadline:
-            end = _sim_time_end(viewer.get_state(), "translate-goal")  # the motion's sim_time so far
-            if proc.poll() is None and end is not None and end > 0 and (not seen or end != seen[-1]):
-                seen.append(end)
-            time.sleep(0.1)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    seen, _ = _watch(proc, lambda: _sim_time_end(viewer.get_state(), "translate-goal"))  # the motion so far
     assert proc.returncode == 0, err.read_text()
     obj = _one_json(out)
     assert obj["status"] == "ok" and obj["goal"]["reached"]

@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import ctypes.util
-import glob
 import io
 import os
-import shutil
-import socket
-import sys
 import time
 from pathlib import Path
 
@@ -24,6 +19,7 @@ pa = pytest.importorskip("pyarrow")
 
 from trident_cli import record  # noqa: E402
 from trident_cli.record import RecordingData, cycle_start_times, robot_frames, write_recording  # noqa: E402
+from env_helpers import free_port as _free_port, vulkan_missing as _vulkan_missing  # noqa: E402
 
 XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 GAIT = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
@@ -262,28 +258,6 @@ def test_thousand_cycles_write_fast(tmp_path):
 # --- end to end: the headless viewer draws the robot -----------------------------------------------
 
 
-def _vulkan_missing() -> str | None:
-    if os.environ.get("VK_ICD_FILENAMES") or os.environ.get("VK_DRIVER_FILES"):
-        return None
-    if ctypes.util.find_library("vulkan") is None:
-        return "the Vulkan loader (libvulkan1) is not installed"
-    dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
-    if not any(glob.glob(os.path.join(d, "*.json")) for d in dirs):
-        return "no Vulkan ICD is installed (e.g. mesa-vulkan-drivers)"
-    return None
-
-
-def _rerun_executable() -> str | None:
-    sibling = Path(sys.executable).with_name("rerun")
-    return str(sibling) if sibling.exists() else shutil.which("rerun")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _count(img: np.ndarray, color, tol: int = 12) -> tuple[int, np.ndarray | None]:
     mask = np.all(np.abs(img - np.asarray(color)) <= tol, axis=2)
     ys, xs = np.nonzero(mask)
@@ -294,13 +268,13 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
     from PIL import Image
     from rerun.experimental import ViewerClient
 
-    missing = _vulkan_missing() or (None if _rerun_executable() else "the rerun viewer executable is not found")
+    missing = _vulkan_missing() or (None if record.viewer_executable() else "the rerun viewer executable is not found")
     if missing:
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the viewer test must run: {missing}")
         pytest.skip(missing)
     viewer = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                                executable_path=_rerun_executable())
+                                executable_path=record.viewer_executable())
     try:
         viewer.open(str(rrd))
         deadline = time.monotonic() + 30

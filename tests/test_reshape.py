@@ -218,7 +218,7 @@ def test_exact_reshape_second_target_at_a_heading():
     target = np.array([0.3, -0.2, 0.5, -0.4, 0.6, 0.1])
     xi0 = np.concatenate([np.zeros(6), [0.3, -0.2, 0.7]])
     r = reshape.exact_reshape(PAPER_GEOMETRY, xi0, target, EPS, OMEGA, 300, max_gain=5.0)
-    sched, dist, reached = r.schedule, r.distances, r.reached
+    sched, reached = r.schedule, r.reached
     assert reached is True and len(sched) <= 300
     res = simulate(PAPER_GEOMETRY, xi0, sched, case=CASE1)
     assert shape_error(res.xi_end, target) <= 1e-3

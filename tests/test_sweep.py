@@ -13,7 +13,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -29,6 +28,7 @@ import pytest
 from trident_cli import sweep
 from trident_cli.gait import Kappa, canonical_K
 from trident_cli.scenario import ScenarioError
+from env_helpers import free_port as _free_port  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ATLAS = REPO / "scenarios" / "atlas_paper_kappa.toml"
@@ -523,12 +523,6 @@ def test_resume_refuses_a_changed_file_and_force_starts_again(tmp_path, cluster)
     assert "changed" in str(e.value) and str(p) in str(e.value)
     r = sweep.run_sweep(p, out=out, scheduler=cluster, force=True, record=False, evaluator=fake_evaluator)
     assert r.reused == 0 and r.computed == 48 and read(out).column("gait.epsilon").to_pylist()[-1] == 0.3
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_a_real_dask_scheduler_and_workers_give_the_same_table(tmp_path, reference):
