@@ -1,5 +1,5 @@
 """The closed-form one-cycle maps (trident_cli.maps) against independent truths: the compiled right-hand
-side of the general model (the Riccati coefficients), the general integrator (simulate._one_cycle,
+side of the general model (the Riccati coefficients), the general integrator (simulate.one_cycle,
 simulate.simulate: cross ratios, per-cycle agreement, decoupling, long runs), Newton shooting
 (stability.exact_periodic_orbit), the first-order equilibria (stability.first_order_equilibria), and
 step doubling of the maps' own integration.
@@ -15,7 +15,7 @@ from trident_cli import stability as sb
 from trident_cli._kernels import rhs
 from trident_cli.gait import Gait, Kappa
 from trident_cli.geometry import VERTEX_ANGLES, Geometry
-from trident_cli.simulate import _one_cycle, choose_steps, loop_min_margin, simulate
+from trident_cli.simulate import choose_steps, one_cycle, loop_min_margin, simulate
 
 PAPER = Geometry()
 PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
@@ -31,7 +31,7 @@ def wrap(a):
 def general_cycle(geom, xi0, gait, case):
     """One cycle of the general integrator, its step count chosen for 1e-12 per cycle."""
     steps = choose_steps(geom, xi0, gait, case, tol=1e-12)
-    return _one_cycle(geom, np.ascontiguousarray(xi0, dtype=float), gait, case, steps)
+    return one_cycle(geom, np.ascontiguousarray(xi0, dtype=float), gait, case, steps)
 
 
 def cross_ratio(z):
@@ -243,7 +243,7 @@ def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi():
 
 
 def test_long_simulation_converges_to_the_attractor_at_the_reported_rate():
-    res = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 80, 2, samples_per_cycle=1)
+    res = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 80, 2, samples_per_cycle=1, route="general")
     an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
     dev = np.abs(wrap(res.poincare[:, 3:6] - an.attracting_cycle.hinge))
     assert np.all(dev[-1] < 1e-2 * dev[0] + 1e-12)
@@ -272,7 +272,7 @@ def test_elliptic_hinge_on_L_neq_2d_has_the_rotation_number_of_a_long_run(rng):
     assert abs(m.trace) < 2 and m.fixed_points.size == 0 and an.attracting_cycle is None
     assert not any(True for _ in an.exact_cycles)
     K = 150
-    res = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=16)
+    res = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=16, route="general")
     lifted = np.unwrap(res.xi[:, 3 + i])
     rho_sim = (lifted[-1] - lifted[0]) / (2 * np.pi * K)
     # a circle map's lift obeys |F^K(x) - x - K rho| < 1 turn
@@ -417,7 +417,7 @@ def test_closed_form_run_matches_simulate_per_cycle_and_over_the_run():
     # per cycle: each Poincare sample is one general-integrator cycle from the previous one
     for kk in (0, 1, 57, 199):
         np.testing.assert_allclose(general_cycle(PAPER, r.poincare[kk], PAPER_GAIT, 2), r.poincare[kk + 1], atol=1e-10)
-    s = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 200, 2, samples_per_cycle=1)
+    s = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 200, 2, samples_per_cycle=1, route="general")
     np.testing.assert_allclose(r.poincare, s.poincare, atol=1e-9)  # the orbit attracts: errors do not grow
     np.testing.assert_allclose(r.xi_end, s.xi_end, atol=1e-9)
 
@@ -429,7 +429,7 @@ def test_closed_form_trajectory_samples_match_simulate_at_common_times():
     gait = Gait([0.3, -0.5, 0.2], [0.4, 0.1, -0.3], 0.25, 1.3)
     xi = np.array([1.2, 0.1, -1.0, 0.3, -0.2, 0.5, 0.4, -0.2, 0.4])
     r = simulate_closed(geom, xi, gait, 6, samples_per_cycle=8, t0=0.5)
-    s = simulate(geom, xi, gait, 6, 2, samples_per_cycle=8, t0=0.5, cycle_tol=1e-12)
+    s = simulate(geom, xi, gait, 6, 2, samples_per_cycle=8, t0=0.5, cycle_tol=1e-12, route="general")
     rt, st = np.round(r.t, 10), np.round(s.t, 10)
     common = np.intersect1d(rt, st)
     assert common.size >= 20
@@ -445,7 +445,7 @@ def test_closed_form_hinge_angles_are_continuous_through_full_turns(rng):
     gait, xi0, an, i = _first_elliptic(rng, 0.02)
     K = int(np.ceil(1.5 / abs(an.branch_maps[i].rotation_number)))
     r = simulate_closed(ELLIPTIC_GEOM, xi0, gait, K, samples_per_cycle=1)
-    s = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=1, cycle_tol=1e-12)
+    s = simulate(ELLIPTIC_GEOM, xi0, gait, K, 2, samples_per_cycle=1, cycle_tol=1e-12, route="general")
     assert abs(r.poincare[-1, 3 + i] - r.poincare[0, 3 + i]) > 2 * np.pi  # it did turn
     np.testing.assert_allclose(r.poincare, s.poincare, atol=1e-8)
 
@@ -458,7 +458,7 @@ def test_closed_form_singular_loop_stops_at_the_first_hit_like_simulate():
     xi0[:3] = _singular_roots(PAPER) - gait.epsilon * (gait.K2 - gait.K1)
     xi0[3:6] = [0.2, -0.3, 0.1]
     r = simulate_closed(PAPER, xi0, gait, 10, samples_per_cycle=16)
-    s = simulate(PAPER, xi0, gait, 10, 2)
+    s = simulate(PAPER, xi0, gait, 10, 2, route="general")
     assert r.status == s.status == "singular" and r.cycles == s.cycles == 0
     assert r.t_end == pytest.approx(s.t_end, abs=1e-9)
     np.testing.assert_allclose(r.xi_end, s.xi_end, atol=1e-7)

@@ -331,7 +331,7 @@ def test_first_order_kappa_about_9_degrees_off():
     """README, Translation: "Procedure 1's first-order kappa of eq. (24) is off by O(eps^3) (about 9 degrees for 0.02
     per cycle at eps = 0.1)" (tests/test_translate.py asserts only > 3 degrees)."""
     d0 = tr.design(PAPER_GEOMETRY, PAPER_XI0, [0.02, 0.0], 0.1, exact=False)
-    meas = S.simulate(PAPER_GEOMETRY, PAPER_XI0, d0.gait, 1, 2).poincare[1, 6:]
+    meas = S.simulate(PAPER_GEOMETRY, PAPER_XI0, d0.gait, 1, 2, route="general").poincare[1, 6:]
     assert_printed(_angle_deg(meas[:2], [1.0, 0.0]), "9")
 
 
@@ -344,7 +344,7 @@ def test_designed_displacement_equals_request_to_1e_11():
         req[: len(request)] = request
         d = tr.design(PAPER_GEOMETRY, PAPER_XI0, req, 0.1)
         assert d.converged
-        meas = S.simulate(PAPER_GEOMETRY, PAPER_XI0, d.gait, 1, 2).poincare[1, 6:] - PAPER_XI0[6:]
+        meas = S.simulate(PAPER_GEOMETRY, PAPER_XI0, d.gait, 1, 2, route="general").poincare[1, 6:] - PAPER_XI0[6:]
         worst = max(worst, float(np.max(np.abs(meas - req))))
     assert_order(worst, 1e-11)
 

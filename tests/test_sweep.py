@@ -631,7 +631,7 @@ def test_real_table_against_simulation_and_analyze(real_table):
         np.testing.assert_array_equal(r["K1"], gait.K1)
         np.testing.assert_array_equal(r["K2"], gait.K2)
         # the displacement per cycle: one simulated cycle from the initial state, world frame
-        sim = simulate.simulate(geom, xi0, gait, cycles=1, case=2)
+        sim = simulate.simulate(geom, xi0, gait, cycles=1, case=2, route="general")
         np.testing.assert_allclose(r["displacement_per_cycle"], sim.poincare[1, 6:] - xi0[6:], atol=1e-8)
         assert r["speed"] == pytest.approx(np.hypot(*r["displacement_per_cycle"][:2]) * gait.omega / (2 * np.pi))
         rep = analysis.analyze(sc)
@@ -640,7 +640,7 @@ def test_real_table_against_simulation_and_analyze(real_table):
             h = np.array(r["hinge_fixed_point"])
             # the reported fixed point is reproduced by one simulated cycle
             start = np.concatenate([xi0[:3], h, xi0[6:]])
-            one = simulate.simulate(geom, start, gait, cycles=1, case=2).poincare[1]
+            one = simulate.simulate(geom, start, gait, cycles=1, case=2, route="general").poincare[1]
             np.testing.assert_allclose(np.angle(np.exp(1j * (one[3:6] - h))), 0, atol=1e-7)
             mu = max(r["multipliers_abs"])
             assert r["converge_cycles"] == int(np.ceil(np.log(1e-6) / np.log(mu)))

@@ -31,7 +31,7 @@ def test_designed_gait_moves_as_asked(eps, request_):
     req[: len(request_)] = request_
     d = tr.design(GEOM, XI0, req, eps)
     assert d.converged
-    r = simulate(GEOM, XI0, d.gait, 3, 2)
+    r = simulate(GEOM, XI0, d.gait, 3, 2, route="general")
     for k in range(3):
         meas = r.poincare[k + 1, 6:] - r.poincare[k, 6:]
         if k == 0:
@@ -45,7 +45,7 @@ def test_designed_gait_moves_as_asked(eps, request_):
 def test_first_order_design_alone_is_off():
     """Procedure 1 without the correction misses a 0.02-per-cycle request by several degrees."""
     d0 = tr.design(GEOM, XI0, [0.02, 0.0], 0.1, exact=False)
-    meas = simulate(GEOM, XI0, d0.gait, 1, 2).poincare[1, 6:]
+    meas = simulate(GEOM, XI0, d0.gait, 1, 2, route="general").poincare[1, 6:]
     assert angle_deg(meas[:2], [1.0, 0.0]) > 3.0
     # and its first-order prediction is the request itself
     np.testing.assert_allclose(d0.predicted[:2], [0.02, 0.0], atol=1e-12)
@@ -82,7 +82,7 @@ def test_design_respects_the_heading():
     xi = XI0.copy()
     xi[8] = 1.1
     d = tr.design(GEOM, xi, [0.0, -0.02], 0.1)
-    meas = simulate(GEOM, xi, d.gait, 1, 2).poincare[1, 6:] - xi[6:]
+    meas = simulate(GEOM, xi, d.gait, 1, 2, route="general").poincare[1, 6:] - xi[6:]
     np.testing.assert_allclose(meas, [0.0, -0.02, 0.0], atol=1e-9)
 
 
@@ -101,7 +101,7 @@ def test_goal_mode_reaches_position_and_heading():
     need = int(np.ceil(np.linalg.norm(goal[:2]) / 0.05))
     assert need <= run.result.cycles <= max(need, int(np.ceil(0.3 / 0.05))) + 1
     # the schedule re-simulates to the same end
-    replay = simulate(GEOM, XI0, run.schedule, len(run.schedule), 2)
+    replay = simulate(GEOM, XI0, run.schedule, len(run.schedule), 2, route="general")
     np.testing.assert_allclose(replay.xi_end, end, atol=1e-9)
 
 
@@ -141,5 +141,5 @@ def test_centring_removes_the_drift():
 def test_centred_design_is_exact_too():
     d = tr.design(GEOM, XI0, [0.02, 0.0], 0.1, centered=True)
     assert d.converged
-    r = simulate(GEOM, d.cycle_start, d.gait, 2, 2)
+    r = simulate(GEOM, d.cycle_start, d.gait, 2, 2, route="general")
     np.testing.assert_allclose(r.poincare[1, 6:] - r.poincare[0, 6:], [0.02, 0.0, 0.0], atol=1e-9)

@@ -56,10 +56,7 @@ def load(path: Path | None, command: str):
 
     default = scn.DEFAULT_TRANSLATE if command != "reshape" else scn.DEFAULT_RESHAPE
     where = path if path is not None else scn.default_scenario_path(default)
-    try:
-        sc = scn.load_scenario(where, command=command)
-    except TypeError:  # pragma: no cover - a scenario module without the command keyword
-        sc = scn.load_scenario(where)
+    sc = scn.load_scenario(where, command=command)
     if command in ("translate", "reshape") and sc.mode != command:
         raise scn.ScenarioError(f"{where}: this is a {sc.mode} scenario (mode = \"{sc.mode}\"); run `trident "
                                 f"{sc.mode}` on it, or change its mode.")

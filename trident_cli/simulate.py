@@ -113,8 +113,6 @@ def kernel_geometry(geom: Geometry) -> tuple:
             np.ascontiguousarray(VERTEX_ANGLES, dtype=float))
 
 
-_geom_args = kernel_geometry  # the old private name, kept for code that still uses it
-
 
 def margin(geom: Geometry, xi: np.ndarray) -> float:
     """Singularity margin at ``xi`` (compiled; equals :func:`trident_cli.kinematics.singularity_margin`)."""
@@ -139,8 +137,6 @@ def one_cycle(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int
     k.integrate_gait(xi0, *arrs, int(case), *kernel_geometry(geom), int(steps), 1, 0.0, *tab, P, *empty, 0.0)
     return P[1]
 
-
-_one_cycle = one_cycle  # the old private name
 
 
 def flow_derivatives(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int, V: np.ndarray,
@@ -318,9 +314,8 @@ def simulate(
     closed = _closed_route(geom, xi0, gait, cycles, case, route, steps_per_cycle, samples_per_cycle, max_samples,
                            threshold, t0)
     if closed is not None:
-        for hook in (on_chunk,):
-            if hook is not None:
-                hook(0, closed.t.copy(), closed.xi.copy(), closed.u.copy(), 0, closed.poincare.copy())
+        if on_chunk is not None:  # the whole run is one chunk
+            on_chunk(0, closed.t.copy(), closed.xi.copy(), closed.u.copy(), 0, closed.poincare.copy())
         if progress is not None:
             progress(closed.cycles, closed.cycles)
         return closed
