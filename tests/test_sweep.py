@@ -707,6 +707,60 @@ def test_a_worker_killed_mid_chunk_loses_no_point(tmp_path, cluster, reference):
     assert read(tmp_path / "w.parquet").equals(ref, check_metadata=True)
 
 
+def test_task_size_is_guided_self_scheduling():
+    """Tasks take a 1/(2n) share of the chunks left, at most TASK_SECONDS of work, one chunk while untimed."""
+    assert sweep.task_size(1000, 2, None) == 1 and sweep.task_size(1, 2, 1e-6) == 1
+    cap = int(sweep.TASK_SECONDS / 0.004)
+    assert sweep.task_size(10**6, 2, 0.004) == cap  # the cap, not a quarter of the sweep
+    assert sweep.task_size(10, 2, 1e-6) == 3 and sweep.task_size(10, 1, 1e-6) == 5
+    assert sweep.task_size(1000, 2, 10.0) == 1  # a chunk longer than TASK_SECONDS runs alone
+    # handing out 80 chunks of 40 ms to 2 workers: every chunk once, far fewer tasks, single chunks at the end
+    left, sizes = 80, []
+    while left:
+        k = sweep.task_size(left, 2, 0.04)
+        sizes.append(k)
+        left -= k
+    assert sum(sizes) == 80 and len(sizes) < 25 and sizes[-3:] == [1, 1, 1]
+    assert max(sizes) * 0.04 <= sweep.TASK_SECONDS and sizes == sorted(sizes, reverse=True)
+
+
+def slow_evaluator(log: Path):
+    """counting_evaluator that takes 20 ms a chunk (so that the chunks are timed and grouped)."""
+    ev = counting_evaluator(log)
+
+    def slow(points: sweep.Points) -> pa.Table:
+        time.sleep(0.02)
+        return ev(points)
+
+    return slow
+
+
+def test_tasks_group_chunks_and_each_chunk_runs_once(tmp_path, cluster, reference):
+    _, ref, _ = reference
+    p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 1"))  # 48 chunks
+    log = tmp_path / "ran.txt"
+    r = sweep.run_sweep(p, out=tmp_path / "g.parquet", scheduler=cluster, record=False, evaluator=slow_evaluator(log))
+    assert r.status == "ok" and sorted(r.chunks_computed) == list(range(48))
+    assert sorted(int(x) for x in log.read_text().split()) == list(range(48))  # each chunk once
+    assert r.tasks < 30  # grouped: 48 single-chunk tasks without it
+    assert read(tmp_path / "g.parquet").equals(ref)  # the rows of the 7-chunk run
+    assert pq.ParquetFile(tmp_path / "g.parquet").num_row_groups == 48  # still one row group per chunk
+
+
+def test_a_task_of_an_earlier_run_does_not_write_into_a_later_runs_parts(tmp_path):
+    spec = sweep.load_sweep(write(tmp_path, SMALL))
+    folder = tmp_path / "parts"
+    folder.mkdir()
+    (folder / sweep._TOKEN_FILE).write_text("the later run")
+    stale = sweep._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "an earlier run"))
+    assert [(i, type(t)) for i, t, _ in stale] == [(0, pa.Table), (1, pa.Table)]  # returned, not written
+    assert not list(folder.glob("chunk-*"))
+    mine = sweep._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "the later run"))
+    assert [(i, t) for i, t, _ in mine] == [(0, 7), (1, 7)] and len(list(folder.glob("chunk-*.parquet"))) == 2
+    written, returned = pq.read_table(sweep._part_path(folder, 1)), stale[1][1]
+    assert written.cast(returned.schema).equals(returned) and written.schema.metadata == spec.metadata()
+
+
 def test_reshape_mode_columns(tmp_path):
     spec = sweep.load_sweep(write(tmp_path, SMALL.replace("[sweep]", '[sweep]\nmode = "reshape"')))
     assert spec.mode == "reshape" and spec.case == 1

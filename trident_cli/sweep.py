@@ -5,7 +5,7 @@ and the gait are the *base point*) plus a ``[sweep]`` table that says which keys
 
     [sweep]
     mode = "translate"        # Case 2 (u = root rates); "reshape": Case 1
-    chunk = 2000              # points per task
+    chunk = 2000              # points per chunk (a part file; a task runs one or more chunks)
     [sweep.axes]              # the cartesian product of the axes, in file order (the last varies fastest)
     "gait.epsilon" = [0.1, 0.2]
     "gait.kappa" = { sphere = 500, norm = 0.478 }       # Fibonacci directions on |kappa| = norm
@@ -22,9 +22,11 @@ explicitly.  The points of a chunk are generated on the worker (:meth:`SweepSpec
 one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.analyze_batch`), which returns a
 :class:`pyarrow.Table` with the columns of :meth:`SweepSpec.schema`.
 
-:func:`run_sweep` submits the chunks as Dask futures (at most a few per worker in flight), consumes
-them with ``as_completed`` and writes each finished chunk at once to ``<out>.parts/`` (temporary file +
-rename).  The parts carry the SHA-256 of the sweep file's text; ``resume=True`` reuses them and refuses a
+:func:`run_sweep` submits the chunks as Dask futures, one or more chunks per task (:func:`task_size`:
+guided self-scheduling, so that Dask's cost per task stays small and the workers finish together), at
+most a few tasks per worker in flight; it consumes them with ``as_completed``, and each finished chunk is
+written at once to ``<out>.parts/`` (temporary file + rename) by the worker or, when the worker does not
+share this file system, here.  The parts carry the SHA-256 of the sweep file's text; ``resume=True`` reuses them and refuses a
 changed file.  When every chunk is done the final Parquet file is assembled from the parts in chunk
 order (one row group per chunk) under a temporary name and renamed; the parts are then removed.  The
 table is therefore the same, row for row, however many workers ran it and in whatever order.
@@ -142,7 +144,9 @@ class SweepTable(_Strict):
     mode: Literal["translate", "reshape"] | None = Field(
         None, description="\"translate\": Case-2 atlas (u = root rates: hinge cycles, displacement per cycle); "
                           "\"reshape\": Case 1 (u = base velocity: per-cycle shape change). Default: the scenario's mode")
-    chunk: int = Field(DEFAULT_CHUNK, ge=1, le=10_000_000, description="points per task (one part file each)")
+    chunk: int = Field(DEFAULT_CHUNK, ge=1, le=10_000_000,
+                       description="points per chunk: one part file each, the unit of resume and of progress (a Dask "
+                                   "task runs one or more chunks, about half a second of work)")
     axes: Annotated[dict[str, Any] | None, WithJsonSchema({"type": "object", "additionalProperties": _AXIS_SCHEMA,
                                                            "description": "dotted scenario key -> axis; the sweep is "
                                                            "the cartesian product of the axes"})] = None
@@ -1145,26 +1149,48 @@ def warm_worker(spec: SweepSpec | None = None) -> None:
     maps.analyze_batch(np.ones(1), np.full(1, 2.0), np.ones(1), xi0, K1, K2, np.full(1, 0.1), np.ones(1))
 
 
-def _compute_chunk(spec: SweepSpec, i: int, evaluator: Callable, parts: tuple[str, str] | None = None
-                   ) -> tuple[int, Any]:
-    """The task run on a worker: chunk i's points, evaluated.
+def _compute_chunks(spec: SweepSpec, chunks: tuple[int, ...], evaluator: Callable,
+                    parts: tuple[str, str] | None = None) -> list[tuple[int, Any, float]]:
+    """The task run on a worker: the given chunks evaluated one by one, as (i, table or rows, seconds).
 
-    ``parts`` = (folder, token): when this worker sees that folder with the caller's token file in it (it
+    ``parts`` = (folder, token): while this worker sees that folder with the caller's token file in it (it
     shares the caller's file system, as the workers of a local cluster or of a cluster on one machine or
-    a shared disk do), it writes the part itself (atomically) and returns only its row count; otherwise
-    it returns the table for the caller to write."""
-    start, stop = spec.chunk_range(i)
-    table = evaluator(spec.points(start, stop))
-    if parts is not None:
-        folder, token = parts
-        try:
-            shared = (Path(folder) / _TOKEN_FILE).read_text() == token
-        except OSError:
-            shared = False
-        if shared:
-            _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(Path(folder), i))
-            return i, table.num_rows
-    return i, table
+    a shared disk do), it writes each part itself (atomically) as soon as it is done, and returns only its
+    row count; otherwise it returns the table for the caller to write.  The token is read again before
+    every part: a task left running by a stopped run never writes into the folder of a later one."""
+    done = []
+    for i in chunks:
+        t = time.perf_counter()
+        start, stop = spec.chunk_range(i)
+        table = evaluator(spec.points(start, stop))
+        if parts is not None and _shares_parts(*parts):
+            _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(Path(parts[0]), i))
+            table = table.num_rows
+        done.append((i, table, time.perf_counter() - t))
+    return done
+
+
+def _shares_parts(folder: str, token: str) -> bool:
+    try:
+        return (Path(folder) / _TOKEN_FILE).read_text() == token
+    except OSError:
+        return False
+
+
+#: A task runs its chunks for about this long at most (by the chunk time measured so far): Dask costs
+#: 4-9 ms of the caller's CPU per task on a 2-core machine (bench/bench_sweep.py), which at half a second
+#: is ~1%, while progress, the live atlas and Ctrl-C still answer within a second.
+TASK_SECONDS = 0.5
+
+
+def task_size(remaining: int, n_workers: int, chunk_s: float | None) -> int:
+    """How many chunks the next task takes: guided self-scheduling (Polychronopoulos & Kuck, 1987), a
+    1/(2n) share of the chunks not yet handed out, so that tasks shrink to single chunks at the end and
+    the workers finish together; at most :data:`TASK_SECONDS` of work; one chunk until one is timed."""
+    if chunk_s is None or remaining <= 1:
+        return 1
+    cap = max(1, int(TASK_SECONDS / max(chunk_s, 1e-6)))
+    return max(1, min(cap, -(-remaining // (2 * max(1, n_workers)))))
 
 
 #: The file in the parts folder by which a worker recognises the caller's file system.
@@ -1184,15 +1210,25 @@ def _part_path(parts: Path, i: int) -> Path:
 
 
 def _atomic_write_table(table, path: Path) -> None:
+    """A part, written under a temporary name and renamed.  Without dictionaries and column statistics: a
+    part is read once, whole, by the assembly, and they cost a third of its writing time."""
     import pyarrow.parquet as pq
 
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
-        pq.write_table(table, tmp)
+        pq.write_table(table, tmp, use_dictionary=False, write_statistics=False)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _read_part(path: Path):
+    """A whole part file (one file: without the dataset layer of ``pq.read_table``, which costs as much again)."""
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as f:
+        return f.read()
 
 
 def _manifest(spec: SweepSpec) -> dict:
@@ -1288,7 +1324,7 @@ def _assemble(spec: SweepSpec, parts: Path, out: Path) -> dict[str, int]:
     try:
         with pq.ParquetWriter(tmp, schema) as w:
             for i in range(spec.n_chunks):
-                t = pq.read_table(_part_path(parts, i)).replace_schema_metadata(schema.metadata)
+                t = _read_part(_part_path(parts, i)).replace_schema_metadata(schema.metadata)
                 if not t.schema.equals(schema, check_metadata=False):
                     t = t.cast(schema)
                 for k, v in _counts(t).items():
@@ -1326,6 +1362,7 @@ class SweepResult:
     total_s: float
     compute_s: float
     chunks_computed: list[int] = field(default_factory=list)  #: which chunks ran (not in the JSON)
+    tasks: int = 0  #: how many Dask tasks ran them (not in the JSON)
 
     @property
     def points_per_s(self) -> float:
@@ -1477,13 +1514,12 @@ def run_sweep(
     total = spec.n_points
     done = reused
     if on_chunk is not None and reuse:
-        import pyarrow.parquet as pq
-
         for i in sorted(reuse):
-            on_chunk(pq.read_table(reuse[i]).replace_schema_metadata(None))
+            on_chunk(_read_part(reuse[i]).replace_schema_metadata(None))
     if progress is not None:
         progress(done, total)
     computed_chunks: list[int] = []
+    n_tasks = 0
     compute_s = 0.0
     status = "ok"
     n_workers = 0
@@ -1510,15 +1546,19 @@ def run_sweep(
             worker_parts = (str(parts.resolve()), token)
             queue = list(reversed(todo))
             ac = as_completed()
-            live: dict[Any, int] = {}
+            live: dict[Any, tuple[int, ...]] = {}
+            timed: list[float] = []  # seconds per chunk, as the workers measured them
 
             def submit() -> None:
+                nonlocal n_tasks
                 while queue and len(live) < window:
-                    i = queue.pop()
-                    f = client.submit(_compute_chunk, spec_f, i, evaluator, worker_parts,
-                                      key=f"trident-sweep-{run}-{i}", pure=False)
-                    live[f] = i
+                    k = task_size(len(queue), n_workers, float(np.median(timed)) if timed else None)
+                    chunks = tuple(queue.pop() for _ in range(min(k, len(queue))))
+                    f = client.submit(_compute_chunks, spec_f, chunks, evaluator, worker_parts,
+                                      key=f"trident-sweep-{run}-{chunks[0]}-{len(chunks)}", pure=False)
+                    live[f] = chunks
                     ac.add(f)
+                    n_tasks += 1
 
             tc = time.perf_counter()
             try:
@@ -1532,24 +1572,25 @@ def run_sweep(
                         time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
                         continue
                     for f in batch:
-                        i = live.pop(f)
-                        j, table = f.result()
-                        assert j == i
-                        if not isinstance(table, int):  # the worker could not write the part itself
-                            _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(parts, i))
-                        if on_chunk is not None:
-                            if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
-                                import pyarrow.parquet as pq
-
-                                table = pq.read_table(_part_path(parts, i))
-                            on_chunk(table.replace_schema_metadata(None))
-                        del table
+                        chunks = live.pop(f)
+                        results = f.result()
                         f.release()
-                        computed_chunks.append(i)
-                        a, b = spec.chunk_range(i)
-                        done += b - a
-                        if progress is not None:
-                            progress(done, total)
+                        assert [r[0] for r in results] == list(chunks)
+                        for i, table, seconds in results:
+                            if not isinstance(table, int):  # the worker could not write the part itself
+                                _atomic_write_table(table.replace_schema_metadata(spec.metadata()),
+                                                    _part_path(parts, i))
+                            if on_chunk is not None:
+                                if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
+                                    table = _read_part(_part_path(parts, i))
+                                on_chunk(table.replace_schema_metadata(None))
+                            del table
+                            timed.append(seconds)
+                            computed_chunks.append(i)
+                            a, b = spec.chunk_range(i)
+                            done += b - a
+                            if progress is not None:
+                                progress(done, total)
                     submit()
             finally:
                 compute_s = time.perf_counter() - tc
@@ -1569,7 +1610,7 @@ def run_sweep(
             return SweepResult("interrupted", f"interrupted: {done:,} of {total:,} points done ({computed:,} computed "
                                f"now); the finished chunks are in {parts} (run again with --resume)", total, computed,
                                reused, 0, 0, 0, 0, 0, None, None, n_workers, address, time.perf_counter() - t0,
-                               compute_s, sorted(computed_chunks))
+                               compute_s, sorted(computed_chunks), n_tasks)
         try:
             counts = _assemble(spec, parts, out)
         except OSError as e:
@@ -1585,7 +1626,7 @@ def run_sweep(
            f"{counts['unfolded_stable']:,} unfolded stable; table {out}")
     return SweepResult("ok", msg, total, computed, reused, counts["ok"], counts["singular"], counts["invalid"],
                        counts["stable"], counts["unfolded_stable"], str(out), recording, n_workers, address,
-                       time.perf_counter() - t0, compute_s, sorted(computed_chunks))
+                       time.perf_counter() - t0, compute_s, sorted(computed_chunks), n_tasks)
 
 
 # ---------------------------------------------------------------------------------------------
