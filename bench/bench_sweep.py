@@ -16,6 +16,9 @@ install).  Rows are taken in turn, one of each per round, rotated.
 a. ``trident sweep`` on a local cluster, 2 workers (the default on 2 cores): points/min of the whole command.
    Goal >= 10^6 points/min, least accepted 2x10^5.
 b. ``--workers 1`` against ``--workers 2``: ``timing.compute_s`` of the JSON.  Goal >= 1.8x, least 1.6x.
+   Each round also times the same chunks without Dask (one process, then two at once taking chunks from a
+   shared counter: the machine's own ceiling in that round), because this 2-core VM's speed drifts: either
+   core can run 1.5x slower for seconds at a time (other guests on the host).
 c. ``--scheduler tcp://127.0.0.1:PORT`` on a ``dask scheduler`` and two ``dask worker --nthreads 1`` processes
    started here (random free ports, NUMBA_NUM_THREADS=1, stopped in ``finally``): the same table (Parquet
    files compared, data and metadata) and the time against the local cluster's.  Goal within 20%, least 30%.
@@ -229,6 +232,45 @@ def med(x):
     return statistics.median(x)
 
 
+def _evaluate(sweep: str, n_chunks: int, counter, barrier, out) -> None:
+    """In a fresh process: chunks taken one at a time from a shared counter and evaluated as a Dask task
+    would, timed after a warm-up (the processes start together at the barrier)."""
+    os.environ.update(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    from trident_cli import sweep as S
+
+    spec = S.load_sweep(sweep)
+    S.warm_worker(spec)
+    barrier.wait()
+    t = time.perf_counter()
+    while True:
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        if i >= n_chunks:
+            break
+        a, b = spec.chunk_range(i)
+        S.evaluate_chunk(spec.points(a, b))
+    out.put(time.perf_counter() - t)
+
+
+def ceiling(sweep: Path, n_chunks: int) -> tuple[float, float]:
+    """The machine's own 2-against-1, without Dask: the chunks in one process, then in two processes at once
+    taking chunks from a shared counter (dynamic, as Dask balances them); seconds until the last finished."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    times = []
+    for n in (1, 2):
+        counter, barrier, out = ctx.Value("i", 0), ctx.Barrier(n), ctx.Queue()
+        procs = [ctx.Process(target=_evaluate, args=(str(sweep), n_chunks, counter, barrier, out)) for _ in range(n)]
+        for q in procs:
+            q.start()
+        times.append(max(out.get(timeout=600) for _ in procs))
+        for q in procs:
+            q.join()
+    return times[0], times[1]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 rounds, one resume trial")
@@ -262,13 +304,23 @@ def main() -> None:
                     "--scheduler, 2 dask workers": lambda: run_cmd(sweep, outs["sched"], "--scheduler", dc.address,
                                                                     "--workers", "2")}
             names = list(runs)
+            n_chunks = -(-n_pts // 500)
+            ceil, pair = [], []
             for r in range(args.repeats):
+                got = {}
                 for k in names[r % 3:] + names[: r % 3]:
                     wall, js, rc = runs[k]()
                     if rc == 0:
                         res[k].append((wall, js["timing"]["compute_s"], js["timing"]["total_s"], js["workers"],
                                        js["computed"]))
-                print(f"  round {r + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}")
+                        got[k] = js["timing"]["compute_s"]
+                c1, c2 = ceiling(sweep, n_chunks)
+                ceil.append((c1, c2))
+                if "local, 2 workers" in got and "local, --workers 1" in got:
+                    pair.append(got["local, --workers 1"] / got["local, 2 workers"])
+                print(f"  round {r + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}; 2 workers vs 1 this round "
+                      f"{pair[-1] if pair else float('nan'):.2f}x; without Dask (the machine) {c1 / c2:.2f}x "
+                      f"({c1:.2f} s / {c2:.2f} s)")
         la = os.getloadavg()
         rows = []
         base = med([x[0] for x in res["local, 2 workers"]])
@@ -293,7 +345,7 @@ def main() -> None:
         w2 = [x[1] for x in res["local, 2 workers"]]
         ws = [x[0] for x in res["--scheduler, 2 dask workers"]]
         wl = [x[0] for x in res["local, 2 workers"]]
-        pairs = [a / b for a, b in zip(w1, w2)]
+        pairs = pair
         same_s, how_s = same_table(outs["sched"], outs["w2"])
         same_1, how_1 = same_table(outs["w1"], outs["w2"])
         print(f"  tables: --scheduler vs local 2 workers: {how_s}; --workers 1 vs 2: {how_1}")
@@ -324,8 +376,12 @@ def main() -> None:
               f"{n_pts / max(wl) * 60:,.0f}-{n_pts / min(wl) * 60:,.0f}); goal >= 1,000,000: "
               f"{'met' if pm >= 1e6 else 'MISSED'}; least 200,000: {'met' if pm >= 2e5 else 'MISSED'}")
         sp = med(w1) / med(w2)
-        print(f"  b. 2 workers vs 1 on compute_s: {sp:.2f}x (per round {min(pairs):.2f}-{max(pairs):.2f}); goal >= 1.8x: "
-              f"{'met' if sp >= 1.8 else 'MISSED'}; least 1.6x: {'met' if sp >= 1.6 else 'MISSED'}")
+        cr = [a / b for a, b in ceil]
+        print(f"  b. 2 workers vs 1 on compute_s: {sp:.2f}x (ratio of the medians; per round {min(pairs):.2f}-"
+              f"{max(pairs):.2f}, median {med(pairs):.2f}x); goal >= 1.8x: {'met' if sp >= 1.8 else 'MISSED'}; least "
+              f"1.6x: {'met' if sp >= 1.6 else 'MISSED'}.  The same chunks without Dask, 2 processes vs 1 (what the "
+              f"machine gave in those rounds): median {med(cr):.2f}x, {min(cr):.2f}-{max(cr):.2f}; best-of-rounds "
+              f"times: trident {min(w1) / min(w2):.2f}x, without Dask {min(a for a, _ in ceil) / min(b for _, b in ceil):.2f}x")
         rel = med(ws) / med(wl)
         relc = med([x[1] for x in res["--scheduler, 2 dask workers"]]) / med(w2)
         print(f"  c. --scheduler: same table: {same_s}; wall {rel:.2f}x the local cluster's (compute_s {relc:.2f}x); "

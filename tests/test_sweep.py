@@ -761,6 +761,24 @@ def test_a_task_of_an_earlier_run_does_not_write_into_a_later_runs_parts(tmp_pat
     assert written.cast(returned.schema).equals(returned) and written.schema.metadata == spec.metadata()
 
 
+def _worker_settings() -> dict:
+    import dask
+
+    return {k: dask.config.get(k) for k in sweep.LOCAL_DASK_CONFIG}
+
+
+def test_the_local_cluster_runs_without_dask_diagnostics_and_leaves_the_settings_alone():
+    import dask
+
+    before = _worker_settings()
+    with sweep._Cluster(None, 1, "s.toml") as cl:
+        on_workers = cl.client.run(_worker_settings)
+        scheduler = cl.client.run_on_scheduler(_worker_settings)  # the scheduler lives in this process
+    assert len(on_workers) == 1 and all(v == sweep.LOCAL_DASK_CONFIG for v in on_workers.values())
+    assert scheduler == before  # read at start-up only: this process's settings are back to what they were
+    assert _worker_settings() == before and dask.config.get("distributed.worker.profile.enabled") is True
+
+
 def test_reshape_mode_columns(tmp_path):
     spec = sweep.load_sweep(write(tmp_path, SMALL.replace("[sweep]", '[sweep]\nmode = "reshape"')))
     assert spec.mode == "reshape" and spec.case == 1

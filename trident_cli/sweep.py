@@ -1395,6 +1395,15 @@ WORKERS_TIMEOUT = 60
 #: parallelism is the processes).
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
+#: Dask settings of the local cluster (its scheduler, nannies and workers).  Every Dask server measures its event
+#: loop's latency every 20 ms, the nannies poll their workers' memory every 100 ms, the scheduler reads the
+#: system's load every 0.5 s and each worker profiles its task thread every 10 ms: diagnostics for a dashboard
+#: that nobody sees on a cluster that lives for one sweep, which at rest cost 14% of a core (6% in the calling
+#: process, 4% in each worker), 2% with these (bench/bench_dask_task_cost.py), all of it taken from the workers
+#: when they hold every core.  A cluster named by ``--scheduler`` keeps its own settings.
+LOCAL_DASK_CONFIG = {"distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "1s",
+                     "distributed.admin.system-monitor.interval": "5s", "distributed.worker.profile.enabled": False}
+
 
 class _Cluster:
     """A Dask client: on a local cluster started here (closed on exit) or on a running scheduler."""
@@ -1405,15 +1414,17 @@ class _Cluster:
         self.client = None
 
     def __enter__(self) -> Self:
+        import dask
         from distributed import Client, LocalCluster
 
         try:
             if self.scheduler is None:
                 n = self.workers or _cpu_count()
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-                                            env=dict(WORKER_ENV))
-                self.client = Client(self.cluster)
+                with dask.config.set(LOCAL_DASK_CONFIG):  # read when the servers start; passed on to the workers
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                dashboard_address=None, silence_logs=logging.ERROR,
+                                                env=dict(WORKER_ENV))
+                    self.client = Client(self.cluster)
                 self.n_workers = n
                 self.address = "local"
             else:
