@@ -779,6 +779,22 @@ def test_the_local_cluster_runs_without_dask_diagnostics_and_leaves_the_settings
     assert _worker_settings() == before and dask.config.get("distributed.worker.profile.enabled") is True
 
 
+def test_an_interrupted_local_run_says_how_many_points_are_kept(tmp_path):
+    import re
+
+    p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 2"))  # 24 chunks
+    out, seen = tmp_path / "i.parquet", []
+    r = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=slow_evaluator(tmp_path / "ran.txt"),
+                        progress=lambda d, t: seen.append(d), cancel=lambda: len(seen) >= 3)
+    assert r.status == "interrupted"
+    kept = int(re.search(r"; ([\d,]+) points, with the chunks finished while it stopped, are kept in",
+                         r.message).group(1).replace(",", ""))
+    on_disk = disk_chunks(out)  # the local cluster is closed: nothing more is written
+    assert kept == 2 * len(on_disk) and kept >= r.computed and set(r.chunks_computed) <= on_disk
+    r2 = sweep.run_sweep(p, out=out, workers=1, resume=True, record=False, evaluator=fake_evaluator)
+    assert r2.reused == kept and r2.computed == 48 - kept
+
+
 def test_reshape_mode_columns(tmp_path):
     spec = sweep.load_sweep(write(tmp_path, SMALL.replace("[sweep]", '[sweep]\nmode = "reshape"')))
     assert spec.mode == "reshape" and spec.case == 1

@@ -1289,6 +1289,18 @@ def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool, force: bool) -> d
     return reuse
 
 
+def _kept_points(spec: SweepSpec, parts: Path) -> int:
+    """The points of the finished parts in the folder (what ``--resume`` will reuse)."""
+    n = 0
+    for q in parts.glob("chunk-*.parquet"):
+        try:
+            a, b = spec.chunk_range(int(q.stem.split("-")[1]))
+        except ValueError:
+            continue
+        n += max(0, b - a)
+    return n
+
+
 def _finished(spec: SweepSpec, out: Path) -> bool:
     """Whether ``out`` is the complete table of this sweep file (same text hash and trident version)."""
     import pyarrow as pa
@@ -1618,8 +1630,12 @@ def run_sweep(
     computed = done - reused
     try:
         if status == "interrupted":
+            if closer is not None:
+                closer.join()  # a local cluster's workers finish the chunk they are on, or are stopped, first
+            kept = _kept_points(spec, parts)
             return SweepResult("interrupted", f"interrupted: {done:,} of {total:,} points done ({computed:,} computed "
-                               f"now); the finished chunks are in {parts} (run again with --resume)", total, computed,
+                               f"now); {kept:,} points, with the chunks finished while it stopped, are kept in {parts} (run "
+                               "again with --resume to compute only the rest)", total, computed,
                                reused, 0, 0, 0, 0, 0, None, None, n_workers, address, time.perf_counter() - t0,
                                compute_s, sorted(computed_chunks), n_tasks)
         try:
