@@ -26,8 +26,8 @@ one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.analyze_batch`
 guided self-scheduling, so that Dask's cost per task stays small and the workers finish together), at
 most a few tasks per worker in flight; it consumes them with ``as_completed``, and each finished chunk is
 written at once to ``<out>.parts/`` (temporary file + rename) by the worker or, when the worker does not
-share this file system, here.  The parts carry the SHA-256 of the sweep file's text; ``resume=True`` reuses them and refuses a
-changed file.  When every chunk is done the final Parquet file is assembled from the parts in chunk
+share this file system, here.  The parts carry the SHA-256 of the sweep file's text; ``resume=True``
+reuses them and refuses a changed file.  When every chunk is done the final Parquet file is assembled from the parts in chunk
 order (one row group per chunk) under a temporary name and renamed; the parts are then removed.  The
 table is therefore the same, row for row, however many workers ran it and in whatever order.
 
@@ -1178,8 +1178,8 @@ def _shares_parts(folder: str, token: str) -> bool:
 
 
 #: A task runs its chunks for about this long at most (by the chunk time measured so far): Dask costs
-#: 4-9 ms of the caller's CPU per task on a 2-core machine (bench/bench_sweep.py), which at half a second
-#: is ~1%, while progress, the live atlas and Ctrl-C still answer within a second.
+#: 4-9 ms of the caller's CPU per task on a 2-core machine (bench/bench_dask_task_cost.py), which at half a
+#: second is ~1%, while progress, the live atlas and Ctrl-C still answer within a second.
 TASK_SECONDS = 0.5
 
 
@@ -1583,6 +1583,15 @@ def run_sweep(
                     ac.add(f)
                     n_tasks += 1
 
+            def finish(i: int, table: Any) -> None:
+                if not isinstance(table, int):  # the worker could not write the part itself
+                    _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(parts, i))
+                if on_chunk is not None:
+                    if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
+                        table = _read_part(_part_path(parts, i))
+                    on_chunk(table.replace_schema_metadata(None))
+                computed_chunks.append(i)
+
             tc = time.perf_counter()
             try:
                 submit()
@@ -1600,18 +1609,9 @@ def run_sweep(
                         f.release()
                         assert [r[0] for r in results] == list(chunks)
                         for i, table, seconds in results:
-                            if not isinstance(table, int):  # the worker could not write the part itself
-                                _atomic_write_table(table.replace_schema_metadata(spec.metadata()),
-                                                    _part_path(parts, i))
-                            if on_chunk is not None:
-                                if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
-                                    table = _read_part(_part_path(parts, i))
-                                on_chunk(table.replace_schema_metadata(None))
-                            del table
+                            finish(i, table)
                             timed.append(seconds)
-                            computed_chunks.append(i)
-                            a, b = spec.chunk_range(i)
-                            done += b - a
+                            done += spec.chunk_range(i)[1] - spec.chunk_range(i)[0]
                             if progress is not None:
                                 progress(done, total)
                     submit()
