@@ -103,20 +103,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def run_cmd(sweep: Path, out: Path, *extra: str, env=None) -> tuple[float, dict, int]:
-    """(wall seconds, the --json object, exit code) of one whole command."""
-    if out.exists():
+def run_cmd(sweep: Path, out: Path, *extra: str, keep: bool = False) -> tuple[float, dict, int]:
+    """(wall seconds, the --json object, exit code) of one whole command; ``out`` is removed first unless
+    ``keep`` (a resumed run needs the table and parts it left)."""
+    if out.exists() and not keep:
         out.unlink()
     t = time.perf_counter()
     p = subprocess.run(trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record", *extra],
-                       capture_output=True, text=True, env=env, cwd=out.parent)
+                       capture_output=True, text=True, cwd=out.parent)
     wall = time.perf_counter() - t
     try:
         js = json.loads(p.stdout)
     except json.JSONDecodeError:
         js = {}
     if p.returncode != 0:
-        print(f"  command failed (exit {p.returncode}): {p.stderr[-2000:]}")
+        print(f"  {' '.join(extra) or 'command'} failed (exit {p.returncode}): {p.stderr[-2000:]}")
     return wall, js, p.returncode
 
 
@@ -140,8 +141,9 @@ class DaskCluster:
         self.address = f"tcp://127.0.0.1:{self.port}"
 
     def __enter__(self):
-        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-                   MKL_NUM_THREADS="1")
+        from trident_cli.sweep import WORKER_ENV
+
+        env = dict(os.environ, **WORKER_ENV)  # as the local cluster's workers get it
         log = open(self.folder / "dask.log", "a")
         try:
             self.procs.append(subprocess.Popen(dask_exe() + ["scheduler", "--host", "127.0.0.1", "--port",
@@ -208,24 +210,10 @@ def interrupt_and_resume(sweep: Path, out: Path, min_parts: int, ref: Path) -> d
     except json.JSONDecodeError:
         js1 = {}
     left = sorted(parts.glob("chunk-*.parquet")) if parts.exists() else []
-    wall, js2, rc2 = run_cmd_keep(sweep, out, "--resume")
+    wall, js2, rc2 = run_cmd(sweep, out, "--resume", keep=True)
     ok, how = same_table(out, ref) if rc2 == 0 else (False, "resume failed")
     return dict(seen=n_seen, rc1=rc1, js1=js1, stderr1=se[-500:], left=len(left), t_int=t_int, rc2=rc2, js2=js2,
                 wall2=wall, same=ok, how=how)
-
-
-def run_cmd_keep(sweep: Path, out: Path, *extra: str):
-    t = time.perf_counter()
-    p = subprocess.run(trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record", *extra],
-                       capture_output=True, text=True, cwd=out.parent)
-    wall = time.perf_counter() - t
-    try:
-        js = json.loads(p.stdout)
-    except json.JSONDecodeError:
-        js = {}
-    if p.returncode != 0:
-        print(f"  resume failed (exit {p.returncode}): {p.stderr[-2000:]}")
-    return wall, js, p.returncode
 
 
 def med(x):
@@ -235,8 +223,9 @@ def med(x):
 def _evaluate(sweep: str, n_chunks: int, counter, barrier, out) -> None:
     """In a fresh process: chunks taken one at a time from a shared counter and evaluated as a Dask task
     would, timed after a warm-up (the processes start together at the barrier)."""
-    os.environ.update(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    from trident_cli import sweep as S
+    from trident_cli import sweep as S  # imports no numba: the environment below is in time for it
+
+    os.environ.update(S.WORKER_ENV)
 
     spec = S.load_sweep(sweep)
     S.warm_worker(spec)
