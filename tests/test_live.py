@@ -278,28 +278,36 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
                 Path(os.environ["TRIDENT_LIVE_SHOTS"], name).write_bytes((tmp_path / name).read_bytes())
 
 
-def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
-    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+def _close_viewer_midway(proc: subprocess.Popen, viewer, reached, out: Path, err: Path, rrd: Path) -> dict:
+    """Close the viewer, as its user would, once ``reached()`` says the command's data are in it; the command
+    must go on to exit 0 with one warning that names the viewer and the file it still wrote.  Its JSON."""
     try:
         deadline = time.monotonic() + 40
         while proc.poll() is None and time.monotonic() < deadline:
-            if _sim_time_end(viewer.get_state(), "live-three-links") is not None:
+            if reached():
                 break
             time.sleep(0.1)
-        assert proc.poll() is None, "the run ended before the viewer could be closed"
-        viewer.quit()  # the user closes the viewer (the fixture's quit() then finds none: fine)
+        assert proc.poll() is None, "the command ended before the viewer could be closed"
+        viewer.quit()  # (the fixture's quit() then finds none: fine)
         proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err.read_text()
     obj = _one_json(out)
-    assert obj["status"] == "ok" and obj["cycles"] == 2000
     warns = [w for w in obj["warnings"] if "went away" in w]
-    assert len(warns) == 1 and viewer.url in warns[0] and str(tmp_path / "live.rrd") in warns[0]
+    assert len(warns) == 1 and viewer.url in warns[0] and str(rrd) in warns[0]
+    assert "warning: the Rerun viewer at" in err.read_text()
+    return obj
+
+
+def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
+    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000,
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+    obj = _close_viewer_midway(proc, viewer, lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
+                               out, err, tmp_path / "live.rrd")
+    assert obj["status"] == "ok" and obj["cycles"] == 2000
     text = err.read_text()
-    assert "warning: the Rerun viewer at" in text
     if "RUST_LOG" not in os.environ:  # said once by trident, not by Rerun on every flush tick
         assert "Failed to flush" not in text and "ERROR" not in text, text
     path = tmp_path / "live.rrd"

@@ -21,7 +21,17 @@ rr = pytest.importorskip("rerun")
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from test_live import TRIDENT, _content, _free_port, _one_json, _sim_time_end, _start, _watch, viewer  # noqa: F401
+from test_live import (  # noqa: F401
+    TRIDENT,
+    _close_viewer_midway,
+    _content,
+    _free_port,
+    _one_json,
+    _sim_time_end,
+    _start,
+    _watch,
+    viewer,
+)
 from test_sweep import SMALL, fake_evaluator, write
 
 from trident_cli import record, runs, sweep
@@ -236,24 +246,9 @@ def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  
     p = write(tmp_path, LIVE_SWEEP)
     proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
                              "--out", tmp_path / "live.parquet", "--json"], tmp_path)
-    try:
-        deadline = time.monotonic() + 40
-        while proc.poll() is None and time.monotonic() < deadline:
-            if (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0:
-                break
-            time.sleep(0.1)
-        assert proc.poll() is None, "the sweep ended before the viewer could be closed"
-        viewer.quit()
-        proc.wait(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, err.read_text()
-    obj = _one_json(out)
+    obj = _close_viewer_midway(proc, viewer, lambda: (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0,
+                               out, err, tmp_path / "live.rrd")
     assert obj["status"] == "ok" and obj["points"] == 40000
-    warns = [w for w in obj["warnings"] if "went away" in w]
-    assert len(warns) == 1 and viewer.url in warns[0] and str(tmp_path / "live.rrd") in warns[0]
-    assert "warning: the Rerun viewer at" in err.read_text()
     assert pq.read_table(tmp_path / "live.parquet").num_rows == 40000
     spec = sweep.load_sweep(p)
     table, info = sweep.atlas_inputs(spec, tmp_path / "live.parquet")
