@@ -685,6 +685,23 @@ def case2_point(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, phases
                      M_out, pose_out, cls_out, fp_out, mult_out, lam_out, rot_out, abc_out, scal, work, nodes, pwork)
 
 
+@njit(cache=True, error_model="numpy")
+def _clear_maps(n, M_out, cls_out, fp_out, mult_out, lam_out, rot_out, scal):
+    """Rows 0..n-1 of one point's map outputs, and its scal, set to "not computed" (NaN, CLS_NONE): what a
+    point keeps when its analysis stops early."""
+    for q in range(n):
+        cls_out[q] = CLS_NONE
+        rot_out[q] = np.nan
+        for r in range(2):
+            fp_out[q, r] = np.nan
+            mult_out[q, r] = np.nan
+            lam_out[q, r] = np.nan
+            M_out[q, r, 0] = np.nan
+            M_out[q, r, 1] = np.nan
+    for r in range(N_SCAL):
+        scal[r] = np.nan
+
+
 @njit(cache=True)
 def point_buffers(s):
     """Scratch and outputs of one :func:`case2_point_work` call, for ``s``-stage collocation (one set per
@@ -711,20 +728,11 @@ def case2_point_work(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, p
     matrices and the body-frame pose at every step end of the accepted run.
     """
     s = gl_b.shape[0]
+    _clear_maps(3, M_out, cls_out, fp_out, mult_out, lam_out, rot_out, scal)
     for q in range(3):
-        cls_out[q] = CLS_NONE
-        rot_out[q] = np.nan
         pose_out[q] = np.nan
-        for r in range(2):
-            fp_out[q, r] = np.nan
-            mult_out[q, r] = np.nan
-            lam_out[q, r] = np.nan
-            M_out[q, r, 0] = np.nan
-            M_out[q, r, 1] = np.nan
         for r in range(3):
             abc_out[q, r] = np.nan
-    for r in range(N_SCAL):
-        scal[r] = np.nan
     ok = np.isfinite(eps) and eps >= 0.0 and np.isfinite(om) and om > 0.0
     ok = ok and np.isfinite(rb) and rb > 0.0 and np.isfinite(L) and L > 0.0 and np.isfinite(d) and d > 0.0
     for q in range(3):
@@ -1000,18 +1008,9 @@ def case1_point(xi0, K1, K2, eps, om, rb, L, d, beta, tab_a, tab_b, tab_c, tol, 
     """Case-1 maps of one gait from ``xi0``: rows 0-2 of the outputs are the roots, rows 3-5 the hinges
     (given the roots' start).  ``dphi`` (6,): the exact change of the shape over the first cycle
     (continuous lift, phi.1 then phi.2).  scal = [status, nan, nan, steps, error estimate]."""
+    _clear_maps(6, M_out, cls_out, fp_out, mult_out, lam_out, rot_out, scal)
     for q in range(6):
-        cls_out[q] = CLS_NONE
-        rot_out[q] = np.nan
         dphi[q] = np.nan
-        for r in range(2):
-            fp_out[q, r] = np.nan
-            mult_out[q, r] = np.nan
-            lam_out[q, r] = np.nan
-            M_out[q, r, 0] = np.nan
-            M_out[q, r, 1] = np.nan
-    for r in range(N_SCAL):
-        scal[r] = np.nan
     ok = np.isfinite(eps) and eps >= 0.0 and np.isfinite(om) and om > 0.0
     ok = ok and np.isfinite(rb) and rb > 0.0 and np.isfinite(L) and L > 0.0 and np.isfinite(d) and d > 0.0
     for q in range(9):
