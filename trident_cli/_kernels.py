@@ -16,6 +16,20 @@ STATUS_OK = 0
 STATUS_SINGULAR = 1
 
 
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def proximal_twist(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2):
+    """(vx, vy, omega, det) from the three proximal wheels of Case 2: rows [n_i, e_i . W_i1] of eq. (1)'s
+    block, right-hand side -d u, solved by Cramer's rule (det = 0 is the singular posture).  Real or complex."""
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    vx = (c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2) / det
+    vy = (c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2) / det
+    om = (c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2) / det
+    return vx, vy, om, det
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def rhs(xi, u, case, N, rb, L, d, beta, out, work):
     """xi_dot = F(xi) u into ``out``; returns the proximal block's determinant (Case 2) or 1.0.
@@ -49,25 +63,8 @@ def rhs(xi, u, case, N, rb, L, d, beta, out, work):
         vy = -st * u[0] + ct * u[1]
         om = u[2]
     else:
-        a00 = -sn[0, 0]
-        a01 = cs[0, 0]
-        a02 = ew[0, 0]
-        a10 = -sn[1, 0]
-        a11 = cs[1, 0]
-        a12 = ew[1, 0]
-        a20 = -sn[2, 0]
-        a21 = cs[2, 0]
-        a22 = ew[2, 0]
-        c00 = a11 * a22 - a12 * a21
-        c01 = a12 * a20 - a10 * a22
-        c02 = a10 * a21 - a11 * a20
-        det = a00 * c00 + a01 * c01 + a02 * c02
-        b0 = -d * u[0]
-        b1 = -d * u[1]
-        b2 = -d * u[2]
-        vx = (c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2) / det
-        vy = (c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2) / det
-        om = (c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2) / det
+        vx, vy, om, det = proximal_twist(-sn[0, 0], cs[0, 0], ew[0, 0], -sn[1, 0], cs[1, 0], ew[1, 0],
+                                         -sn[2, 0], cs[2, 0], ew[2, 0], -d * u[0], -d * u[1], -d * u[2])
     for i in range(3):
         for j in range(N):
             if case == 2 and j == 0:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._kernels import proximal_twist
+
 CLS_HYPERBOLIC = 0
 CLS_PARABOLIC = 1
 CLS_ELLIPTIC = 2
@@ -68,25 +70,9 @@ def twist_case2(phi1, u, rb, d, beta, tw, cpsi, spsi, cphi, sphi):
         cpsi[i] = cb * cphi[i] - sb * sphi[i]
         spsi[i] = sb * cphi[i] + cb * sphi[i]
     # rows [n_i, e_i . W_i1] with n = (-sin psi, cos psi), e . W = rb cos(phi_i1) + d
-    a00 = -spsi[0]
-    a01 = cpsi[0]
-    a02 = rb * cphi[0] + d
-    a10 = -spsi[1]
-    a11 = cpsi[1]
-    a12 = rb * cphi[1] + d
-    a20 = -spsi[2]
-    a21 = cpsi[2]
-    a22 = rb * cphi[2] + d
-    c00 = a11 * a22 - a12 * a21
-    c01 = a12 * a20 - a10 * a22
-    c02 = a10 * a21 - a11 * a20
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    b0 = -d * u[0]
-    b1 = -d * u[1]
-    b2 = -d * u[2]
-    tw[0] = (c00 * b0 + (a02 * a21 - a01 * a22) * b1 + (a01 * a12 - a02 * a11) * b2) / det
-    tw[1] = (c01 * b0 + (a00 * a22 - a02 * a20) * b1 + (a02 * a10 - a00 * a12) * b2) / det
-    tw[2] = (c02 * b0 + (a01 * a20 - a00 * a21) * b1 + (a00 * a11 - a01 * a10) * b2) / det
+    tw[0], tw[1], tw[2], det = proximal_twist(-spsi[0], cpsi[0], rb * cphi[0] + d, -spsi[1], cpsi[1],
+                                              rb * cphi[1] + d, -spsi[2], cpsi[2], rb * cphi[2] + d,
+                                              -d * u[0], -d * u[1], -d * u[2])
     return det
 
 
