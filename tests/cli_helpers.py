@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import textwrap
 from pathlib import Path
 
 from typer.testing import CliRunner
 
-from trident_cli.cli import app
+from env_helpers import wait_for
+from trident_cli.cli import TEST_HOLD_ENV, app
 
 
 def _no_nan(token: str):
@@ -71,3 +74,53 @@ def unwritable_out(tmp_path: Path, template: str) -> str:
     (tmp_path / "FILE").write_text("not a folder")
     (tmp_path / "DIR").mkdir()
     return template.replace("FILE", str(tmp_path / "FILE")).replace("DIR", str(tmp_path / "DIR"))
+
+
+class Hold:
+    """The test's side of trident's test-only hold (``TRIDENT_TEST_HOLD``, trident_cli/cli.py ``_TestHold``).
+
+    A command started with :meth:`env` stops at each of its progress reports (a safe point: between two
+    chunks, cycles or planning iterations) until the test releases it, so that the test acts while the run
+    is provably under way, whatever the machine's speed or load:
+
+        hold = Hold(tmp_path / "hold")
+        proc = subprocess.Popen([...], env=hold.env())
+        done, total, stage = hold.wait(proc)   # held at its first progress report
+        proc.send_signal(signal.SIGINT)       # ... or look at a viewer, close it, ...
+        hold.release()                         # it runs on, without holding again
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.n = 0  #: the progress report the command is held at (or, after release, was held at last)
+
+    def env(self, base: dict | None = None) -> dict:
+        return dict(os.environ if base is None else base, **{TEST_HOLD_ENV: str(self.folder)})
+
+    def wait(self, proc: subprocess.Popen) -> tuple[int, int, str | None]:
+        """Wait until the command is held at its next progress report: (done, total, stage) of that report.
+        Fails if the command ends first."""
+        self.n += 1
+        held = self.folder / f"held-{self.n}"
+        wait_for(f"progress report {self.n} of {proc.args}", lambda: held.exists() or proc.poll() is not None)
+        assert held.exists(), f"the command ended (exit {proc.poll()}) before its progress report {self.n}"
+        done, total, *stage = held.read_text().split(maxsplit=2)
+        return int(done), int(total), (stage[0].strip() if stage else None)
+
+    def until(self, proc: subprocess.Popen, wanted) -> tuple[int, int, str | None]:
+        """Hold at one report after the other until ``wanted(done, total, stage)``; that report's values (the
+        command stays held there)."""
+        report = self.wait(proc)
+        while not wanted(*report):
+            self.release(again=True)
+            report = self.wait(proc)
+        return report
+
+    def release(self, again: bool = False) -> None:
+        """Let the command go on from the report it is held at (or will be: a release may come first);
+        ``again``: hold it at the next report too."""
+        n = max(self.n, 1)
+        tmp = self.folder / f".go-{n}.tmp"
+        tmp.write_text("hold\n" if again else "go\n")
+        os.replace(tmp, self.folder / f"go-{n}")

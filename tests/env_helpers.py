@@ -1,4 +1,5 @@
-"""What the tests need of this machine: a free loopback port, and whether the headless viewer can render."""
+"""What the tests need of this machine: a free loopback port, whether the headless viewer can render, and
+how to wait for an event without making the machine's speed part of the test."""
 
 from __future__ import annotations
 
@@ -6,6 +7,30 @@ import ctypes.util
 import glob
 import os
 import socket
+import time
+from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T")
+
+#: Seconds after which a wait for an event is called a hang.  Not a speed requirement: a correct run on the
+#: slowest, busiest machine (a cold numba compile of every kernel included) finishes far sooner; only a run
+#: that never gets there (a deadlock, a lost event) reaches it, and then it fails instead of stalling the suite.
+HANG_GUARD = 900.0
+
+
+def wait_for(what: str, event: Callable[[], T], poll: float = 0.02) -> T:
+    """Wait until ``event()`` returns something truthy, and return it; fail after :data:`HANG_GUARD` seconds
+    (``what`` names the event in that message)."""
+    end = time.monotonic() + HANG_GUARD
+    while True:
+        got = event()
+        if got:
+            return got
+        if time.monotonic() > end:
+            raise AssertionError(f"{what}: still not after {HANG_GUARD:.0f} s, a hang (this is a hang guard, not a "
+                                 "time limit)")
+        time.sleep(poll)
 
 
 def free_port() -> int:

@@ -1,7 +1,8 @@
 """Ctrl-C and SIGTERM: a run stops at its next safe point, keeps a valid recording of the run up to there,
 says so, and exits 130 (SIGINT) or 143 (SIGTERM); with --json stdout is one JSON object; no temporary file
 is left behind.  The in-process test drives the cancel flag the signal handler sets; the subprocess tests
-send real signals to the installed command."""
+send real signals to the installed command, at events (trident's handler is installed; the run is held at a
+progress report by the test-only ``TRIDENT_TEST_HOLD``), never after a guessed delay."""
 
 from __future__ import annotations
 
@@ -10,13 +11,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cli_helpers import assert_failure, invoke
+from cli_helpers import Hold, assert_failure, invoke
+from env_helpers import HANG_GUARD, wait_for
 
 
 @pytest.fixture
@@ -75,38 +76,44 @@ def _handles_sigterm(pid: int) -> bool:
     return False
 
 
-def _run_and_signal(args, sig, wait_for: str | None, delay: float, cwd) -> tuple[int, str, str]:
-    """Start the command, wait ``delay`` s (``wait_for="handler"``: until it catches SIGTERM, i.e. trident's
-    own code runs), send ``sig``."""
-    p = subprocess.Popen(_trident() + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        if wait_for == "handler":
-            t_end = time.monotonic() + 60
-            while not _handles_sigterm(p.pid) and p.poll() is None and time.monotonic() < t_end:
-                time.sleep(0.001)
-        time.sleep(delay)
-        p.send_signal(sig)
-        out, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
+def _start(args: list, hold: Hold, cwd) -> subprocess.Popen:
+    return subprocess.Popen(_trident() + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=hold.env())
+
+
+def _finish(p: subprocess.Popen) -> tuple[int, str, str]:
+    out, err = p.communicate(timeout=HANG_GUARD)
     return p.returncode, out, err
+
+
+def _kill(p: subprocess.Popen) -> None:
+    """(after a failed check: a held command would wait for ever)"""
+    if p.poll() is None:
+        p.kill()
+        p.communicate()
 
 
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 143, "SIGTERM")])
 def test_real_signal_mid_run(tmp_path, sig, code, word):
+    """The signal comes while the run is held at its first progress report (one chunk done, the next not
+    begun): the run stops at the next safe point, right there, with that chunk's cycles, whatever the
+    machine's speed (a cold compile included)."""
     out = tmp_path / "sig.rrd"
-    # warm the compiled code's cache so that the run is under way when the signal comes
-    subprocess.run(_trident() + ["translate", "--cycles", "1", "--no-record"], cwd=tmp_path, capture_output=True,
-                   timeout=300)
-    rc, so, se = _run_and_signal(["translate", "--cycles", "1000000", "--out", str(out), "--json"], sig, None, 4.0,
-                                 tmp_path)
+    hold = Hold(tmp_path / "hold")
+    p = _start(["translate", "--cycles", "1000000", "--out", str(out), "--json"], hold, tmp_path)
+    try:
+        done, total, stage = hold.wait(p)
+        assert 0 < done < total == 1_000_000 and stage is None
+        p.send_signal(sig)
+        hold.release()
+        rc, so, se = _finish(p)
+    finally:
+        _kill(p)
     assert rc == code, (rc, so[-500:], se[-500:])
     assert "Traceback" not in se
     d = json.loads(so)  # exactly one JSON object
     assert d["status"] == "interrupted" and word in d["message"]
-    # (how far it got depends on the machine's load; the in-process test above pins the chunk it stops after)
-    assert 0 <= d["cycles"] < 1_000_000 and len(d["poincare"]) == d["cycles"] + 1
+    assert d["cycles"] == done and len(d["poincare"]) == d["cycles"] + 1
     assert d["recording"] == str(out) and out.stat().st_size > 0
     assert not list(tmp_path.glob(".*.tmp"))
 
@@ -115,8 +122,18 @@ def test_real_signal_mid_run(tmp_path, sig, code, word):
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_during_start_up(tmp_path, sig, code):
     """A signal as soon as trident's code runs, while it still imports its command line: no traceback, one
-    JSON object.  (Before that Python itself is starting, and nothing of trident's can answer.)"""
-    rc, so, se = _run_and_signal(["translate", "--no-record", "--json"], sig, "handler", 0.0, tmp_path)
+    JSON object.  (Before that Python itself is starting, and nothing of trident's can answer.)  The run is
+    held at its first progress report, so however late the signal comes (a busy machine) it comes before the
+    command could end: at worst it interrupts the run, with the same exit code and status."""
+    hold = Hold(tmp_path / "hold")
+    p = _start(["translate", "--cycles", "1000000", "--no-record", "--json"], hold, tmp_path)
+    try:
+        wait_for("trident's SIGTERM handler", lambda: _handles_sigterm(p.pid) or p.poll() is not None, poll=0.001)
+        p.send_signal(sig)
+        hold.release()  # if the signal came so late that the run got to its first report
+        rc, so, se = _finish(p)
+    finally:
+        _kill(p)
     assert rc == code, (rc, so, se)
     assert "Traceback" not in se
     d = json.loads(so)
