@@ -44,9 +44,22 @@ def vulkan_missing() -> str | None:
     """Why the headless Rerun viewer cannot render here (Mesa's software Vulkan is missing), or None."""
     if os.environ.get("VK_ICD_FILENAMES") or os.environ.get("VK_DRIVER_FILES"):
         return None
+    fix = "install Mesa's software Vulkan, e.g. `apt-get install mesa-vulkan-drivers libvulkan1`"
     if ctypes.util.find_library("vulkan") is None:
-        return "the Vulkan loader (libvulkan1) is not installed"
+        return f"the Vulkan loader (libvulkan1) is not installed: {fix}"
     dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
     if not any(glob.glob(os.path.join(d, "*.json")) for d in dirs):
-        return "no Vulkan ICD is installed (e.g. mesa-vulkan-drivers)"
+        return f"no Vulkan driver (ICD) is installed: {fix}"
     return None
+
+
+def headless_viewer_missing() -> str | None:
+    """Why the headless viewer tests cannot run here (only a missing Vulkan driver: genuinely optional, a skip
+    that says what to install), or None.  The viewer executable itself comes with rerun-sdk, a hard
+    dependency: without it the install is broken, and the test fails."""
+    from trident_cli import record
+
+    if record.viewer_executable() is None:
+        raise AssertionError("the Rerun viewer executable `rerun` (part of rerun-sdk) is found neither next to this "
+                             "Python nor on PATH: the install is broken, reinstall rerun-sdk")
+    return vulkan_missing()

@@ -6,6 +6,10 @@ growing before the command has finished, and at the end the run's entities and b
 unreachable address (exit 2 before the run, nothing written), a viewer killed mid-run (the run and the file
 go on, a warning says what happened).  The live file itself equals :func:`write_recording`'s file of the
 same run, row for row.
+
+Nothing here depends on the machine's speed: the command is held at a progress report (the test-only
+``TRIDENT_TEST_HOLD``, see tests/cli_helpers.py ``Hold``) while the test looks at the viewer, closes it or
+sends a signal, and every wait is for an event (with only a hang guard, :data:`env_helpers.HANG_GUARD`).
 """
 
 from __future__ import annotations
@@ -15,16 +19,16 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
+import pyarrow as pa
 import pytest
+import rerun as rr
 
-rr = pytest.importorskip("rerun")
-pa = pytest.importorskip("pyarrow")
-
-from trident_cli import record, runs  # noqa: E402
-from env_helpers import free_port as _free_port, vulkan_missing as _vulkan_missing  # noqa: E402
+from cli_helpers import Hold
+from env_helpers import HANG_GUARD, wait_for
+from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing
+from trident_cli import record, runs
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
 
@@ -60,10 +64,11 @@ def n3(tmp_path) -> Path:
 
 @pytest.fixture
 def viewer():
-    """A headless Rerun viewer on a free port (skipped only where the Vulkan renderer is missing)."""
+    """A headless Rerun viewer on a free port (skipped only where the Vulkan renderer is missing, and then not
+    under CI)."""
     from rerun.experimental import ViewerClient
 
-    missing = _vulkan_missing() or (None if record.viewer_executable() else "the rerun viewer executable is not found")
+    missing = _headless_viewer_missing()
     if missing:
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the live viewer tests must run: {missing}")
@@ -83,33 +88,29 @@ def viewer():
                 pass
 
 
-def _start(args: list, tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
+def _start(args: list, tmp_path: Path, hold: Hold | None = None) -> tuple[subprocess.Popen, Path, Path]:
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
     proc = subprocess.Popen([TRIDENT, *map(str, args)], stdout=out.open("w"), stderr=err.open("w"),
-                            cwd=tmp_path, start_new_session=True)
+                            cwd=tmp_path, start_new_session=True, env=None if hold is None else hold.env())
     return proc, out, err
 
 
-def _watch(proc: subprocess.Popen, end_of, shoot=None, viewer=None) -> tuple[list, bytes | None]:
-    """Poll ``end_of()`` (how far the viewer's data reach) while the command runs: the distinct positive values
-    seen before it finished, in order, and a screenshot of ``viewer`` at the first value ``shoot(value, seen)``
-    accepts.  The command is killed if it outlives 50 s (+ 30 s to finish)."""
-    seen: list = []
-    shot = None
+def _held_with_data(proc: subprocess.Popen, hold: Hold) -> tuple[int, int]:
+    """Hold the command at its first progress report with something done (data sent to the viewer, the run
+    not finished): (done, total) of that report.  The command stays held."""
+    done, total, _ = hold.until(proc, lambda done, total, stage: done > 0)
+    assert done < total, f"held at {done} of {total}: the run has nothing left to stream"
+    return done, total
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """Wait for the command to end (after a failed check: kill it, a held command would wait for ever)."""
     try:
-        deadline = time.monotonic() + 50
-        while proc.poll() is None and time.monotonic() < deadline:
-            end = end_of()
-            if proc.poll() is None and end is not None and end > 0 and (not seen or end != seen[-1]):
-                seen.append(end)
-                if shoot is not None and shot is None and shoot(end, seen):
-                    shot = viewer.take_screenshot()
-            time.sleep(0.1)
-        proc.wait(timeout=30)
+        proc.wait(timeout=HANG_GUARD)
     finally:
         if proc.poll() is None:
             proc.kill()
-    return seen, shot
+            proc.wait()
 
 
 def _one_json(path: Path) -> dict:
@@ -208,11 +209,9 @@ def test_live_without_a_finish_leaves_no_file(tmp_path):
 
 def test_unreachable_connect_is_exit_2_before_the_run(tmp_path):
     url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
-    t0 = time.monotonic()
     proc = subprocess.run([TRIDENT, "translate", "--connect", "--url", url, "--out", tmp_path / "x.rrd", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=60)
+                          capture_output=True, text=True, cwd=tmp_path, timeout=HANG_GUARD)
     assert proc.returncode == 2, proc.stderr
-    assert time.monotonic() - t0 < 20
     obj = json.loads(proc.stdout)
     assert len(proc.stdout.strip().splitlines()) == 1
     assert obj["status"] == "invalid_input"
@@ -240,23 +239,30 @@ def test_inconsistent_live_options_are_exit_2(args, needle, tmp_path):
 
 
 def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
-    # 1500 cycles: ~48,000 samples, streamed over a few seconds (the simulation alone takes ~0.2 s)
+    # the command is held after its first chunk: the viewer must have the run's beginning while the command
+    # waits mid-run, and the rest once it has finished
+    hold = Hold(tmp_path / "hold")
     proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 1500,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
-    seen, mid_shot = _watch(proc, lambda: _sim_time_end(viewer.get_state(), "live-three-links"),
-                            lambda end, seen: len(seen) >= 2, viewer)
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
+    try:
+        _held_with_data(proc, hold)
+        mid = wait_for("the run's beginning in the viewer", lambda: _sim_time_end(viewer.get_state(), "live-three-links"))
+        assert proc.poll() is None
+        mid_shot = viewer.take_screenshot()
+        hold.release()
+    finally:
+        _end(proc)
     assert proc.returncode == 0, err.read_text()
-    assert len(seen) >= 2 and seen == sorted(seen), f"sim_time did not grow while the run went: {seen}"
     obj = _one_json(out)
     assert obj["status"] == "ok" and obj["recording"] == str(tmp_path / "live.rrd") and obj["warnings"] == []
     # the finished state: the run's entities, the final blueprint (the same as the file's)
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
+
+    def finished():
         st = viewer.get_state()
         names = {v.name for v in st.views}
-        if "robot (x right, y up)" in names and "design" in names:
-            break
-        time.sleep(0.2)
+        return (st, names) if "robot (x right, y up)" in names and "design" in names else None
+
+    st, names = wait_for("the final blueprint in the viewer", finished)
     (rec,) = [r for r in st.recordings if "live-three-links" in str(r.store_id)]
     schema = viewer.get_recording_schema(rec.store_id)
     ents = {e.entity_path for e in schema.entities}
@@ -266,33 +272,30 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
     # the viewer's views are the file's blueprint's (whose names also include its two tabs)
     in_file = _blueprint_view_names(tmp_path / "live.rrd") - {"motion (sim_time)", "limit cycle (per cycle)"}
     assert names == in_file
-    assert _sim_time_end(st, "live-three-links") > seen[0]
+    assert _sim_time_end(st, "live-three-links") > mid > 0, "sim_time did not grow after the mid-run look"
     views = [v for v in st.views if v.view_class == "2D"]
     assert views and all(v.reports == [] for v in views)
     (tmp_path / "end.png").write_bytes(viewer.take_screenshot())
-    if mid_shot is not None:
-        (tmp_path / "mid.png").write_bytes(mid_shot)
+    (tmp_path / "mid.png").write_bytes(mid_shot)
     if os.environ.get("TRIDENT_LIVE_SHOTS"):
         for name in ("mid.png", "end.png"):
             if (tmp_path / name).exists():
                 Path(os.environ["TRIDENT_LIVE_SHOTS"], name).write_bytes((tmp_path / name).read_bytes())
 
 
-def _close_viewer_midway(proc: subprocess.Popen, viewer, reached, out: Path, err: Path, rrd: Path) -> dict:
-    """Close the viewer, as its user would, once ``reached()`` says the command's data are in it; the command
-    must go on to exit 0 with one warning that names the viewer and the file it still wrote.  Its JSON."""
+def _close_viewer_midway(proc: subprocess.Popen, hold: Hold, viewer, reached, out: Path, err: Path,
+                         rrd: Path) -> dict:
+    """Close the viewer, as its user would, while the command is held mid-run and ``reached()`` says its data
+    are in the viewer; the command must go on to exit 0 with one warning that names the viewer and the file it
+    still wrote.  Its JSON."""
     try:
-        deadline = time.monotonic() + 40
-        while proc.poll() is None and time.monotonic() < deadline:
-            if reached():
-                break
-            time.sleep(0.1)
-        assert proc.poll() is None, "the command ended before the viewer could be closed"
-        viewer.quit()  # (the fixture's quit() then finds none: fine)
-        proc.wait(timeout=60)
+        _held_with_data(proc, hold)
+        wait_for("the command's data in the viewer", reached)
+        assert proc.poll() is None
+        viewer.quit()  # waits until the viewer's processes are gone (the fixture's quit() then finds none: fine)
+        hold.release()
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _end(proc)
     assert proc.returncode == 0, err.read_text()
     obj = _one_json(out)
     warns = [w for w in obj["warnings"] if "went away" in w]
@@ -302,9 +305,11 @@ def _close_viewer_midway(proc: subprocess.Popen, viewer, reached, out: Path, err
 
 
 def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
+    hold = Hold(tmp_path / "hold")
     proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
-    obj = _close_viewer_midway(proc, viewer, lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
+    obj = _close_viewer_midway(proc, hold, viewer,
+                               lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
                                out, err, tmp_path / "live.rrd")
     assert obj["status"] == "ok" and obj["cycles"] == 2000
     text = err.read_text()
@@ -325,42 +330,37 @@ def test_serve_keeps_serving_until_ctrl_c(viewer, tmp_path):
     proc, out, err = _start(["translate", "--serve", "--grpc-port", grpc_port, "--web-port", web_port, "--cycles", 20,
                              "--no-record", "--json"], tmp_path)
     try:
-        deadline = time.monotonic() + 40
-        while "press Ctrl-C" not in err.read_text() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_for("'press Ctrl-C' on stderr", lambda: "press Ctrl-C" in err.read_text() or proc.poll() is not None)
         assert proc.poll() is None, err.read_text()
         text = err.read_text()
         assert f"http://127.0.0.1:{web_port}/?url=" in text
         obj = _one_json(out)  # the report is out, the server still up
         assert obj["status"] == "ok" and obj["recording"] is None
         viewer.open(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
-        deadline = time.monotonic() + 20
-        while _sim_time_end(viewer.get_state(), "paper-fig3-translation") is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert _sim_time_end(viewer.get_state(), "paper-fig3-translation") is not None
+        wait_for("the served run in the viewer",
+                 lambda: _sim_time_end(viewer.get_state(), "paper-fig3-translation") is not None)
+        assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=20)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _end(proc)
     assert proc.returncode == 0
     assert list(p.name for p in tmp_path.iterdir() if p.suffix == ".rrd") == []
 
 
 def test_ctrl_c_mid_stream_keeps_the_run_and_the_file(viewer, n3, tmp_path):
+    hold = Hold(tmp_path / "hold")
     proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 3000,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path)
+                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
     try:
-        deadline = time.monotonic() + 40
-        while _sim_time_end(viewer.get_state(), "live-three-links") is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert proc.poll() is None
+        done, total = _held_with_data(proc, hold)
+        wait_for("the run's beginning in the viewer",
+                 lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None)
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=40)
+        hold.release()
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _end(proc)
     assert proc.returncode == 130, err.read_text()
     obj = _one_json(out)
-    assert obj["status"] == "interrupted" and 0 < obj["cycles"] < 3000
+    # it stops at the safe point after the signal: with the cycles of the report it was held at
+    assert obj["status"] == "interrupted" and 0 < obj["cycles"] == done < total == 3000
     assert (tmp_path / "live.rrd").stat().st_size > 0 and not list(tmp_path.glob(".*.tmp"))

@@ -1,8 +1,10 @@
 """Live streaming of `trident sweep` (the atlas fills as chunks finish) and of the goal mode of `trident translate`
 (the robot moves cycle by cycle), tested the way a user sees it: a headless viewer, the command in a subprocess,
-``get_state()`` polled while it runs.  The live atlas file holds the finished atlas exactly as
-:func:`~trident_cli.record.write_atlas_recording` writes it (the provisional per-chunk rows aside), and its
-final blueprint; the live goal run's file equals :func:`~trident_cli.record.write_recording`'s.
+``get_state()`` looked at while the command is held at a progress report (the test-only ``TRIDENT_TEST_HOLD``,
+tests/cli_helpers.py ``Hold``), so that nothing depends on the machine's speed.  The live atlas file holds the
+finished atlas exactly as :func:`~trident_cli.record.write_atlas_recording` writes it (the provisional
+per-chunk rows aside), and its final blueprint; the live goal run's file equals
+:func:`~trident_cli.record.write_recording`'s.
 """
 
 from __future__ import annotations
@@ -11,25 +13,26 @@ import json
 import os
 import random
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
+import rerun as rr
 
-rr = pytest.importorskip("rerun")
-pa = pytest.importorskip("pyarrow")
-pq = pytest.importorskip("pyarrow.parquet")
-
+from cli_helpers import Hold
+from env_helpers import HANG_GUARD, wait_for
 from test_live import (  # noqa: F401
     TRIDENT,
     _close_viewer_midway,
     _content,
+    _end,
     _free_port,
+    _held_with_data,
     _one_json,
     _sim_time_end,
     _start,
-    _watch,
     viewer,
 )
 from test_sweep import SMALL, fake_evaluator, write
@@ -142,11 +145,10 @@ def test_run_sweep_hands_every_chunk_over_reused_ones_first(tmp_path):
     r = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=fake_evaluator, on_chunk=first.append,
                         cancel=lambda: len(first) >= 2)
     assert r.status == "interrupted" and first
-    deadline = time.monotonic() + 20  # chunks in flight may still land in the parts folder
-    while time.monotonic() < deadline and len(list(sweep.parts_dir(out).glob("chunk-*.parquet"))) < len(first):
-        time.sleep(0.05)
-    time.sleep(0.5)
+    # run_sweep returns once its local cluster is closed: the chunks in flight have finished or stopped, and
+    # the parts folder holds every finished chunk (those handed over, and any that finished while it stopped)
     parts = sorted(int(q.stem.split("-")[1]) for q in sweep.parts_dir(out).glob("chunk-*.parquet"))
+    assert {t.column("point").to_pylist()[0] // 7 for t in first} <= set(parts)
     calls: list = []
     marks: list = []
     r2 = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=fake_evaluator, resume=True,
@@ -170,7 +172,7 @@ def test_sweep_unreachable_connect_is_exit_2_before_anything_runs(tmp_path):
     p = write(tmp_path, SMALL)
     url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
     proc = subprocess.run([TRIDENT, "sweep", p, "--connect", "--url", url, "--out", tmp_path / "t.parquet", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=60, check=False)
+                          capture_output=True, text=True, cwd=tmp_path, timeout=HANG_GUARD, check=False)
     assert proc.returncode == 2, proc.stderr
     obj = _one_json_text(proc.stdout)
     assert obj["status"] == "invalid_input" and url in obj["message"] and "Nothing was run" in obj["message"]
@@ -201,14 +203,24 @@ def _one_json_text(text: str) -> dict:
 
 
 def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa: F811
+    # held at two progress reports mid-sweep: each time the viewer's atlas must reach exactly the points done
+    hold = Hold(tmp_path / "hold")
     p = write(tmp_path, LIVE_SWEEP)
     proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
-                             "--out", tmp_path / "live.parquet", "--json"], tmp_path)
-    seen, mid_shot = _watch(proc, lambda: _atlas_end(viewer.get_state(), "live-sweep-atlas"),
-                            lambda end, seen: end < 40000, viewer)
+                             "--out", tmp_path / "live.parquet", "--json"], tmp_path, hold)
+    seen = []
+    try:
+        for k in range(2):
+            done, total = _held_with_data(proc, hold)
+            seen.append(wait_for(f"{done} points in the viewer's atlas",
+                                 lambda: done if _atlas_end(viewer.get_state(), "live-sweep-atlas") == done else 0))
+            if k == 0:
+                mid_shot = viewer.take_screenshot()
+            hold.release(again=k == 0)
+    finally:
+        _end(proc)
     assert proc.returncode == 0, err.read_text()
-    grown = [e for e in seen if 0 < e < 40000]
-    assert len(grown) >= 2 and seen == sorted(seen), f"the atlas did not fill while the sweep went: {seen}"
+    assert 0 < seen[0] < seen[1] < 40000, f"the atlas did not fill while the sweep went: {seen}"
     obj = _one_json(out)
     rrd = tmp_path / "live.rrd"
     assert obj["status"] == "ok" and obj["points"] == 40000 and obj["recording"] == str(rrd)
@@ -220,14 +232,12 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     want = record.write_atlas_recording(tmp_path / "batch.rrd", table, info)
     (final,) = _blueprints(want)
     assert final in _blueprints(rrd)
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
+
+    def finished():
         st = viewer.get_state()
-        names = {v.name for v in st.views}
-        if names == final:
-            break
-        time.sleep(0.2)
-    assert names == final
+        return st if {v.name for v in st.views} == final else None
+
+    st = wait_for("the final blueprint in the viewer", finished)
     (rec,) = [r for r in st.recordings if "live-sweep-atlas" in str(r.store_id)]
     ents = {e.entity_path for e in viewer.get_recording_schema(rec.store_id).entities}
     for e in ("/atlas/gait.epsilon_0.1/stability/unfolded_stable", "/atlas/gait.epsilon_0.2/speed/points",
@@ -238,15 +248,16 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     shots = os.environ.get("TRIDENT_LIVE_SHOTS")
     if shots:
         Path(shots, "atlas_end.png").write_bytes(viewer.take_screenshot())
-        if mid_shot is not None:
-            Path(shots, "atlas_mid.png").write_bytes(mid_shot)
+        Path(shots, "atlas_mid.png").write_bytes(mid_shot)
 
 
 def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  # noqa: F811
+    hold = Hold(tmp_path / "hold")
     p = write(tmp_path, LIVE_SWEEP)
     proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
-                             "--out", tmp_path / "live.parquet", "--json"], tmp_path)
-    obj = _close_viewer_midway(proc, viewer, lambda: (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0,
+                             "--out", tmp_path / "live.parquet", "--json"], tmp_path, hold)
+    obj = _close_viewer_midway(proc, hold, viewer,
+                               lambda: (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0,
                                out, err, tmp_path / "live.rrd")
     assert obj["status"] == "ok" and obj["points"] == 40000
     assert pq.read_table(tmp_path / "live.parquet").num_rows == 40000
@@ -284,17 +295,25 @@ def test_goal_mode_live_file_equals_the_written_file(tmp_path):
 
 
 def test_goal_mode_connect_moves_cycle_by_cycle(viewer, tmp_path):  # noqa: F811
-    # the shipped goal run with a farther goal and shorter steps: long enough (about 100 cycles) to be watched
+    # the shipped goal run with a farther goal and shorter steps (about 100 cycles), held after its first
+    # cycle: the viewer must have that motion while the command waits, and more once it has finished
     text = default_scenario_path("translate_goal.toml").read_text()
     text = text.replace("goal = [1.0, -0.6, 0.0]", "goal = [3.0, -1.8, 0.0]").replace("cycles = 100", "cycles = 200")
     far = tmp_path / "far_goal.toml"
     far.write_text(text.replace("max_step = 0.05", "max_step = 0.04"))
+    hold = Hold(tmp_path / "hold")
     proc, out, err = _start(["translate", far, "--connect", "--url", viewer.url, "--out", tmp_path / "goal.rrd",
-                             "--json"], tmp_path)
-    seen, _ = _watch(proc, lambda: _sim_time_end(viewer.get_state(), "translate-goal"))  # the motion so far
+                             "--json"], tmp_path, hold)
+    try:
+        done, _ = _held_with_data(proc, hold)
+        mid = wait_for("the first cycle's motion in the viewer",
+                       lambda: _sim_time_end(viewer.get_state(), "translate-goal"))
+        assert proc.poll() is None
+        hold.release()
+    finally:
+        _end(proc)
     assert proc.returncode == 0, err.read_text()
     obj = _one_json(out)
-    assert obj["status"] == "ok" and obj["goal"]["reached"]
-    assert len(seen) >= 3 and seen == sorted(seen), f"the goal run's motion did not arrive as it went: {seen}"
+    assert obj["status"] == "ok" and obj["goal"]["reached"] and obj["cycles"] > done
     end_s = _sim_time_end(viewer.get_state(), "translate-goal")
-    assert seen[0] < end_s  # the first motion seen was a part of the run
+    assert 0 < mid < end_s, "the goal run's motion did not arrive as it went"  # what was seen mid-run was a part
