@@ -4,22 +4,19 @@ from __future__ import annotations
 
 import io
 import os
-import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
+import rerun as rr
 
+from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing, wait_for
+from trident_cli import record
 from trident_cli.gait import Gait
 from trident_cli.geometry import Geometry, world_points
+from trident_cli.record import RecordingData, cycle_start_times, robot_frames, write_recording
 from trident_cli.simulate import simulate
-
-rr = pytest.importorskip("rerun")
-pa = pytest.importorskip("pyarrow")
-
-from trident_cli import record  # noqa: E402
-from trident_cli.record import RecordingData, cycle_start_times, robot_frames, write_recording  # noqa: E402
-from env_helpers import free_port as _free_port, vulkan_missing as _vulkan_missing  # noqa: E402
 
 XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 GAIT = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
@@ -244,15 +241,19 @@ def test_generic_links_per_branch(N, tmp_path):
     np.testing.assert_array_equal([x[0] for x in v], res.xi[:, 2])
 
 
-def test_thousand_cycles_write_fast(tmp_path):
+def test_thousand_cycles_write_every_sample(tmp_path):
+    """A long run (32,000 samples) is written whole: every sample and every cycle read back.  (How fast:
+    bench/bench_record.py, which times this very write.)"""
     res = _run(1000, steps_per_cycle=32)
     assert len(res.t) > 30_000
     data = _data(res, hinge_fixed_point=res.poincare[-1, 3:6], cycle_series={})
-    write_recording(tmp_path / "warm.rrd", _data(_run(2)))  # imports rerun once
-    t0 = time.perf_counter()
-    write_recording(tmp_path / "big.rrd", data)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 3.0, f"writing {len(res.t)} samples took {elapsed:.2f} s"
+    path = write_recording(tmp_path / "big.rrd", data)
+    t, v = _entity_rows(path, "/joints/root/phi_31", "Scalars:scalars")
+    np.testing.assert_allclose(t * 1e-9, res.t, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal([x[0] for x in v], res.xi[:, 2])
+    k, v = _entity_rows(path, "/cycles/hinge/phi_12", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    np.testing.assert_array_equal(k, np.arange(1001))
+    np.testing.assert_array_equal([x[0] for x in v], res.poincare[:, 3])
 
 
 # --- end to end: the headless viewer draws the robot -----------------------------------------------
@@ -268,7 +269,7 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
     from PIL import Image
     from rerun.experimental import ViewerClient
 
-    missing = _vulkan_missing() or (None if record.viewer_executable() else "the rerun viewer executable is not found")
+    missing = _headless_viewer_missing()
     if missing:
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the viewer test must run: {missing}")
@@ -277,19 +278,18 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
                                 executable_path=record.viewer_executable())
     try:
         viewer.open(str(rrd))
-        deadline = time.monotonic() + 30
-        while viewer.get_state().loading and time.monotonic() < deadline:
-            time.sleep(0.2)
+        wait_for("the recording loaded in the viewer", lambda: not viewer.get_state().loading)
         viewer.set_time(record.TIMELINE, duration=0.0, play_state="paused")
         (view,) = [v for v in viewer.get_state().views if v.view_class == "2D"]
         assert view.reports == []
-        for _attempt in range(10):
+
+        def drawn():  # the first screenshot may come before the viewer has drawn the frame
             png = viewer.take_screenshot(view.view_id)
             img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
             counts = [_count(img, c) for c in (*BRANCH_COLORS, BODY_COLOR, WHEEL_COLOR)]
-            if all(n > 100 for n, _ in counts):
-                break
-            time.sleep(0.5)
+            return (png, img, counts) if all(n > 100 for n, _ in counts) else None
+
+        png, img, counts = wait_for("the robot drawn in the viewer (every colour on > 100 pixels)", drawn, poll=0.5)
         (tmp_path / "robot_view.png").write_bytes(png)
     finally:
         viewer.quit()
