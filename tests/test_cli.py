@@ -57,17 +57,6 @@ ANALYZE_KEYS = {"status", "larc_rank", "larc_singular_values", "larc_rank_case2"
 # helpers
 
 
-def record_available() -> tuple[bool, str]:
-    try:
-        from trident_cli import record  # noqa: F401
-    except Exception as e:  # pragma: no cover - depends on the recording module's state
-        return False, f"trident_cli.record does not import ({type(e).__name__}: {e})"
-    return True, ""
-
-
-needs_record = pytest.mark.skipif(not record_available()[0], reason=record_available()[1] or "record available")
-
-
 @pytest.fixture(autouse=True)
 def _in_tmp(tmp_path, monkeypatch):
     """Run every test in its own folder, so no recording lands in the repository."""
@@ -689,7 +678,6 @@ def test_singular_message_describes_the_geometry(tmp_path):
 # recording, --open, interruption
 
 
-@needs_record
 def test_translate_writes_the_recording_at_out(tmp_path):
     out = tmp_path / "sub" / "run.rrd"
     d = json_of(invoke(["translate", "--out", out, "--cycles", "2", "--json"]))
@@ -698,7 +686,6 @@ def test_translate_writes_the_recording_at_out(tmp_path):
     assert Path(d["recording"]) == out
 
 
-@needs_record
 def test_translate_default_recording_path(tmp_path):
     d = json_of(invoke(["translate", "--cycles", "1", "--json"]))
     p = tmp_path / "recordings" / "paper-fig3-translation.rrd"
@@ -706,7 +693,6 @@ def test_translate_default_recording_path(tmp_path):
     assert Path(d["recording"]).resolve() == p.resolve()
 
 
-@needs_record
 def test_singular_run_still_writes_its_recording(tmp_path):
     direction = np.array([0.0, 0.0, 1.0])
     s = _root_line_singular_s(direction, 0.3, 2.0)
@@ -722,7 +708,6 @@ def test_no_record_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@needs_record
 def test_open_starts_the_viewer_on_the_recording(tmp_path, monkeypatch):
     import subprocess
 

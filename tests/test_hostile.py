@@ -9,8 +9,10 @@ Every invocation here must keep the README's promises, whatever the input:
 
 Part (a) runs the inputs that the issue lists, and more of their kind; part (b) is a property test
 (hypothesis, derandomized) over random scenario documents, mutations of the shipped scenarios, and
-random option values.  Each run is capped in time and memory, so that a hostile input that makes trident
-run without end or allocate without bound fails its test instead of stalling the machine.
+random option values.  Each run is capped in memory, and in time only against a true hang (a guard far above
+what any correct run takes, a cold compile on a busy machine included: a slow run is no failure), so that a
+hostile input that makes trident run without end or allocate without bound fails its test instead of
+stalling the machine.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
+from env_helpers import HANG_GUARD
 from trident_cli.cli import app
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,8 +45,9 @@ SHIPPED = {p.name: p.read_text(encoding="utf-8") for p in sorted(SCEN.glob("*.to
 
 ALLOWED_EXIT = {0, 1, 2, 3}
 STATUSES = {"ok", "not_reached", "singular", "interrupted", "invalid_input"}
-#: Seconds and bytes (above what the process holds already) one invocation may take.
-TIME_CAP = 25
+#: Seconds and bytes (above what the process holds already) one invocation may take: the seconds only catch a
+#: hang (env_helpers.HANG_GUARD), they are no speed requirement.
+TIME_CAP = int(HANG_GUARD)
 MEMORY_CAP = 3 << 30
 #: A message longer than this, or a number with this many digits in a row, is not readable.
 MAX_MESSAGE = 5000
@@ -53,7 +57,7 @@ GAIT = "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n"
 
 
 class Overrun(BaseException):
-    """An invocation ran past TIME_CAP (a BaseException: the CLI's last-resort `except Exception` must not
+    """An invocation ran past TIME_CAP, a hang (a BaseException: the CLI's last-resort `except Exception` must not
     turn it into an ordinary failure)."""
 
 
@@ -302,7 +306,7 @@ def test_stdout_is_one_json_object_in_a_real_process(tmp_path, name):
     p = scenario(tmp_path, text)
     code = "import sys; from trident_cli.cli import app; sys.argv[0] = 'trident'; app()"
     proc = subprocess.run([sys.executable, "-c", code, command, str(p), "--json", "--no-record", "--cycles", "3"],
-                          check=False, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+                          check=False, capture_output=True, text=True, timeout=HANG_GUARD, cwd=tmp_path)
     where = f"exit {proc.returncode}; stdout {proc.stdout[:400]!r}; stderr {proc.stderr[-400:]!r}"
     assert proc.returncode in ALLOWED_EXIT, where
     assert "Traceback" not in proc.stderr, where

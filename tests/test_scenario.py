@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from env_helpers import HANG_GUARD
 from trident_cli import scenario as scn
 from trident_cli.cli import app
 from trident_cli.scenario import (
@@ -461,8 +462,9 @@ def test_schema_allows_angle_expressions(cli_schema):
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
 def test_shipped_scenarios_validate_against_the_schema(cli_schema, path):
-    jsonschema = pytest.importorskip("jsonschema", reason="jsonschema is not installed (optional check)")
     import tomllib
+
+    import jsonschema  # the test extra's: a missing one is a broken test install, not a skip
 
     jsonschema.validate(tomllib.loads(path.read_text()), cli_schema)
 
@@ -490,14 +492,16 @@ def write_bytes(tmp_path: Path, data: bytes, name: str = "case.toml") -> Path:
 
 @pytest.fixture
 def no_hang():
-    """Fail (instead of hanging the suite) if loading blocks: a FIFO or a device read without end."""
+    """Fail (instead of hanging the suite) if loading blocks for good: a device read without end.  Only a hang
+    guard (env_helpers.HANG_GUARD), far above what any load takes, so that a slow machine is no failure; the
+    FIFO case cannot block at all (a writer releases a blocking open, see its test)."""
     import signal
 
     def boom(*_):  # pragma: no cover - only when the loader blocks
-        raise AssertionError("loading the scenario blocked for 10 s")
+        raise AssertionError(f"loading the scenario blocked for {HANG_GUARD:.0f} s (a hang)")
 
     old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(10)
+    signal.alarm(int(HANG_GUARD))
     yield
     signal.alarm(0)
     signal.signal(signal.SIGALRM, old)
@@ -647,10 +651,21 @@ def test_a_symlink_to_a_device_is_refused(tmp_path, no_hang):
     assert "device" in msg
 
 
-def test_a_fifo_is_refused_without_blocking(tmp_path, no_hang):
+def test_a_fifo_is_refused_without_blocking(tmp_path):
+    import threading
+
     fifo = tmp_path / "pipe.toml"
     os.mkfifo(fifo)
-    msg = error_of(fifo)
+    # a loader that opened the FIFO to read it would block until a writer comes: this one comes at once and
+    # writes nothing, so that such a loader goes on (and the checks below fail) instead of hanging
+    writer = threading.Thread(target=lambda: open(fifo, "wb").close(), daemon=True)
+    writer.start()
+    try:
+        msg = error_of(fifo)
+    finally:
+        fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # lets a writer still waiting for a reader go
+        writer.join()
+        os.close(fd)
     assert "pipe" in msg or "FIFO" in msg, msg
 
 

@@ -28,7 +28,7 @@ import pytest
 from trident_cli import sweep
 from trident_cli.gait import Kappa, canonical_K
 from trident_cli.scenario import ScenarioError
-from env_helpers import free_port as _free_port  # noqa: E402
+from env_helpers import free_port as _free_port, wait_for  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ATLAS = REPO / "scenarios" / "atlas_paper_kappa.toml"
@@ -110,7 +110,8 @@ def test_shipped_atlas_loads():
 def test_sweep_schema_is_the_scenario_schema_plus_sweep():
     schema = sweep.sweep_schema()
     assert {"robot", "initial", "gait", "sweep"} <= set(schema["properties"])
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema  # the test extra's: a missing one is a broken test install, not a skip
+
     jsonschema.validate(tomllib.loads(ATLAS.read_text()), schema)
 
 
@@ -437,30 +438,47 @@ def wait_idle(address: str) -> None:
     from distributed import Client
 
     with Client(address) as c:
-        deadline = time.monotonic() + 30
-        while any(c.processing().values()) and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for("the cluster idle", lambda: not any(c.processing().values()), poll=0.05)
 
 
 def disk_chunks(out: Path) -> set[int]:
     return {int(q.stem.split("-")[1]) for q in sweep.parts_dir(out).glob("chunk-*.parquet")}
 
 
+def gated_evaluator(gate: Path, first_gated: int):
+    """fake_evaluator whose chunks from point ``first_gated`` on wait until the file ``gate`` exists: the test,
+    not the machine's speed, decides which chunks can finish before it cancels."""
+
+    def ev(points: sweep.Points) -> pa.Table:
+        if int(points.index[0]) >= first_gated:
+            wait_for("the test's gate", gate.exists, poll=0.01)
+        return fake_evaluator(points)
+
+    return ev
+
+
 def test_resume_after_cancel_computes_only_the_missing_chunks(tmp_path, cluster, reference):
     _, ref, _ = reference
-    p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 3"))  # 16 chunks: more than are ever in flight
+    p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 3"))  # 16 chunks
     out = tmp_path / "r.parquet"
     seen = []
 
     def progress(done, total):
         seen.append(done)
 
-    r = sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator, progress=progress,
-                        cancel=lambda: len(seen) >= 3)
+    # chunks 0 and 1 finish; the others wait at the gate until the run is cancelled (after the reports 0, 3, 6),
+    # so that some chunks are left to resume however fast the machine is
+    gate = tmp_path / "gate"
+    try:
+        r = sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=gated_evaluator(gate, 6),
+                            progress=progress, cancel=lambda: len(seen) >= 3)
+    finally:
+        gate.touch()  # the chunks in flight finish (and write their parts) once the run has stopped
     assert r.status == "interrupted" and r.output is None and not out.exists()
+    assert sorted(r.chunks_computed) == [0, 1]
     wait_idle(cluster)
     done_chunks = disk_chunks(out)  # the finished ones, and those that were in flight and then finished
-    assert len(r.chunks_computed) >= 2 and set(r.chunks_computed) <= done_chunks and len(done_chunks) < 16
+    assert {0, 1} <= done_chunks and len(done_chunks) < 16
     # without --resume the parts are not silently thrown away
     with pytest.raises(ScenarioError, match="--resume"):
         sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator)
@@ -525,6 +543,13 @@ def test_resume_refuses_a_changed_file_and_force_starts_again(tmp_path, cluster)
     assert r.reused == 0 and r.computed == 48 and read(out).column("gait.epsilon").to_pylist()[-1] == 0.3
 
 
+def _listening(port: int) -> bool:
+    import socket
+
+    with socket.socket() as sk:
+        return sk.connect_ex(("127.0.0.1", port)) == 0
+
+
 def test_a_real_dask_scheduler_and_workers_give_the_same_table(tmp_path, reference):
     """`dask scheduler` + `dask worker --nworkers 2` (two worker processes) on 127.0.0.1 (random free ports),
     terminated after."""
@@ -540,7 +565,8 @@ def test_a_real_dask_scheduler_and_workers_give_the_same_table(tmp_path, referen
         procs.append(subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                        "--dashboard-address", "127.0.0.1:0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                       env=env))
-        time.sleep(0.5)
+        wait_for("the dask scheduler listening", lambda: _listening(port) or procs[0].poll() is not None)
+        assert procs[0].poll() is None, "the dask scheduler ended"
         procs.append(subprocess.Popen([str(dask), "worker", addr, "--nworkers", "2", "--nthreads", "1",
                                        "--no-dashboard", "--host", "127.0.0.1"], stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL, env=env))
@@ -599,7 +625,6 @@ chunk = 5
 
 @pytest.fixture(scope="module")
 def real_table(tmp_path_factory, cluster):
-    pytest.importorskip("trident_cli.maps")
     d = tmp_path_factory.mktemp("real")
     p = write(d, REAL)
     res = sweep.run_sweep(p, out=d / "real.parquet", scheduler=cluster, record=True)  # the default evaluator
@@ -735,11 +760,16 @@ def slow_evaluator(log: Path):
     return slow
 
 
-def test_tasks_group_chunks_and_each_chunk_runs_once(tmp_path, cluster, reference):
+def test_tasks_group_chunks_and_each_chunk_runs_once(tmp_path, cluster, reference, monkeypatch):
     _, ref, _ = reference
     p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 1"))  # 48 chunks
     log = tmp_path / "ran.txt"
-    r = sweep.run_sweep(p, out=tmp_path / "g.parquet", scheduler=cluster, record=False, evaluator=slow_evaluator(log))
+    # no cap on a task's seconds (the caller's task_size reads it): the grouping then follows the count of
+    # chunks left alone (a 1/(2n) share), not how long a chunk took on this machine (the cap:
+    # test_task_size_is_guided_self_scheduling)
+    monkeypatch.setattr(sweep, "TASK_SECONDS", 1e9)
+    r = sweep.run_sweep(p, out=tmp_path / "g.parquet", scheduler=cluster, record=False,
+                        evaluator=counting_evaluator(log))
     assert r.status == "ok" and sorted(r.chunks_computed) == list(range(48))
     assert sorted(int(x) for x in log.read_text().split()) == list(range(48))  # each chunk once
     assert r.tasks < 30  # grouped: 48 single-chunk tasks without it
