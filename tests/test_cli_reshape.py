@@ -61,7 +61,7 @@ def replay(d: dict):
 
 def hinge_rows(path: Path, entity: str = "/cycles/hinge/phi_12") -> tuple[np.ndarray, np.ndarray]:
     """(cycle index, value) of a per-cycle series, read back from the recording."""
-    rr = pytest.importorskip("rerun")
+    import rerun as rr  # a hard dependency: imported, never skipped
     ks, vs = [], []
     for chunk in rr.chunk.RrdReader(path).stream():
         if chunk.entity_path != entity or chunk.is_static:

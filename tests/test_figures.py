@@ -22,7 +22,9 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
-pytest.importorskip("matplotlib")
+from env_helpers import HANG_GUARD
+
+pytest.importorskip("matplotlib", reason='matplotlib is not installed: pip install ".[figures]"')
 
 from trident_cli import figures
 from trident_cli.gait import Gait, Kappa
@@ -377,6 +379,7 @@ def test_module_imports_without_matplotlib():
     code = ("import sys; sys.modules['matplotlib'] = None\n"
             "import trident_cli.figures as f\n"
             "try:\n    f._mpl()\nexcept f.FiguresUnavailable as e:\n    print('ok', e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG_GUARD,
+                         check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok") and "trident[figures]" in out.stdout

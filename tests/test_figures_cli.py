@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("matplotlib")
+pytest.importorskip("matplotlib", reason='matplotlib is not installed: pip install ".[figures]"')
 
 from cli_helpers import assert_failure, invoke, json_of  # noqa: E402
 
