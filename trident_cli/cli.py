@@ -2,8 +2,10 @@
 
 Exit codes, the same for every command: 0 done; 1 ran, but the goal or target was not reached within
 ``gait.cycles`` (or Procedure 2 ended beyond ``reshape.tolerance``); 2 bad input (file, syntax,
-validation, command-line arguments, a posture singular at the start, an unwritable output); 3 stopped
-early at a singular posture; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM); 70 a bug.
+validation, command-line arguments, a posture singular at the start, an unwritable output, a bad
+environment variable, a stdout that is closed or fails); 3 stopped early at a singular posture; 130
+interrupted (Ctrl-C), 143 terminated (SIGTERM); 141 stdout's reader left (a closed pipe, 128 + SIGPIPE:
+the rest of the report is dropped quietly, files written stay); 70 a bug.
 
 The commands only load, call :mod:`trident_cli.runs`, print and exit.  Signals: during a run the first
 Ctrl-C or SIGTERM asks the run to stop at its next safe point (it keeps and records what it has), a
@@ -49,7 +51,8 @@ except ImportError:  # pragma: no cover - an older typer on the real click
     from click import exceptions as _parser_errors  # noqa: E402
 from typer.core import TyperGroup  # noqa: E402
 
-from . import __version__, errors  # noqa: E402
+from . import __version__, environment, errors  # noqa: E402
+from .streams import EXIT_PIPE_CLOSED, StdoutLost  # noqa: E402
 
 EXIT_OK, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_SINGULAR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: SIGTERM: 128 + 15, as a shell reports it.
@@ -106,6 +109,7 @@ class _Signals:
 
 _signals = _Signals()
 _emitted = False  # one JSON object per process, whatever happens
+_written: list[str] = []  # the files written so far (named when stdout fails afterwards)
 
 
 class _Group(TyperGroup):
@@ -132,9 +136,25 @@ class _Group(TyperGroup):
                            code=_signals.exit_code())
         except _parser_errors.ClickException as e:
             code = _report(errors.INVALID_INPUT, e.format_message(), json_mode)
+        except StdoutLost as e:
+            code = _stdout_lost(e)
         if standalone_mode:
+            try:
+                sys.stdout.flush()  # a pipe's last block is written here: its failure is reported like any other
+            except StdoutLost as e:
+                code = _stdout_lost(e)
             sys.exit(code)
         return code
+
+
+def _stdout_lost(e: StdoutLost) -> int:
+    """stdout cannot take the report (see :mod:`trident_cli.streams`): quietly 141 when its reader left, else
+    exit 2 with one line on stderr; the files written so far stay."""
+    if e.pipe_closed:
+        return EXIT_PIPE_CLOSED
+    kept = f"; written and kept: {', '.join(_written)}" if _written else ""
+    _err(f"cannot write the report to stdout ({e}){kept}. Send stdout to a file or a pipe that can take it.")
+    return EXIT_BAD_INPUT
 
 
 app = typer.Typer(
@@ -242,7 +262,7 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
     _emitted = False
     try:
         body()
-    except typer.Exit:
+    except (typer.Exit, StdoutLost):
         raise
     except CliFailure as f:
         payload = dict(failure_payload or {})
@@ -467,6 +487,7 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
     def body() -> None:
         from .runs import load, run_analyze
 
+        environment.check("numba")
         rep = run_analyze(load(scenario, "analyze"))
         _signals.mode = "defer"
         if json_:
@@ -491,11 +512,11 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
     def body() -> None:
         from . import runs
 
+        environment.check("numba", *(["figures"] if figure is not None else []))
         runs.check_cycles(cycles)
         want = _live_wanted(live)
         sc = runs.load(scenario, mode)
-        path = None if no_record else runs.output_path(out, sc.name)
-        fig_path = None if figure is None else _figure_path(figure)
+        path, fig_path = _run_outputs(mode, scenario, sc.name, None if no_record else out, no_record, figure)
         stream = _open_live(live, sc.name, path) if want else None  # before the run: an unreachable viewer is exit 2
         try:
             prog = _Progress(not json_, mode)
@@ -564,29 +585,56 @@ def _serve_until_signal(stream) -> None:
         time.sleep(0.1)
 
 
-def _figure_path(figure: Path) -> Path:
-    from . import runs
+def _figure_format(figure: Path, option: str = "--figure") -> None:
     from .figures import FORMATS, FiguresUnavailable, _mpl
 
     suffix = figure.suffix.lower().lstrip(".")
     if suffix not in FORMATS:
-        raise errors.InvalidInput(f"--figure {figure}: give a file name ending in " + ", ".join(f".{f}" for f in FORMATS)
+        raise errors.InvalidInput(f"{option} {figure}: give a file name ending in " + ", ".join(f".{f}" for f in FORMATS)
                                   + ".")
     try:
         _mpl()
     except FiguresUnavailable as e:
-        raise errors.InvalidInput(f"--figure {figure}: {e}") from None
-    return runs.output_path(figure, "figure", suffix=figure.suffix, option="--figure")
+        raise errors.InvalidInput(f"{option} {figure}: {e}") from None
+
+
+def _run_outputs(mode: str, scenario: Path | None, name: str, out: Path | None, no_record: bool,
+                 figure: Path | None) -> tuple[Path | None, Path | None]:
+    """translate's and reshape's outputs (the recording, the figure), checked together against the scenario file
+    before the run (:mod:`trident_cli.outputs`)."""
+    from . import outputs, runs
+    from .scenario import DEFAULT_RESHAPE, DEFAULT_TRANSLATE, default_scenario_path
+
+    wanted = []
+    if not no_record:
+        wanted.append(outputs.Output(runs.default_output(out, name), "--out", "recording", "Or pass --no-record."))
+    if figure is not None:
+        _figure_format(figure)
+        wanted.append(outputs.Output(Path(figure), "--figure", "figure"))
+    src = scenario if scenario is not None else default_scenario_path(
+        DEFAULT_RESHAPE if mode == "reshape" else DEFAULT_TRANSLATE)
+    paths = iter(outputs.check_outputs(wanted, [("the scenario file", src)]))
+    return (None if no_record else next(paths)), (None if figure is None else next(paths))
+
+
+def _write_run_figure(run, fig_path: Path) -> None:
+    """``--figure``: written under a temporary name and renamed (:func:`trident_cli.figures.save_figure`), so a
+    full disk leaves nothing half-written; a failure is exit 2 and names what was kept."""
+    from . import figures, runs
+
+    try:
+        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
+    except OSError as e:
+        kept = f" The recording {run.recording} was written and is kept." if run.recording is not None else ""
+        raise CliFailure(errors.INVALID_INPUT, f"--figure {fig_path}: could not write the figure "
+                                               f"({e.strerror or e}); nothing of it was left behind.{kept} Free some "
+                                               "space or choose another path.", run.as_json()) from None
+    _written.append(str(fig_path))
 
 
 def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_path: Path | None = None,
               live=None) -> NoReturn:
     from . import record
-
-    if fig_path is not None:
-        from . import figures, runs
-
-        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
 
     if run.status == errors.INTERRUPTED and _signals.received is not None:
         run.message = f"{_signals.what()}: " + run.message
@@ -605,6 +653,10 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
         except (OSError, ValueError, RuntimeError) as e:
             raise CliFailure(errors.INVALID_INPUT, f"--out {path}: could not write the recording ({e}).",
                              run.as_json()) from None
+    if run.recording is not None:
+        _written.append(str(run.recording))
+    if fig_path is not None:  # after the recording: a figure that cannot be written loses no recording
+        _write_run_figure(run, fig_path)
     payload = run.as_json()
     msg = run.message
     if run.recording is not None and run.status != errors.OK:
@@ -719,8 +771,9 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
 
     def body() -> None:
         from . import figures as F
-        from . import runs
+        from . import outputs, runs
 
+        environment.check("numba", "figures", "tmp")
         fmt = format_.lower().lstrip(".")
         if fmt not in F.FORMATS:
             raise errors.InvalidInput(f"--format {format_}: choose one of {', '.join(F.FORMATS)}.")
@@ -732,7 +785,10 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
             F._mpl()
         except F.FiguresUnavailable as e:
             raise errors.InvalidInput(str(e)) from None
-        runs.output_path(Path(out_dir) / f"{picks[0]}.{fmt}", "figure", suffix=f".{fmt}", option="--out-dir")
+        picks = [p for p in F.PAPER_FIGURES if p in picks]  # paper order, no duplicates, as they are written
+        # every figure's path, before anything runs (not only the first: a later one may be a directory)
+        targets = dict(zip(picks, outputs.check_outputs(
+            [outputs.Output(Path(out_dir) / f"{p}.{fmt}", "--out-dir", f"figure {p}") for p in picks])))
         prog = _Progress(not json_, "figures")
         _signals.mode = "flag"
         t0 = time.perf_counter()
@@ -741,7 +797,16 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
         finally:
             prog.close()
         _signals.mode = "defer"
-        written = F.write_paper_figures(data, out_dir, fmt, picks, marks=marks)
+        try:
+            written = F.write_paper_figures(data, out_dir, fmt, picks, marks=marks, targets=targets)
+        except F.FigureWriteError as e:
+            kept = (f" The figure(s) written before it are complete and kept: {', '.join(map(str, e.written))}."
+                    if e.written else " No figure was written.")
+            raise CliFailure(errors.INVALID_INPUT, f"--out-dir {out_dir}: could not write {e.path} ({e.strerror}); "
+                                                   f"nothing of it was left behind.{kept} Free some space or choose "
+                                                   "another --out-dir.",
+                             {"figures": [str(w) for w in e.written], "format": fmt}) from None
+        _written.extend(str(w) for w in written)
         msg = f"wrote {len(written)} figure(s) to {out_dir} in {time.perf_counter() - t0:.1f} s"
         if not json_:
             for w in written:
@@ -780,16 +845,17 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
     live = dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port)
 
     def body() -> None:
+        environment.check("numba", "dask", "tmp")
         from . import sweep as sw
 
         want = _live_wanted(live)
         stream = None
+        spec = sw.load_sweep(sweep_file)
+        table_out, atlas_out = _sweep_outputs(sweep_file, sw.default_output(spec) if out is None else Path(out),
+                                              no_record)
         if want:
-            spec = sw.load_sweep(sweep_file)
-            table_out = Path(out) if out is not None else sw.default_output(spec)
             # before the sweep: an unreachable viewer is exit 2, nothing computed
-            stream = _open_live(live, f"{spec.name}-atlas", None if no_record or table_out.suffix != ".parquet"
-                                else table_out.with_suffix(".rrd"), kind="atlas")
+            stream = _open_live(live, f"{spec.name}-atlas", atlas_out, kind="atlas")
         try:
             if stream is not None:
                 info = sw.spec_info(spec)
@@ -798,7 +864,7 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
             prog = _PointsProgress(not json_, "sweep")
             _signals.mode = "flag"
             try:
-                res = sw.run_sweep(spec if stream is not None else sweep_file, out=out, scheduler=scheduler,
+                res = sw.run_sweep(spec, out=table_out, scheduler=scheduler,
                                    workers=workers, resume=resume, force=force, record=not no_record and stream is None,
                                    progress=prog, cancel=_signals.cancel,
                                    on_chunk=None if stream is None else stream.add)
@@ -829,8 +895,32 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
     _guard(json_, body)
 
 
+def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path, Path | None]:
+    """The sweep's table and atlas recording (``<out>.rrd``), checked against the sweep file and each other before
+    anything is computed (:mod:`trident_cli.outputs`).  A table not ending in .parquet is left to
+    :func:`trident_cli.sweep.run_sweep`, which refuses it at once."""
+    from . import outputs
+
+    if table.suffix != ".parquet":
+        return table, None
+    inputs = [("the sweep file", sweep_file)]
+    table = outputs.check_outputs([outputs.Output(table, "--out", "table")], inputs)[0]  # a link followed first
+    if no_record:
+        return table, None
+    atlas = outputs.Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
+                           "Or pass --no-record.")
+    return table, outputs.check_outputs([outputs.Output(table, "--out", "table"), atlas], inputs)[1]
+
+
 def main() -> None:
-    """The console script: handlers for SIGINT and SIGTERM, then the commands."""
+    """The console script: its standard streams (:mod:`trident_cli.streams`), the environment it runs in
+    (:mod:`trident_cli.environment`), handlers for SIGINT and SIGTERM, then the commands."""
+    from . import streams
+
+    if streams.install():
+        _err("stdout is closed, so the report has nowhere to go; nothing was run. Redirect it instead (e.g. "
+             ">/dev/null to discard the report).")
+        sys.exit(EXIT_BAD_INPUT)
     _signals.install()
     app()
 

@@ -835,6 +835,15 @@ def draw_run(data: RecordingData, marks: Marks | Mapping[str, Any] | None = None
 # ---------------------------------------------------------------------------------------------------
 
 
+class FigureWriteError(OSError):
+    """A figure could not be written (e.g. a full disk): nothing of it is left behind; ``written`` holds the
+    figures that were complete before it."""
+
+    def __init__(self, path: Path, err: OSError, written: list[Path]) -> None:
+        super().__init__(err.errno, err.strerror or str(err), str(path))
+        self.path, self.written = path, list(written)
+
+
 def _check_format(fmt: str) -> str:
     f = str(fmt).lower().lstrip(".")
     if f not in FORMATS:
@@ -885,6 +894,7 @@ def write_paper_figures(
     *,
     marks: Mapping[str, Marks | Mapping[str, Any]] | None = None,
     dpi: int = _PNG_DPI,
+    targets: Mapping[str, str | os.PathLike] | None = None,
 ) -> list[Path]:
     """Draw the paper's Figs. 3-8 from ``runs`` and write ``<out_dir>/fig3.<fmt>`` ... ``fig8.<fmt>``.
 
@@ -894,8 +904,11 @@ def write_paper_figures(
     ``marks`` maps the same keys to :class:`Marks` (or dicts of its fields): ``fig3``/``fig3_literal``:
     ``equilibrium`` (phi_.2*), ``exact_hinge``; ``fig6_paper``: ``target``, ``hinge_vicinity``;
     ``fig6_exact``: ``target``; ``fig5``: ``reference`` (default -pi).  ``only``: a subset of
-    :data:`PAPER_FIGURES` (or a comma-separated string).  Everything is checked before anything is drawn;
-    returns the written paths in figure order.
+    :data:`PAPER_FIGURES` (or a comma-separated string).  ``targets`` maps a figure to the path to write
+    instead of ``<out_dir>/<name>.<fmt>`` (e.g. the file a symlink there points to).  Everything is checked
+    before anything is drawn; returns the written paths in figure order.  Each figure is written atomically
+    (:func:`save_figure`); a figure that cannot be written raises :class:`FigureWriteError`, which names the
+    figures written before it.
     """
     f = _check_format(fmt)
     _mpl()  # fail before anything is made when the extra is missing
@@ -946,5 +959,9 @@ def write_paper_figures(
             key = "fig8" if runs.get("fig8") is not None else "fig6_paper"
             fig = draw_postures(_pick(runs, "fig8|fig6_paper"), target=m(key).target,
                                 title="Fig. 8: shape control, initial and final posture")
-        written.append(save_figure(fig, out_dir / f"{name}.{f}", f, dpi=dpi))
+        target = Path((targets or {}).get(name, out_dir / f"{name}.{f}"))
+        try:
+            written.append(save_figure(fig, target, f, dpi=dpi))
+        except OSError as e:
+            raise FigureWriteError(target, e, written) from None
     return written

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import time
 from collections.abc import Callable, Sequence
@@ -70,54 +69,24 @@ def check_cycles(cycles: int | None) -> None:
                            "(the same bound as gait.cycles).")
 
 
-def _name_max(folder: Path) -> int:
-    while True:  # the nearest existing ancestor: the folder itself may not exist yet
-        try:
-            if folder.exists() or folder == folder.parent:
-                break
-        except OSError:
-            pass
-        folder = folder.parent
-    try:
-        return os.pathconf(folder, "PC_NAME_MAX")
-    except (OSError, ValueError, AttributeError):
-        return 255
+def default_output(out: Path | None, name: str, suffix: str = ".rrd") -> Path:
+    """``out``, or by default ``recordings/<name><suffix>`` (the name made safe for a file name)."""
+    if out is not None:
+        return Path(out)
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._")[:100] or "scenario"
+    return Path("recordings") / f"{safe}{suffix}"
 
 
 def output_path(out: Path | None, name: str, suffix: str = ".rrd", option: str = "--out") -> Path:
-    """Check, before anything runs, that the output can be written: a new path or an existing regular
-    file, in a writable folder, whose name and temporary name fit the file system.  Default:
-    ``recordings/<name><suffix>``.  Raises :class:`~trident_cli.errors.InvalidInput`."""
-    if out is not None:
-        p = Path(out)
-    else:
-        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._")[:100] or "scenario"
-        p = Path("recordings") / f"{safe}{suffix}"
-    shown = str(p) if len(str(p)) <= 120 else str(p)[:100] + "…"
-    limit = _name_max(p.parent)
-    if len(os.fsencode(p.name)) + 38 > limit:
-        # the file is written under a temporary name next to it (".NAME.<32 hex>.tmp"), then renamed
-        raise InvalidInput(f"{option} {shown}: the file name is {len(os.fsencode(p.name))} bytes long; with the "
-                           f"temporary name trident writes first it must stay within {limit - 38} bytes. Choose a "
-                           "shorter name.")
-    try:
-        exists, is_dir, is_file = p.exists(), p.is_dir(), p.is_file()
-    except OSError as e:
-        raise InvalidInput(f"{option} {shown}: cannot be used ({e.strerror or e}); choose another path.") from None
-    if exists and is_dir:
-        raise InvalidInput(f"{option} {shown}: is a directory; give a file path ending in {suffix}.")
-    if exists and not is_file:
-        raise InvalidInput(f"{option} {shown}: exists and is not a regular file (a device, a pipe or a socket); "
-                           "trident replaces only regular files. Give a new path or a regular file.")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        probe = p.parent / f".{p.name}.probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise InvalidInput(f"{option} {shown}: cannot write there ({e.strerror or e}); choose a writable path"
-                           + (" or pass --no-record." if suffix == ".rrd" else ".")) from None
-    return p
+    """Check, before anything runs, that the output can be written (:func:`trident_cli.outputs.check_output`:
+    a new path or an existing regular file, a UTF-8 name that fits the file system with its temporary name, in a
+    folder that exists or can be made and takes new files).  Default: ``recordings/<name><suffix>``.  Returns
+    the path to write (a final symlink followed).  Raises :class:`~trident_cli.errors.InvalidInput`."""
+    from .outputs import Output, check_output
+
+    what = "recording" if suffix == ".rrd" else "figure" if option == "--figure" else "output"
+    return check_output(Output(default_output(out, name, suffix), option, what,
+                               "Or pass --no-record." if suffix == ".rrd" else ""))
 
 
 # ---------------------------------------------------------------------------------------------------

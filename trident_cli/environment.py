@@ -1,0 +1,240 @@
+"""The one check of the environment variables a command depends on, where the command starts.
+
+A variable the libraries cannot use either stops them half-way (``NUMBA_NUM_THREADS=0`` raises inside
+numba's import: exit 70 before this check; a bad Dask setting fails in the workers after the table's
+folder is made) or is ignored with a warning nobody asked for.  Each command calls :func:`check` with what
+it uses, before it imports those libraries; a bad value is :class:`~trident_cli.errors.InvalidInput`
+(exit 2, one paragraph naming the variable, its value and the fix).
+
+======================================  ==========================  =========================================
+variable                                checked for                 must be
+======================================  ==========================  =========================================
+``NUMBA_NUM_THREADS``                   numba (every run)           a whole number >= 1
+``NUMBA_THREADING_LAYER``               numba                       one of numba's layers (:data:`LAYERS`)
+``NUMBA_CACHE_DIR``, when set by you    numba                       a folder that exists or can be made, and
+                                                                    takes files (else numba silently caches
+                                                                    elsewhere, or compiles on every run)
+any other ``NUMBA_*`` numba reads       numba                       a value numba can parse (its "could not be
+                                                                    parsed" warning becomes the error)
+``TMPDIR``                              sweep, figures              an existing folder that takes files (else
+                                                                    Python silently uses another)
+``DASK_TEMPORARY_DIRECTORY``            sweep                       a folder that exists or can be made, and
+                                                                    takes files
+``DASK_*`` of Dask's memory fractions   sweep                       a number from 0 to 1, or False
+(``..._MEMORY__TARGET``, ``SPILL``,
+``PAUSE``, ``TERMINATE``)
+any other ``DASK_*`` of a known key     sweep                       of the type of Dask's default: a number, a
+                                                                    true/false, or a time ("30s")
+``MPLBACKEND``                          figures, ``--figure``       a matplotlib backend (matplotlib's import
+                                                                    fails otherwise)
+======================================  ==========================  =========================================
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+from .errors import InvalidInput
+
+#: What a command may use: "numba" (every command that computes), "dask" (sweep), "figures", "tmp".
+USES = ("numba", "dask", "figures", "tmp")
+#: numba's threading layers (numba.core.config; "default" lets numba choose).
+LAYERS = ("default", "safe", "forksafe", "threadsafe", "tbb", "omp", "workqueue")
+#: Dask settings that are fractions of a worker's memory limit (or False: off).
+DASK_FRACTIONS = ("distributed.worker.memory.target", "distributed.worker.memory.spill",
+                  "distributed.worker.memory.pause", "distributed.worker.memory.terminate")
+
+
+def check(*uses: str) -> None:
+    """Refuse (:class:`~trident_cli.errors.InvalidInput`) a variable that ``uses`` depends on and that cannot be
+    used; see the module docstring's table."""
+    unknown = set(uses) - set(USES)
+    if unknown:  # pragma: no cover - a caller's typo
+        raise ValueError(f"unknown uses {sorted(unknown)}")
+    if "tmp" in uses:
+        _check_tmpdir()
+    if "numba" in uses:
+        _check_numba()
+    if "dask" in uses:
+        _check_dask()
+    if "figures" in uses:
+        _check_mplbackend()
+
+
+def _bad(name: str, why: str, fix: str = "", value: str | None = None) -> InvalidInput:
+    value = os.environ.get(name, "") if value is None else value
+    shown = value if len(value) <= 80 else value[:60] + "…"
+    return InvalidInput(f"the environment variable {name}={shown!r}: {why}. {fix or 'Fix it'}, or unset it "
+                        f"(unset {name}).")
+
+
+def _folder_problem(path: str, make: bool) -> str | None:
+    """Why ``path`` cannot hold new files (None when it can); ``make``: a missing folder may be made."""
+    p = Path(path)
+    if not path:
+        return "it is empty"
+    try:
+        if p.exists() and not p.is_dir():
+            return "it is not a folder"
+        if not p.exists():
+            if not make:
+                return "the folder does not exist"
+            p.mkdir(parents=True, exist_ok=True)
+        probe = p / f".trident-probe-{os.getpid()}"
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        return f"it cannot hold new files ({e.strerror or e})"
+    return None
+
+
+def _check_tmpdir() -> None:
+    if "TMPDIR" in os.environ:
+        why = _folder_problem(os.environ["TMPDIR"], make=False)
+        if why:
+            raise _bad("TMPDIR", f"{why}; Python would silently use another folder for temporary files",
+                       "Point it to an existing writable folder")
+
+
+def _default_cache_dir() -> str:
+    """trident's numba cache folder when NUMBA_CACHE_DIR is not set (:func:`trident_cli.cache_dir`)."""
+    from . import cache_dir
+
+    saved = os.environ.pop("NUMBA_CACHE_DIR", None)
+    try:
+        return cache_dir()
+    finally:
+        if saved is not None:
+            os.environ["NUMBA_CACHE_DIR"] = saved
+
+
+def _check_numba() -> None:
+    n = os.environ.get("NUMBA_NUM_THREADS")
+    if n is not None:
+        try:
+            ok = int(n.strip()) >= 1
+        except ValueError:
+            ok = False
+        if not ok:
+            raise _bad("NUMBA_NUM_THREADS", "numba's thread count must be a whole number of at least 1",
+                       "Give e.g. NUMBA_NUM_THREADS=1")
+    layer = os.environ.get("NUMBA_THREADING_LAYER")
+    if layer is not None and layer.strip().lower() not in LAYERS:
+        raise _bad("NUMBA_THREADING_LAYER", f"numba knows the threading layers {', '.join(LAYERS)}")
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    if cache and os.path.abspath(cache) != os.path.abspath(_default_cache_dir()):  # set by the user
+        why = _folder_problem(cache, make=True)
+        if why:
+            raise _bad("NUMBA_CACHE_DIR", f"{why}; numba would silently cache trident's code elsewhere (inside the "
+                                          "installed package) or compile it again on every run (20-40 s)",
+                       "Point it to a writable folder")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            import numba  # noqa: F401 - numba reads its NUMBA_* variables when it is first imported
+        except ValueError as e:  # pragma: no cover - the checks above cover the values known to raise
+            raise InvalidInput(f"numba refuses its environment ({e}); check the NUMBA_* variables.") from None
+    for w in caught:
+        text = str(w.message)
+        if text.startswith("Environment variable '"):
+            name = text.split("'")[1]
+            raise _bad(name, "numba cannot parse this value, and would silently use its default")
+
+
+def _dask_settings() -> list[tuple[str, str, object]]:
+    """(variable, Dask key, value) for every DASK_* variable, the key in Dask's own spelling."""
+    import dask.config as dc
+
+    out = []
+    for name in sorted(k for k in os.environ if k.startswith("DASK_")):
+        nested = dc.collect_env({name: os.environ[name]})
+        key, value = [], nested
+        while isinstance(value, dict) and len(value) == 1:
+            k, value = next(iter(value.items()))
+            key.append(k)
+        out.append((name, ".".join(key), value))
+    return out
+
+
+def _dask_default(key: str, defaults: dict):
+    """Dask's default of ``key`` (with "_" and "-" alike, as Dask matches them), or a marker when unknown."""
+    node = defaults
+    for part in key.split("."):
+        if not isinstance(node, dict):
+            return _UNKNOWN
+        for cand in (part, part.replace("_", "-"), part.replace("-", "_")):
+            if cand in node:
+                node = node[cand]
+                break
+        else:
+            return _UNKNOWN
+    return node
+
+
+_UNKNOWN = object()
+
+
+def _check_dask() -> None:
+    import dask.config as dc
+    import distributed  # noqa: F401 - registers distributed's defaults with dask.config
+    from dask.utils import parse_timedelta
+
+    defaults = dc.merge(*dc.defaults)
+    for name, key, value in _dask_settings():
+        canon = key.replace("_", "-")
+        default = _dask_default(key, defaults)
+        if canon == "temporary-directory":
+            why = None if value is None else _folder_problem(str(value), make=True)
+            if why:
+                raise _bad(name, f"Dask's temporary-directory: {why}", "Point it to a writable folder")
+        elif canon in DASK_FRACTIONS:
+            num = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (value is False or (num and 0 <= value <= 1)):
+                raise _bad(name, f"Dask's {canon} is a fraction of a worker's memory limit: a number from 0 to 1, "
+                                 "or False (off)")
+        elif default is _UNKNOWN or default is None:
+            continue
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise _bad(name, f"Dask's {canon} is true or false (True, False)")
+        elif isinstance(default, int | float):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise _bad(name, f"Dask's {canon} is a number (its default is {default})")
+        elif isinstance(default, str) and _is_timedelta(default, parse_timedelta):
+            if value is not None and not _is_timedelta(value, parse_timedelta):
+                raise _bad(name, f"Dask's {canon} is a time, e.g. {default!r}")
+
+
+def _is_timedelta(value, parse) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, int | float):
+        return True
+    if not isinstance(value, str) or not any(c.isdigit() for c in value):
+        return False
+    try:
+        parse(value)
+    except (ValueError, TypeError, KeyError):
+        return False
+    return True
+
+
+def _check_mplbackend() -> None:
+    name = os.environ.get("MPLBACKEND")
+    if not name:
+        return
+    saved = os.environ.pop("MPLBACKEND")  # matplotlib validates it on import: validate it here instead
+    try:
+        from matplotlib import rcsetup
+
+        rcsetup.validate_backend(saved)
+    except ImportError:
+        return  # no matplotlib: the figure command says so itself
+    except ValueError:
+        raise _bad("MPLBACKEND", "it is not a matplotlib backend (trident draws with Agg and needs none)",
+                   "Give e.g. MPLBACKEND=agg", value=saved) from None
+    finally:
+        os.environ["MPLBACKEND"] = saved
