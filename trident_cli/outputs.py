@@ -22,6 +22,7 @@ Missing folders are made here (as the writers did before): the default ``recordi
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 from collections.abc import Iterable, Sequence
@@ -176,6 +177,8 @@ def _check_folder(o: Output, p: Path) -> None:
         os.unlink(probe)
     except OSError as e:
         verb = "replaced" if p.exists() else "written"
-        raise _fail(o, p, f"cannot be {verb}: the folder {shown(folder)} takes no new file ({e.strerror or e}), and "
-                          "trident writes a new file there first and renames it into place",
+        # a folder that exists but answers "No such file" to a new name (/proc/self) refuses new files: say so
+        why = "its file system refuses new files" if e.errno == errno.ENOENT else (e.strerror or str(e))
+        raise _fail(o, p, f"cannot be {verb}: the folder {shown(folder)} takes no new file ({why}), and trident "
+                          "writes a new file there first and renames it into place",
                     "Choose a path in a writable folder.") from None
