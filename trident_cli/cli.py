@@ -120,31 +120,33 @@ class _Group(TyperGroup):
         global _emitted
         _emitted = False
         argv = list(sys.argv[1:] if args is None else args)
+        try:
+            code = self._outcome(argv, prog_name, complete_var, **extra)
+            if standalone_mode:
+                sys.stdout.flush()  # a pipe's last block is written here: its failure is reported like any other
+        except StdoutLost as e:  # also while an error above was being reported
+            code = _stdout_lost(e)
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+    def _outcome(self, argv: list[str], prog_name, complete_var, **extra) -> int:
         json_mode = "--json" in argv
         try:
             rv = super().main(args=argv, prog_name=prog_name, complete_var=complete_var, standalone_mode=False,
                               **extra)
-            code = rv if isinstance(rv, int) else 0
+            return rv if isinstance(rv, int) else 0
         except _parser_errors.NoArgsIsHelpError as e:
             typer.echo(e.ctx.get_help() if e.ctx is not None else str(e))
-            code = EXIT_OK
+            return EXIT_OK
         except _parser_errors.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else "trident"
-            code = _report(errors.INVALID_INPUT, f"{e.format_message()} (see `{cmd} --help`)", json_mode)
+            return _report(errors.INVALID_INPUT, f"{e.format_message()} (see `{cmd} --help`)", json_mode)
         except (typer.Abort, KeyboardInterrupt):
-            code = _report(errors.INTERRUPTED, f"{_signals.what()}; nothing was written", json_mode,
+            return _report(errors.INTERRUPTED, f"{_signals.what()}; nothing was written", json_mode,
                            code=_signals.exit_code())
         except _parser_errors.ClickException as e:
-            code = _report(errors.INVALID_INPUT, e.format_message(), json_mode)
-        except StdoutLost as e:
-            code = _stdout_lost(e)
-        if standalone_mode:
-            try:
-                sys.stdout.flush()  # a pipe's last block is written here: its failure is reported like any other
-            except StdoutLost as e:
-                code = _stdout_lost(e)
-            sys.exit(code)
-        return code
+            return _report(errors.INVALID_INPUT, e.format_message(), json_mode)
 
 
 def _stdout_lost(e: StdoutLost) -> int:
@@ -227,7 +229,10 @@ def _emit_json(obj: dict) -> None:
 
 
 def _err(message: str) -> None:
-    typer.echo(f"trident: {message}", err=True)
+    try:
+        typer.echo(f"trident: {message}", err=True)
+    except OSError:  # stderr itself fails (2>/dev/full): there is nowhere left to tell; the exit code still does
+        pass
 
 
 def _report(status: str, message: str, json_mode: bool, payload: dict | None = None, code: int | None = None) -> int:
@@ -882,6 +887,7 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                     raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
+            _written.extend(p for p in (res.output, res.recording) if p is not None and res.status == errors.OK)
             payload = res.as_json()
             if stream is not None:
                 payload["warnings"] = list(stream.warnings)
