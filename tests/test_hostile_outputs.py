@@ -430,6 +430,7 @@ BAD_ENV = [
     ("DASK_DISTRIBUTED__WORKER__MEMORY__PAUSE", "True", "sweep"),
     ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "banana", "sweep"),
     ("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "many", "sweep"),
+    ("DASK_DISTRIBUTED__WORKER", "banana", "sweep"),
     ("DASK_TEMPORARY_DIRECTORY", "FILE", "sweep"), ("DASK_TEMPORARY_DIRECTORY", "/proc/nope", "sweep"),
     ("TMPDIR", "MISSING", "sweep"), ("TMPDIR", "FILE", "figures"),
     ("MPLBACKEND", "banana", "figures"), ("MPLBACKEND", "banana", "translate_figure"),
@@ -478,6 +479,20 @@ def test_variables_a_command_does_not_use_are_not_its_business(tmp_path, monkeyp
     assert r.exit_code == 0, r.output
 
 
+@pytest.mark.parametrize("name, value", [
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__MAX_SPILL", "8GB"), ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "False"),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.5"), ("DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL", "10 minutes"),
+    ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "60"), ("DASK_SOMETHING_DASK_DOES_NOT_KNOW", "x"),
+    ("NUMBA_NUM_THREADS", "2"), ("NUMBA_THREADING_LAYER", "workqueue"), ("TMPDIR", "DIR"), ("MPLBACKEND", "svg"),
+])
+def test_good_values_pass_the_environment_check(tmp_path, monkeypatch, name, value):
+    """What Dask, numba and matplotlib accept (their own documented values) is accepted here too."""
+    from trident_cli import environment
+
+    monkeypatch.setenv(name, str(tmp_path) if value == "DIR" else value)
+    environment.check(*environment.USES)
+
+
 @pytest.mark.parametrize("name, value", [("NUMBA_NUM_THREADS", "0"), ("NUMBA_OPT", "banana"),
                                          ("NUMBA_DISABLE_JIT", "banana")])
 def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
@@ -503,6 +518,9 @@ ENV_CHOICES = [("NUMBA_NUM_THREADS", "1", False), ("NUMBA_NUM_THREADS", "0", Tru
                ("NUMBA_THREADING_LAYER", "workqueue", False), ("NUMBA_THREADING_LAYER", "banana", True),
                ("NUMBA_CACHE_DIR", "FILE", True)]
 FIG_ENV = [("MPLBACKEND", "agg", False), ("MPLBACKEND", "banana", True)]
+SWEEP_ENV = [("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.6", False),
+             ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", True), ("DASK_TEMPORARY_DIRECTORY", "DIR", False),
+             ("DASK_TEMPORARY_DIRECTORY", "FILE", True), ("TMPDIR", "MISSING", True), ("TMPDIR", "DIR", False)]
 
 
 def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None) -> Path:
@@ -540,18 +558,25 @@ def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None)
 
 @st.composite
 def hostile_runs(draw, tmp: Path):
-    """(args, env, expect_refusal, watched paths): a translate/reshape/analyze run with random outputs and
-    environment variables."""
-    scen = _write(tmp / "scen.toml", SCEN)
-    command = draw(st.sampled_from(["translate", "translate", "reshape", "analyze"]))
+    """(args, env, expect_refusal, watched paths): a translate, reshape, analyze or sweep run with random outputs
+    and environment variables."""
+    command = draw(st.sampled_from(["translate", "translate", "reshape", "analyze", "sweep"]))
+    scen = _write(tmp / "scen.toml", SWEEP if command == "sweep" else SCEN)
     args: list = [command, scen]
     refuse = False
     env = {}
-    for name, value, bad in draw(st.lists(st.sampled_from(ENV_CHOICES), max_size=2, unique_by=lambda c: c[0])):
-        env[name] = str(_write(tmp / "a-file", "x")) if value == "FILE" else value
+    choices = ENV_CHOICES + (SWEEP_ENV if command == "sweep" else [])
+    for name, value, bad in draw(st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])):
+        env[name] = {"FILE": str(_write(tmp / "a-file", "x")), "DIR": str(tmp), "MISSING": str(tmp / "missing")
+                     }.get(value, value)
         refuse |= bad
     out = None
-    if command != "analyze":
+    if command == "sweep":
+        kind = draw(st.sampled_from(OUT_KINDS))
+        out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".parquet", scen, None)
+        args += ["--out", out, "--workers", "1"] + (["--no-record"] if draw(st.booleans()) else [])
+        refuse |= kind in REFUSED - {"same_as_other_output"}
+    elif command != "analyze":
         args += ["--cycles", "1"]
         kind = draw(st.sampled_from(OUT_KINDS + ["none"]))
         if kind == "none":
@@ -594,7 +619,7 @@ def _environ(env: dict):
                 os.environ[k] = v
 
 
-@settings(max_examples=60, deadline=None, derandomize=True, database=None, print_blob=True,
+@settings(max_examples=80, deadline=None, derandomize=True, database=None, print_blob=True,
           phases=[Phase.explicit, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 @given(data=st.data())
@@ -619,6 +644,9 @@ def test_property_random_outputs_and_environments(data):
         # no input changed, no refused node replaced (an accepted existing output may be replaced)
         outs = {Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in ("--out", "--figure")}
         _unchanged({p: v for p, v in snap.items() if r.exit_code == 2 or p not in outs})
-        if r.exit_code == 0 and "--out" in args:  # an accepted recording is written, where the path leads
+        if r.exit_code == 0 and "--out" in args:  # an accepted output is written, where the path leads
             written = Path(os.path.realpath(args[args.index("--out") + 1]))
-            assert written.is_file() and written.read_bytes()[:4] == b"RRF2", where
+            magic = b"PAR1" if args[0] == "sweep" else b"RRF2"
+            assert written.is_file() and written.read_bytes()[:4] == magic, where
+        if refuse:
+            assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"

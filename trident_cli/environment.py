@@ -23,8 +23,9 @@ any other ``NUMBA_*`` numba reads       numba                       a value numb
 ``DASK_*`` of Dask's memory fractions   sweep                       a number from 0 to 1, or False
 (``..._MEMORY__TARGET``, ``SPILL``,
 ``PAUSE``, ``TERMINATE``)
-any other ``DASK_*`` of a known key     sweep                       of the type of Dask's default: a number, a
-                                                                    true/false, or a time ("30s")
+any other ``DASK_*`` of a known key     sweep                       of the kind of Dask's default: a number, a
+                                                                    time ("30s"), a section (not one value);
+                                                                    None and False pass (Dask's "off")
 ``MPLBACKEND``                          figures, ``--figure``       a matplotlib backend (matplotlib's import
                                                                     fails otherwise)
 ======================================  ==========================  =========================================
@@ -195,16 +196,17 @@ def _check_dask() -> None:
             if not (value is False or (num and 0 <= value <= 1)):
                 raise _bad(name, f"Dask's {canon} is a fraction of a worker's memory limit: a number from 0 to 1, "
                                  "or False (off)")
-        elif default is _UNKNOWN or default is None:
-            continue
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise _bad(name, f"Dask's {canon} is true or false (True, False)")
+        elif default is _UNKNOWN or default is None or isinstance(default, bool) or value in (None, False):
+            continue  # unknown to Dask, or a switch that may also take a value (max-spill: False or "8GB")
+        elif isinstance(default, dict):
+            if not isinstance(value, dict):
+                raise _bad(name, f"Dask's {canon} is a section of settings, not one value; set one of its keys "
+                                 f"(e.g. {name}__{next(iter(default), 'KEY').upper().replace('-', '_')})")
         elif isinstance(default, int | float):
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise _bad(name, f"Dask's {canon} is a number (its default is {default})")
         elif isinstance(default, str) and _is_timedelta(default, parse_timedelta):
-            if value is not None and not _is_timedelta(value, parse_timedelta):
+            if not _is_timedelta(value, parse_timedelta):
                 raise _bad(name, f"Dask's {canon} is a time, e.g. {default!r}")
 
 
