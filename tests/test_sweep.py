@@ -758,7 +758,9 @@ def test_a_task_of_an_earlier_run_does_not_write_into_a_later_runs_parts(tmp_pat
     mine = sweep._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "the later run"))
     assert [(i, t) for i, t, _ in mine] == [(0, 7), (1, 7)] and len(list(folder.glob("chunk-*.parquet"))) == 2
     written, returned = pq.read_table(sweep._part_path(folder, 1)), stale[1][1]
-    assert written.cast(returned.schema).equals(returned) and written.schema.metadata == spec.metadata()
+    assert written.cast(returned.schema).equals(returned)
+    # the sweep's metadata, and which chunk it is (points 7 to 13)
+    assert written.schema.metadata == {**spec.metadata(), b"trident.chunk": b"1", b"trident.points": b"7:14"}
 
 
 def _worker_settings() -> dict:

@@ -37,6 +37,7 @@ This module installs no signal handlers: ``cancel`` is a callable the caller set
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import difflib
 import hashlib
@@ -44,7 +45,9 @@ import json
 import logging
 import math
 import os
+import re
 import shutil
+import stat
 import threading
 import time
 import tomllib
@@ -76,6 +79,14 @@ from .scenario import (
 
 #: A sweep with more points than this needs ``force=True``.
 MAX_POINTS = 10**9
+#: The most values one axis may hold.  An axis' values are built in memory when the file is read (and sent to
+#: every worker): 10^7 is 80 MB for a scalar axis, 240 MB for a sphere of kappa directions.  The sizes are
+#: counted from the file, before any axis is built.
+MAX_AXIS_VALUES = 10**7
+#: The most chunks a sweep may have, even with ``force=True``: the caller keeps one entry per chunk in memory.
+MAX_CHUNKS = 10**7
+#: The most points of any sweep (the point index is an int64).
+MAX_ANY_POINTS = 2**62
 #: Points of a random sweep are drawn in blocks of this size, each from its own seeded generator.
 RANDOM_BLOCK = 4096
 #: Default points per task.
@@ -251,10 +262,13 @@ def _resolve_key(src: str, table: str, key: str) -> Param:
     if key in _NOT_SWEPT:
         raise ScenarioError(f"{src}: invalid sweep: {where}: {_NOT_SWEPT[key]}. Remove it from [sweep.{table}].")
     parts = key.split(".")
-    # an index out of range on a list key
-    if len(parts) == 3 and parts[-1].lstrip("-").isdigit():
+    # an index out of range on a list key (ASCII digits only: str.isdigit also takes other scripts' digits)
+    if len(parts) == 3 and re.fullmatch(r"-?[0-9]+", parts[-1]):
         base = ".".join(parts[:2])
         sizes = {"initial.shape": 6, "initial.pose": 3, "gait.K1": 3, "gait.K2": 3}
+        if base in sizes and re.fullmatch(r"-?0[0-9]+", parts[-1]):
+            raise ScenarioError(f"{src}: invalid sweep: {where}: `{parts[-1]}` is not an index: an index is written "
+                                f"without leading zeros ({base}.{int(parts[-1])}).")
         if base in sizes:
             raise ScenarioError(f"{src}: invalid sweep: {where}: index {parts[-1]} is out of range: {base} has "
                                 f"{sizes[base]} entries, indexed 0 to {sizes[base] - 1}.")
@@ -330,9 +344,45 @@ def _count(src: str, where: str, n: Any) -> int:
     if n < 1:
         raise ScenarioError(f"{src}: invalid sweep: `{where}`: empty axis: the number of values must be at least 1 "
                             f"(got {n}).")
-    if n > MAX_POINTS:
-        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n} values on one axis is more than {MAX_POINTS:.0e}.")
+    _check_axis_size(src, where, n)
     return n
+
+
+def _check_axis_size(src: str, where: str, n: int) -> None:
+    if n > MAX_AXIS_VALUES:
+        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n:,} values on one axis is more than the "
+                            f"{MAX_AXIS_VALUES:,} an axis may hold (its values are kept in memory); use fewer values.")
+
+
+def _axis_size(raw: Any) -> int | None:
+    """How many values an axis will have, read from the file without building it (None: malformed, for
+    :func:`_parse_axis` to explain)."""
+    if isinstance(raw, list):
+        return len(raw)
+    if not isinstance(raw, dict):
+        return None
+    if "sphere" in raw:
+        n = raw["sphere"]
+    elif len(raw) == 1 and next(iter(raw)) in ("linspace", "logspace"):
+        spec = next(iter(raw.values()))
+        n = spec[2] if isinstance(spec, list) and len(spec) == 3 else None
+    else:
+        return None
+    return n if isinstance(n, int) and not isinstance(n, bool) and n >= 1 else None
+
+
+def _check_sizes(src: str, axes: dict[str, Any]) -> None:
+    """Refuse an axis or a product too large to build, counting the points from the axes' sizes (Python ints)
+    before any axis is built: a sweep of 10^27 points is refused at once, not after filling the memory."""
+    sizes = {k: _axis_size(v) for k, v in axes.items()}
+    for k, n in sizes.items():
+        if n is not None:
+            _check_axis_size(src, f"sweep.axes.{_q(k)}", n)
+    total = math.prod(n for n in sizes.values() if n is not None)
+    if total > MAX_ANY_POINTS:
+        raise ScenarioError(f"{src}: invalid sweep: the axes make {total:,} points ("
+                            + " x ".join(f"{n:,}" for n in sizes.values() if n is not None)
+                            + f"), more than 2^62 = {MAX_ANY_POINTS:,} (the most any sweep may have); use fewer values.")
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
@@ -400,8 +450,13 @@ def _parse_axis(src: str, key: str, raw: Any) -> Axis:
 
 
 def _norm(src: str, where: str, v: Any) -> float:
+    from .scenario import MAX_KAPPA
+
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not v > 0:
         raise ScenarioError(f"{src}: invalid sweep: `{where}`: |kappa| must be a number > 0 (got {v!r}).")
+    if v > MAX_KAPPA:  # a direction along an axis puts all of the norm in one kappa entry
+        raise ScenarioError(f"{src}: invalid sweep: `{where}`: the norm {v!r} is out of bounds: |kappa| must be at most "
+                            f"{MAX_KAPPA:g}, the bound on a kappa entry (a sphere's directions reach every axis).")
     return float(v)
 
 
@@ -760,6 +815,7 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
     if table.axes is not None:
         if not table.axes:
             raise ScenarioError(f"{src}: invalid sweep: `sweep.axes` is empty: give at least one axis.")
+        _check_sizes(src, table.axes)  # before any axis is built
         axes = [_parse_axis(src, k, v) for k, v in table.axes.items()]
         keys = [a.param.key for a in axes]
     else:
@@ -816,8 +872,9 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
     spec = SweepSpec(src, text, sc, table, mode, axes, rkeys,
                      table.random.samples if table.random is not None else 0,
                      table.random.seed if table.random is not None else 0)
-    if math.prod(spec.shape) >= 2**62:
-        raise ScenarioError(f"{src}: invalid sweep: {spec.describe()} has more than 2^62 points.")
+    if math.prod(spec.shape) > MAX_ANY_POINTS:
+        raise ScenarioError(f"{src}: invalid sweep: {spec.describe()} has {math.prod(spec.shape):,} points, more than "
+                            f"2^62 = {MAX_ANY_POINTS:,} (the most any sweep may have).")
     return spec
 
 
@@ -1157,23 +1214,40 @@ def _compute_chunks(spec: SweepSpec, chunks: tuple[int, ...], evaluator: Callabl
     shares the caller's file system, as the workers of a local cluster or of a cluster on one machine or
     a shared disk do), it writes each part itself (atomically) as soon as it is done, and returns only its
     row count; otherwise it returns the table for the caller to write.  The token is read again before
-    every part: a task left running by a stopped run never writes into the folder of a later one."""
+    every part: a task left running by a stopped run never writes into the folder of a later one.  A part
+    that cannot be written (a full disk) comes back as a :class:`PartWriteError`, not as a failed task (whose
+    traceback Dask would print)."""
     done = []
     for i in chunks:
         t = time.perf_counter()
         start, stop = spec.chunk_range(i)
         table = evaluator(spec.points(start, stop))
         if parts is not None and _shares_parts(*parts):
-            _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(Path(parts[0]), i))
-            table = table.num_rows
+            try:
+                _atomic_write_table(table.replace_schema_metadata(_part_metadata(spec, i)),
+                                    _part_path(Path(parts[0]), i))
+                table = table.num_rows
+            except OSError as e:
+                table = PartWriteError(str(_part_path(Path(parts[0]), i)), e.strerror or str(e))
         done.append((i, table, time.perf_counter() - t))
+        if isinstance(table, PartWriteError):
+            break
     return done
+
+
+@dataclass(frozen=True)
+class PartWriteError:
+    """A part a worker could not write: where, and the system's reason."""
+
+    path: str
+    reason: str
 
 
 def _shares_parts(folder: str, token: str) -> bool:
     try:
-        return (Path(folder) / _TOKEN_FILE).read_text() == token
-    except OSError:
+        with _open_regular(Path(folder) / _TOKEN_FILE) as f:  # never a FIFO's read, which would wait
+            return f.read(64).decode() == token
+    except (OSError, UnicodeDecodeError):
         return False
 
 
@@ -1209,14 +1283,86 @@ def _part_path(parts: Path, i: int) -> Path:
     return parts / f"chunk-{i:07d}.parquet"
 
 
+#: The names the sweep writes into the parts folder: only these are ever read or removed there (a file put
+#: there by hand is left alone).  Temporary names end in a 32-digit hex token.
+_OWN_NAMES = re.compile(r"(chunk-[0-9]{7,}\.parquet|manifest\.json|\.token|\.lock"
+                        r"|\.(chunk-[0-9]{7,}\.parquet|manifest|token)\.[0-9a-f]{32}\.tmp)")
+_CHUNK_NAME = re.compile(r"chunk-([0-9]{7,})\.parquet")
+#: The lock file in the parts folder: held (flock) by the one sweep writing there, and holding its PID.
+_LOCK_FILE = ".lock"
+#: A manifest is a few hundred bytes: a larger one is not the sweep's.
+_MAX_MANIFEST_BYTES = 1 << 16
+
+
+class NotRegular(OSError):
+    """A name in the parts folder that is not a regular file (a FIFO, socket, device, folder or symlink)."""
+
+
+def _kind(st: os.stat_result) -> str:
+    m = st.st_mode
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder"),
+                       (stat.S_ISLNK, "a symbolic link"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device")):
+        if test(m):
+            return name
+    return "not a regular file"
+
+
+def _open_regular(path: Path):
+    """``path`` opened for reading as a binary file object, only if it is a regular file.
+
+    Opened with O_NONBLOCK and O_NOFOLLOW and checked with fstat, so that a FIFO (whose open or read would
+    wait for a writer that never comes), a device or a symlink is refused, never read: :class:`NotRegular`."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as e:
+        if e.errno == 40:  # ELOOP: O_NOFOLLOW met a symlink
+            raise NotRegular(e.errno, "a symbolic link", str(path)) from None
+        raise
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise NotRegular(21, _kind(st), str(path))
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def _remove_own(path: Path) -> None:
+    """Remove one of the sweep's names, whatever is there (a folder put under a part's name too)."""
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _write_small(path: Path, text: str) -> None:
+    """A small file written under a temporary name and renamed over whatever is there (a FIFO there is
+    replaced, never opened)."""
+    stem = path.name.lstrip(".").removesuffix(".json")
+    tmp = path.with_name(f".{stem}.{uuid.uuid4().hex}.tmp")
+    try:
+        tmp.write_text(text)
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)  # one of the sweep's own names, taken by a folder
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def _atomic_write_table(table, path: Path) -> None:
     """A part, written under a temporary name and renamed.  Without dictionaries and column statistics: a
-    part is read once, whole, by the assembly, and they cost a third of its writing time."""
+    part is read once, whole, by the assembly, and they cost a third of its writing time.  With page
+    checksums: a part damaged on disk is found when it is read (:func:`_check_part`), not assembled."""
     import pyarrow.parquet as pq
 
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
-        pq.write_table(table, tmp, use_dictionary=False, write_statistics=False)
+        pq.write_table(table, tmp, use_dictionary=False, write_statistics=False, write_page_checksum=True)
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -1224,11 +1370,49 @@ def _atomic_write_table(table, path: Path) -> None:
 
 
 def _read_part(path: Path):
-    """A whole part file (one file: without the dataset layer of ``pq.read_table``, which costs as much again)."""
+    """A whole part file (one file: without the dataset layer of ``pq.read_table``, which costs as much again),
+    its page checksums verified; only a regular file is opened."""
     import pyarrow.parquet as pq
 
-    with pq.ParquetFile(path) as f:
+    with _open_regular(path) as fh, pq.ParquetFile(fh, page_checksum_verification=True) as f:
         return f.read()
+
+
+def _part_metadata(spec: SweepSpec, i: int) -> dict[bytes, bytes]:
+    """A part's metadata: the sweep's (its text's SHA-256, the version), and which chunk it is (its point range),
+    so that a part renamed, swapped or copied under another chunk's name proves itself wrong."""
+    start, stop = spec.chunk_range(i)
+    return {**spec.metadata(), b"trident.chunk": str(i).encode(), b"trident.points": f"{start}:{stop}".encode()}
+
+
+def _check_part(spec: SweepSpec, i: int, path: Path) -> str | None:
+    """Why the file at ``path`` is not chunk ``i`` of this sweep, or None: it is read whole (page checksums
+    verified) and its metadata, columns, point indices and swept values are compared with the chunk's."""
+    import pyarrow as pa
+
+    start, stop = spec.chunk_range(i)
+    try:
+        t = _read_part(path)
+    except NotRegular as e:
+        return f"it is {e.strerror}"
+    except (OSError, ValueError, EOFError, pa.ArrowException) as e:
+        return f"it cannot be read ({' '.join(str(e).split())[:160]})"
+    meta = t.schema.metadata or {}
+    if meta.get(b"trident.sweep_sha256") != spec.hash.encode():
+        return "it belongs to another sweep file (its SHA-256 differs)"
+    if meta.get(b"trident.version") != _version().encode():
+        return "it was computed by another trident version"
+    if meta.get(b"trident.points") != f"{start}:{stop}".encode():
+        return f"it holds points {meta.get(b'trident.points', b'?').decode(errors='replace')}, not {start}:{stop}"
+    if not t.schema.equals(spec.schema(), check_metadata=False):
+        return "its columns are not the sweep's"
+    if t.num_rows != stop - start or not np.array_equal(t.column("point").to_numpy(), np.arange(start, stop)):
+        return f"its point column is not {start} to {stop - 1}"
+    values = np.concatenate(spec.swept_values(start, stop), axis=1) if spec.params else np.zeros((stop - start, 0))
+    for j, c in enumerate(spec.swept_columns):
+        if not np.array_equal(t.column(c).to_numpy(zero_copy_only=False), values[:, j]):
+            return f"its {c} values are not the chunk's"
+    return None
 
 
 def _manifest(spec: SweepSpec) -> dict:
@@ -1236,67 +1420,156 @@ def _manifest(spec: SweepSpec) -> dict:
             "chunk": spec.chunk, "chunks": spec.n_chunks, "source": spec.source}
 
 
-def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool, force: bool) -> dict[int, Path]:
-    """Make the parts folder ready; returns the reusable parts (chunk index -> path)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def _chunk_files(parts: Path) -> dict[int, Path]:
+    """The names of parts in the folder (whatever they are), by chunk index."""
+    out = {}
+    for p in parts.iterdir():
+        m = _CHUNK_NAME.fullmatch(p.name)
+        if m:
+            out[int(m.group(1))] = p
+    return out
 
-    man_path = parts / "manifest.json"
-    if parts.exists() and not resume:
-        n = len(list(parts.glob("chunk-*.parquet")))
-        if not force and n:  # nothing finished (stopped before its first chunk): nothing to keep
-            raise ScenarioError(f"{spec.source}: {parts} holds {n} finished chunk(s) of an earlier run; pass --resume "
-                                "to reuse them and compute only the rest, or --force to discard them and start again.")
-        shutil.rmtree(parts)
-    reuse: dict[int, Path] = {}
-    if parts.exists():
-        try:
-            man = json.loads(man_path.read_text())
-        except (OSError, ValueError):
-            man = None
+
+def _read_manifest(spec: SweepSpec, parts: Path) -> dict | None:
+    """The manifest of an earlier run (a JSON object), or None when there is none or it cannot be used."""
+    try:
+        with _open_regular(parts / "manifest.json") as f:
+            man = json.loads(f.read(_MAX_MANIFEST_BYTES + 1)[:_MAX_MANIFEST_BYTES].decode("utf-8"))
+    except (OSError, ValueError):
+        return None
+    return man if isinstance(man, dict) else None
+
+
+def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool, force: bool) -> tuple[dict[int, Path], list[str]]:
+    """Make the (locked) parts folder ready; returns the reusable parts (chunk index -> path) and, for the
+    report, why each part that failed a check is computed again.  Only the sweep's own names are touched."""
+    found = _chunk_files(parts)
+    if not resume:
+        if found and not force:  # nothing finished (stopped before its first chunk): nothing to keep
+            raise ScenarioError(f"{spec.source}: {parts} holds {len(found)} finished chunk(s) of an earlier run; pass "
+                                "--resume to reuse them and compute only the rest, or --force to discard them and "
+                                "start again.")
+        _clear_parts(parts, keep_lock=True)
+        found = {}
+    if found:
+        man = _read_manifest(spec, parts)
         if man is None:
-            if any(parts.glob("chunk-*.parquet")):
-                raise ScenarioError(f"{spec.source}: {parts} has no readable manifest.json, so its parts cannot be "
-                                    "checked against the sweep file; remove the folder (or pass --force) to start again.")
+            raise ScenarioError(f"{spec.source}: {parts} has no readable manifest.json (a JSON object, as the sweep "
+                                "writes it), so its parts cannot be checked against the sweep file; remove the folder "
+                                "(or pass --force) to start again.")
+        if man.get("sweep_sha256") != spec.hash:
+            raise ScenarioError(f"{spec.source}: cannot resume: the sweep file changed since the parts in {parts} "
+                                "were computed (its SHA-256 differs). Restore the file, or pass --force to discard "
+                                "the parts and start again.")
+        if man.get("trident_version") != _version():
+            raise ScenarioError(f"{spec.source}: cannot resume: the parts in {parts} were computed by trident "
+                                f"{man.get('trident_version')}, this is {_version()}. Pass --force to start again.")
+    for p in parts.iterdir():  # the temporary files of a run that stopped
+        if p.name.endswith(".tmp") and _OWN_NAMES.fullmatch(p.name):
+            _remove_own(p)
+    reuse: dict[int, Path] = {}
+    rejected: list[str] = []
+    for i, p in sorted(found.items()):
+        why = _check_part(spec, i, p) if 0 <= i < spec.n_chunks else "there is no such chunk"
+        if why is None:
+            reuse[i] = p
         else:
-            if man.get("sweep_sha256") != spec.hash:
-                raise ScenarioError(f"{spec.source}: cannot resume: the sweep file changed since the parts in {parts} "
-                                    "were computed (its SHA-256 differs). Restore the file, or pass --force to discard "
-                                    "the parts and start again.")
-            if man.get("trident_version") != _version():
-                raise ScenarioError(f"{spec.source}: cannot resume: the parts in {parts} were computed by trident "
-                                    f"{man.get('trident_version')}, this is {_version()}. Pass --force to start again.")
-        for tmp in parts.glob(".*.tmp"):
-            tmp.unlink(missing_ok=True)
-        for p in sorted(parts.glob("chunk-*.parquet")):
+            rejected.append(f"{p.name} ({why})")
+            _remove_own(p)
+    _write_small(parts / "manifest.json", json.dumps(_manifest(spec), indent=1))
+    return reuse, rejected
+
+
+def _clear_parts(parts: Path, keep_lock: bool = False) -> None:
+    """Remove the sweep's own files from the parts folder (never a file put there by hand)."""
+    for p in list(parts.iterdir()):
+        if _OWN_NAMES.fullmatch(p.name) and not (keep_lock and p.name == _LOCK_FILE):
+            _remove_own(p)
+
+
+def _remove_parts(parts: Path) -> list[str]:
+    """After a finished sweep: the sweep's files, then the folder if nothing else is in it (through a symlinked
+    folder: its target, then the link).  Returns the names of the files it holds that the sweep did not write."""
+    _clear_parts(parts)
+    others = sorted(p.name for p in parts.iterdir())
+    if others:
+        return others
+    target = parts.resolve() if parts.is_symlink() else parts
+    try:
+        target.rmdir()
+        if parts.is_symlink():
+            parts.unlink()
+    except OSError:
+        pass
+    return []
+
+
+class PartsLock:
+    """The lock of a parts folder: one sweep at a time writes there.
+
+    An flock on ``<parts>/.lock`` (held for the run, released by the kernel if the process dies), the file
+    holding the holder's PID for the message of a second sweep, which is refused at once (exit 2)."""
+
+    def __init__(self, parts: Path, source: str) -> None:
+        self.path = parts / _LOCK_FILE
+        self.source = source
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        import fcntl
+
+        for _ in range(10):
+            if self.path.is_dir() and not self.path.is_symlink():
+                shutil.rmtree(self.path)
             try:
-                i = int(p.stem.split("-")[1])
-                md = pq.read_metadata(p)
-                meta = md.metadata or {}
-                start, stop = spec.chunk_range(i)
-                good = (0 <= i < spec.n_chunks and meta.get(b"trident.sweep_sha256") == spec.hash.encode()
-                        and md.num_rows == stop - start)
-            except (OSError, ValueError, pa.ArrowException):  # an unreadable part is computed again
-                good = False
-            if good:
-                reuse[i] = p
-            else:
-                p.unlink(missing_ok=True)
-    parts.mkdir(parents=True, exist_ok=True)
-    tmp = man_path.with_name(f".manifest.{uuid.uuid4().hex}.tmp")
-    tmp.write_text(json.dumps(_manifest(spec), indent=1))
-    os.replace(tmp, man_path)
-    return reuse
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
+            except FileNotFoundError:  # the sweep that held it finished and removed the folder: make it again
+                self.path.parent.mkdir(exist_ok=True)
+                continue
+            if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or device put under the lock's name
+                os.close(fd)
+                self.path.unlink()
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+                os.close(fd)
+                who = f"PID {holder}" if holder.isdigit() else "another process"
+                raise ScenarioError(f"{self.source}: another trident sweep ({who}) is running on "
+                                    f"{self.path.parent} (it holds {self.path}); two sweeps cannot write one --out at "
+                                    "once: wait for it to finish or stop it, or choose another --out.") from None
+            try:  # the holder may have removed the file between our open and our lock: lock the new one
+                same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            self.fd = fd
+            return
+        raise ScenarioError(f"{self.source}: cannot lock {self.path}: it keeps changing; is another sweep starting "
+                            "on the same --out?")
+
+    def release(self, remove: bool = True) -> None:
+        """Release the lock (removing the file first, while it is still held, unless asked not to)."""
+        if self.fd is None:
+            return
+        if remove:
+            with contextlib.suppress(OSError):
+                if os.fstat(self.fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino:
+                    self.path.unlink()
+        os.close(self.fd)
+        self.fd = None
 
 
 def _kept_points(spec: SweepSpec, parts: Path) -> int:
     """The points of the finished parts in the folder (what ``--resume`` will reuse)."""
     n = 0
-    for q in parts.glob("chunk-*.parquet"):
-        try:
-            a, b = spec.chunk_range(int(q.stem.split("-")[1]))
-        except ValueError:
-            continue
+    for i in _chunk_files(parts) if parts.is_dir() else {}:
+        a, b = spec.chunk_range(i)
         n += max(0, b - a)
     return n
 
@@ -1307,7 +1580,8 @@ def _finished(spec: SweepSpec, out: Path) -> bool:
     import pyarrow.parquet as pq
 
     try:
-        md = pq.read_metadata(out)
+        with _open_regular(out) as fh:
+            md = pq.read_metadata(fh)
     except (OSError, ValueError, pa.ArrowException):
         return False
     meta = md.metadata or {}
@@ -1484,6 +1758,7 @@ def run_sweep(
     cancel: Callable[[], bool] | None = None,
     evaluator: Callable[[Points], Any] | None = None,
     on_chunk: Callable[[Any], None] | None = None,
+    stage: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run a sweep to a Parquet table (and an atlas recording); see the module docstring.
 
@@ -1494,8 +1769,13 @@ def run_sweep(
     :class:`Points` to its table; it is for tests.  ``on_chunk(table)`` is called here, in the caller's process,
     with every finished chunk's :class:`pyarrow.Table` (rows of the final table, without its metadata) as it
     arrives: first the chunks reused by ``resume`` (or, when the table is complete already, its chunks), then each
-    chunk computed, in the order they finish (e.g. to stream the atlas while the sweep goes).  Raises
-    :class:`ScenarioError` for bad input (exit 2).
+    chunk computed, in the order they finish (e.g. to stream the atlas while the sweep goes).  ``stage("assemble")``
+    is called when this thread has stopped calling Dask (the chunks are done or stopped, the table is next): until
+    then an exception raised into this thread by a signal handler could interrupt Dask mid-call (the caller may
+    prefer to leave the process at once), after it a ``KeyboardInterrupt`` is safe.  Raises
+    :class:`ScenarioError` for bad input (exit 2), including a second sweep on the same ``out`` (the parts
+    folder is locked while a sweep writes there), a part that cannot be written (a full disk; the parts
+    finished are kept) and a table that cannot be written.
     """
     t0 = time.perf_counter()
     spec = spec_path_or_model if isinstance(spec_path_or_model, SweepSpec) else load_sweep(spec_path_or_model)
@@ -1505,6 +1785,9 @@ def run_sweep(
     if spec.n_points > MAX_POINTS and not force:
         raise ScenarioError(f"{spec.source}: the sweep has {spec.n_points:,} points ({spec.describe()}), more than "
                             f"{MAX_POINTS:,}: shrink the axes (or samples), or pass --force to run it anyway.")
+    if spec.n_chunks > MAX_CHUNKS:
+        raise ScenarioError(f"{spec.source}: the sweep has {spec.n_chunks:,} chunks of {spec.chunk:,} points, more "
+                            f"than {MAX_CHUNKS:,} (each is a part file): raise [sweep] chunk.")
     out = Path(out) if out is not None else default_output(spec)
     if out.suffix != ".parquet":
         raise ScenarioError(f"{spec.source}: --out {out}: the table is a Parquet file; give a path ending in .parquet.")
@@ -1526,134 +1809,213 @@ def run_sweep(
                            "compute", spec.n_points, 0, spec.n_points, counts["ok"], counts["singular"],
                            counts["invalid"], counts["stable"], counts["unfolded_stable"], str(out), recording, 0,
                            scheduler or "local", time.perf_counter() - t0, 0.0, [])
+    lock, reuse, rejected = _open_parts(spec, out, parts, resume, force)
+    finished = False
+    try:
+        res = _run_locked(spec, out, parts, reuse, rejected, t0, scheduler=scheduler, workers=workers, record=record,
+                          progress=progress, cancel=cancel, evaluator=evaluator, on_chunk=on_chunk, stage=stage)
+        finished = res.status == "ok"
+        return res
+    finally:
+        _close_parts(parts, lock, finished)
+
+
+def _open_parts(spec: SweepSpec, out: Path, parts: Path, resume: bool, force: bool):
+    """The parts folder, made and locked (a second sweep on the same --out is refused here, at once), and
+    prepared: (the lock, the reusable parts, why the others are computed again)."""
+    if parts.is_symlink() and not parts.exists():
+        raise ScenarioError(f"{spec.source}: {parts} is a symbolic link to nothing; remove it or choose another --out.")
+    if parts.exists() and not parts.is_dir():
+        raise ScenarioError(f"{spec.source}: {parts} exists and is {_kind(parts.lstat())}, not the folder of the "
+                            "sweep's parts; remove it or choose another --out.")
+    lock = PartsLock(parts, spec.source)
+    made = not parts.exists()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        reuse = _prepare_parts(spec, parts, resume, force)
-    except OSError as e:
-        raise ScenarioError(f"{spec.source}: cannot write the output {out} ({e.strerror or e}). Choose another --out."
-                            ) from None
+        parts.mkdir(exist_ok=True)
+        lock.acquire()
+        reuse, rejected = _prepare_parts(spec, parts, resume, force)
+    except BaseException as e:
+        if lock.fd is not None:
+            _close_parts(parts, lock, False)
+        elif made:  # refused before it was ours (another sweep holds it): only the empty folder made here
+            with contextlib.suppress(OSError):
+                parts.rmdir()
+        if isinstance(e, OSError):
+            raise ScenarioError(f"{spec.source}: cannot write the output {out} ({e.strerror or e}). Choose another "
+                                "--out.") from None
+        raise
+    return lock, reuse, rejected
+
+
+def _close_parts(parts: Path, lock: PartsLock, finished: bool) -> None:
+    """At the end of a run: the parts folder removed when the sweep finished or kept nothing (only what the
+    sweep wrote; a folder holding other files stays), and the lock released."""
+    with contextlib.suppress(OSError):
+        if finished or not _chunk_files(parts):
+            _remove_parts(parts)
+    lock.release()
+
+
+def _parts_failure(spec: SweepSpec, parts: Path, what: str, reason: str) -> ScenarioError:
+    kept = _kept_points(spec, parts)
+    return ScenarioError(f"{spec.source}: cannot write {what} ({reason}); the {kept:,} points finished are kept in "
+                         f"{parts}: make room (free some space, or choose another --out) and run again with --resume.")
+
+
+def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path], rejected: list[str], t0: float, *,
+                scheduler, workers, record, progress, cancel, evaluator, on_chunk, stage) -> SweepResult:
+    """The chunks not reused, computed on Dask; then the table assembled (the parts folder is locked)."""
     todo = [i for i in range(spec.n_chunks) if i not in reuse]
     reused = sum(spec.chunk_range(i)[1] - spec.chunk_range(i)[0] for i in reuse)
     total = spec.n_points
-    done = reused
     if on_chunk is not None and reuse:
         for i in sorted(reuse):
             on_chunk(_read_part(reuse[i]).replace_schema_metadata(None))
     if progress is not None:
-        progress(done, total)
-    computed_chunks: list[int] = []
-    n_tasks = 0
-    compute_s = 0.0
-    status = "ok"
-    n_workers = 0
-    address = scheduler or "local"
+        progress(reused, total)
+    run = _Run(reused)
     closer: threading.Thread | None = None
-    if todo:
-        from distributed import as_completed
-
-        cl = _Cluster(scheduler, workers, spec.source).__enter__()
-        try:
-            n_workers, address = cl.n_workers, cl.address
-            client = cl.client
-            window = max(4, 3 * n_workers)
-            run = uuid.uuid4().hex[:8]
-            # the spec holds every axis' values (a 20,000-direction sphere pickles to ~0.5 MB): sent to every
-            # worker once, not with each task
-            spec_f = client.scatter(spec, broadcast=True, hash=False)
-            if evaluator is evaluate_chunk:
-                client.run(warm_worker, spec)  # every worker at once: part of starting them, not of the compute
-            # workers that share this file system (a local cluster, one machine, a shared disk) write their
-            # parts themselves; the others send their tables here
-            token = uuid.uuid4().hex
-            (parts / _TOKEN_FILE).write_text(token)
-            worker_parts = (str(parts.resolve()), token)
-            queue = list(reversed(todo))
-            ac = as_completed()
-            live: dict[Any, tuple[int, ...]] = {}
-            timed: list[float] = []  # seconds per chunk, as the workers measured them
-
-            def submit() -> None:
-                nonlocal n_tasks
-                while queue and len(live) < window:
-                    k = task_size(len(queue), n_workers, float(np.median(timed)) if timed else None)
-                    chunks = tuple(queue.pop() for _ in range(min(k, len(queue))))
-                    f = client.submit(_compute_chunks, spec_f, chunks, evaluator, worker_parts,
-                                      key=f"trident-sweep-{run}-{chunks[0]}-{len(chunks)}", pure=False)
-                    live[f] = chunks
-                    ac.add(f)
-                    n_tasks += 1
-
-            def finish(i: int, table: Any) -> None:
-                if not isinstance(table, int):  # the worker could not write the part itself
-                    _atomic_write_table(table.replace_schema_metadata(spec.metadata()), _part_path(parts, i))
-                if on_chunk is not None:
-                    if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
-                        table = _read_part(_part_path(parts, i))
-                    on_chunk(table.replace_schema_metadata(None))
-                computed_chunks.append(i)
-
-            tc = time.perf_counter()
-            try:
-                submit()
-                while live:
-                    if cancel is not None and cancel():
-                        status = "interrupted"
-                        break
-                    batch = ac.next_batch(block=False) if ac.has_ready() else []
-                    if not batch:
-                        time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
-                        continue
-                    for f in batch:
-                        chunks = live.pop(f)
-                        results = f.result()
-                        f.release()
-                        assert [r[0] for r in results] == list(chunks)
-                        for i, table, seconds in results:
-                            finish(i, table)
-                            timed.append(seconds)
-                            done += spec.chunk_range(i)[1] - spec.chunk_range(i)[0]
-                            if progress is not None:
-                                progress(done, total)
-                    submit()
-            finally:
-                compute_s = time.perf_counter() - tc
-                for f in list(live):
-                    f.cancel()
-                live.clear()
-        except BaseException:
-            cl.__exit__(None, None, None)
-            raise
-        # closing a local cluster takes a second or two (its processes exit): it runs while the table is
-        # assembled, and run_sweep waits for it before returning
-        closer = threading.Thread(target=cl.__exit__, args=(None, None, None), name="trident-sweep-close")
-        closer.start()
-    computed = done - reused
+    if todo and not (cancel is not None and cancel()):
+        closer = _compute(spec, parts, todo, run, scheduler=scheduler, workers=workers, progress=progress,
+                          cancel=cancel, evaluator=evaluator, on_chunk=on_chunk)
+    elif todo:
+        run.status = "interrupted"
+    if stage is not None:
+        stage("assemble")  # from here on this thread calls no Dask code (a closing cluster is closed by `closer`)
+    computed = run.done - reused
+    redo = (f"; {len(rejected)} part(s) failed a check and were computed again: " + ", ".join(rejected[:5])
+            + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")) if rejected else ""
     try:
-        if status == "interrupted":
+        if run.status == "interrupted":
             if closer is not None:
                 closer.join()  # a local cluster's workers finish the chunk they are on, or are stopped, first
             kept = _kept_points(spec, parts)
-            return SweepResult("interrupted", f"interrupted: {done:,} of {total:,} points done ({computed:,} computed "
-                               f"now); {kept:,} points, with the chunks finished while it stopped, are kept in {parts} (run "
-                               "again with --resume to compute only the rest)", total, computed,
-                               reused, 0, 0, 0, 0, 0, None, None, n_workers, address, time.perf_counter() - t0,
-                               compute_s, sorted(computed_chunks), n_tasks)
+            return SweepResult("interrupted", f"interrupted: {run.done:,} of {total:,} points done ({computed:,} "
+                               f"computed now); {kept:,} points, with the chunks finished while it stopped, are kept in "
+                               f"{parts} (run again with --resume to compute only the rest){redo}", total, computed,
+                               reused, 0, 0, 0, 0, 0, None, None, run.n_workers, run.address or scheduler or "local",
+                               time.perf_counter() - t0, run.compute_s, sorted(run.chunks), run.n_tasks)
         try:
             counts = _assemble(spec, parts, out)
         except OSError as e:
-            raise ScenarioError(f"{spec.source}: cannot write the output {out} ({e.strerror or e}). Choose another "
-                                "--out.") from None
-        shutil.rmtree(parts, ignore_errors=True)
+            raise _parts_failure(spec, parts, f"the output {out}", e.strerror or str(e)) from None
         recording = str(write_atlas(spec, out)) if record else None
     finally:
         if closer is not None:
             closer.join()
     msg = (f"{total:,} points ({computed:,} computed, {reused:,} reused): {counts['ok']:,} ok, "
            f"{counts['singular']:,} singular, {counts['invalid']:,} invalid; {counts['stable']:,} stable, "
-           f"{counts['unfolded_stable']:,} unfolded stable; table {out}")
+           f"{counts['unfolded_stable']:,} unfolded stable; table {out}{redo}")
     return SweepResult("ok", msg, total, computed, reused, counts["ok"], counts["singular"], counts["invalid"],
-                       counts["stable"], counts["unfolded_stable"], str(out), recording, n_workers, address,
-                       time.perf_counter() - t0, compute_s, sorted(computed_chunks), n_tasks)
+                       counts["stable"], counts["unfolded_stable"], str(out), recording, run.n_workers,
+                       run.address or scheduler or "local", time.perf_counter() - t0, run.compute_s,
+                       sorted(run.chunks), run.n_tasks)
+
+
+@dataclass
+class _Run:
+    """What the compute loop did."""
+
+    done: int  #: points done (reused ones included)
+    status: str = "ok"
+    chunks: list[int] = field(default_factory=list)
+    n_tasks: int = 0
+    n_workers: int = 0
+    address: str | None = None
+    compute_s: float = 0.0
+
+
+def _compute(spec: SweepSpec, parts: Path, todo: list[int], run: _Run, *, scheduler, workers, progress, cancel,
+             evaluator, on_chunk) -> threading.Thread:
+    """The chunks ``todo`` computed on Dask and written as parts; returns the thread closing the cluster."""
+    from distributed import as_completed
+
+    cl = _Cluster(scheduler, workers, spec.source).__enter__()
+    try:
+        run.n_workers, run.address = cl.n_workers, cl.address
+        client = cl.client
+        window = max(4, 3 * run.n_workers)
+        key = uuid.uuid4().hex[:8]
+        # the spec holds every axis' values (a 20,000-direction sphere pickles to ~0.5 MB): sent to every
+        # worker once, not with each task
+        spec_f = client.scatter(spec, broadcast=True, hash=False)
+        if evaluator is evaluate_chunk:
+            client.run(warm_worker, spec)  # every worker at once: part of starting them, not of the compute
+        # workers that share this file system (a local cluster, one machine, a shared disk) write their
+        # parts themselves; the others send their tables here
+        token = uuid.uuid4().hex
+        try:
+            _write_small(parts / _TOKEN_FILE, token)
+        except OSError as e:
+            raise _parts_failure(spec, parts, f"the parts in {parts}", e.strerror or str(e)) from None
+        worker_parts = (str(parts.resolve()), token)
+        queue = list(reversed(todo))
+        ac = as_completed()
+        live: dict[Any, tuple[int, ...]] = {}
+        timed: list[float] = []  # seconds per chunk, as the workers measured them
+
+        def submit() -> None:
+            while queue and len(live) < window:
+                k = task_size(len(queue), run.n_workers, float(np.median(timed)) if timed else None)
+                chunks = tuple(queue.pop() for _ in range(min(k, len(queue))))
+                f = client.submit(_compute_chunks, spec_f, chunks, evaluator, worker_parts,
+                                  key=f"trident-sweep-{key}-{chunks[0]}-{len(chunks)}", pure=False)
+                live[f] = chunks
+                ac.add(f)
+                run.n_tasks += 1
+
+        def finish(i: int, table: Any) -> None:
+            path = _part_path(parts, i)
+            if isinstance(table, PartWriteError):
+                raise _parts_failure(spec, parts, f"the part {table.path}", table.reason)
+            if not isinstance(table, int):  # the worker could not write the part itself
+                try:
+                    _atomic_write_table(table.replace_schema_metadata(_part_metadata(spec, i)), path)
+                except OSError as e:
+                    raise _parts_failure(spec, parts, f"the part {path}", e.strerror or str(e)) from None
+            if on_chunk is not None:
+                if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
+                    table = _read_part(path)
+                on_chunk(table.replace_schema_metadata(None))
+            run.chunks.append(i)
+
+        tc = time.perf_counter()
+        try:
+            submit()
+            while live:
+                if cancel is not None and cancel():
+                    run.status = "interrupted"
+                    break
+                batch = ac.next_batch(block=False) if ac.has_ready() else []
+                if not batch:
+                    time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
+                    continue
+                for f in batch:
+                    chunks = live.pop(f)
+                    results = f.result()
+                    f.release()
+                    assert [r[0] for r in results] == list(chunks[: len(results)])
+                    for i, table, seconds in results:
+                        finish(i, table)
+                        timed.append(seconds)
+                        run.done += spec.chunk_range(i)[1] - spec.chunk_range(i)[0]
+                        if progress is not None:
+                            progress(run.done, spec.n_points)
+                submit()
+        finally:
+            run.compute_s = time.perf_counter() - tc
+            for f in list(live):
+                f.cancel()
+            live.clear()
+    except BaseException:
+        cl.__exit__(None, None, None)
+        raise
+    # closing a local cluster takes a second or two (its processes exit): it runs while the table is
+    # assembled, and run_sweep waits for it before returning
+    closer = threading.Thread(target=cl.__exit__, args=(None, None, None), name="trident-sweep-close")
+    closer.start()
+    return closer
 
 
 # ---------------------------------------------------------------------------------------------
