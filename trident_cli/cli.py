@@ -35,6 +35,7 @@ if os.path.basename(sys.argv[0]) in ("trident", "trident.exe", "trident-script.p
     for _sig in _SIGNAL_EXIT:
         signal.signal(_sig, _early_signal)
 
+import contextlib  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
@@ -76,6 +77,9 @@ class _Signals:
         self.count = 0  #: signals received (a served viewer waits for the next one)
         self.mode = "raise"
         self.installed = False
+        #: In "flag" mode, called on the second signal instead of raising (a sweep while Dask works in this
+        #: process, where an exception could interrupt Dask mid-call): it reports and leaves the process.
+        self.hard_stop: Callable[[], None] | None = None
 
     def install(self) -> None:
         import threading
@@ -92,6 +96,8 @@ class _Signals:
             self.received = signum
         if self.mode == "defer" or (self.mode == "flag" and first):
             return
+        if self.mode == "flag" and self.hard_stop is not None:
+            self.hard_stop()
         raise KeyboardInterrupt
 
     def cancel(self) -> bool:
@@ -797,17 +803,21 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 stream.start(info)
             prog = _PointsProgress(not json_, "sweep")
             _signals.mode = "flag"
+            stage = _sweep_stages(json_)
+            stage("start")
             try:
                 res = sw.run_sweep(spec if stream is not None else sweep_file, out=out, scheduler=scheduler,
                                    workers=workers, resume=resume, force=force, record=not no_record and stream is None,
                                    progress=prog, cancel=_signals.cancel,
-                                   on_chunk=None if stream is None else stream.add)
+                                   on_chunk=None if stream is None else stream.add, stage=stage)
             except KeyboardInterrupt:
-                raise CliFailure(errors.INTERRUPTED, f"{_signals.what()} twice: stopped at once; the chunks finished "
-                                                     "so far are kept, run again with --resume to finish") from None
+                raise CliFailure(errors.INTERRUPTED, f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}"
+                                 ) from None
             finally:
+                _signals.hard_stop = None
                 prog.close()
             _signals.mode = "defer"
+            late = _signals.received is not None and res.status == errors.OK
             if stream is not None and res.status == errors.OK:
                 table, info = sw.atlas_inputs(spec, Path(res.output))
                 try:
@@ -816,6 +826,9 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                     raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
+            if late:  # the sweep was past its last chunk: nothing was left to stop
+                res.message += (f"; {_signals.what()} came too late to stop the sweep: every chunk was done, so the "
+                                "table was finished and the exit code is 0")
             payload = res.as_json()
             if stream is not None:
                 payload["warnings"] = list(stream.warnings)
@@ -827,6 +840,38 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 stream.close()
 
     _guard(json_, body)
+
+
+_SWEEP_KEPT = "the chunks finished so far are kept, run again with --resume to finish"
+
+
+def _sweep_stages(json_mode: bool) -> Callable[[str], None]:
+    """What a second signal does in each stage of a sweep: from "assemble" to "close" no Dask call runs in this
+    thread, so it may raise (the assembly then removes its temporary table); at any other time it leaves at once."""
+
+    def stage(name: str) -> None:
+        _signals.hard_stop = None if name == "assemble" else (lambda: _sweep_exit_now(json_mode))
+
+    return stage
+
+
+def _sweep_exit_now(json_mode: bool) -> NoReturn:
+    """A second signal while a sweep's Dask calls run in this thread: report and leave the process at once.
+
+    Raising there would interrupt Dask mid-call (distributed then prints an UnboundLocalError traceback from
+    its event loop).  Nothing is lost: every finished part is already on disk (written under a temporary
+    name and renamed), the kernel releases the parts folder's lock, and the local workers exit when this
+    process does.  Raw writes: the handler may run while the main thread is inside a write to stderr."""
+    message = _short(f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}")
+    with contextlib.suppress(OSError):
+        if json_mode and not _emitted:
+            os.write(1, (json.dumps({"status": errors.INTERRUPTED, "message": message}) + "\n").encode())
+        os.write(2, f"trident: {message}\n".encode(errors="replace"))
+    with contextlib.suppress(Exception):  # what a normal exit runs first: the semaphores of the local cluster's
+        from multiprocessing import util  # processes unlinked (else multiprocessing's tracker warns on stderr)
+
+        util._run_finalizers(0)
+    os._exit(_signals.exit_code())
 
 
 def main() -> None:

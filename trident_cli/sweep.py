@@ -1769,10 +1769,11 @@ def run_sweep(
     :class:`Points` to its table; it is for tests.  ``on_chunk(table)`` is called here, in the caller's process,
     with every finished chunk's :class:`pyarrow.Table` (rows of the final table, without its metadata) as it
     arrives: first the chunks reused by ``resume`` (or, when the table is complete already, its chunks), then each
-    chunk computed, in the order they finish (e.g. to stream the atlas while the sweep goes).  ``stage("assemble")``
-    is called when this thread has stopped calling Dask (the chunks are done or stopped, the table is next): until
-    then an exception raised into this thread by a signal handler could interrupt Dask mid-call (the caller may
-    prefer to leave the process at once), after it a ``KeyboardInterrupt`` is safe.  Raises
+    chunk computed, in the order they finish (e.g. to stream the atlas while the sweep goes).  ``stage(name)`` says
+    when an exception raised into this thread by a signal handler is safe: from "assemble" (every chunk is done:
+    the table is next) to "close" (the cluster's close is awaited), this thread runs no Dask call and joins no
+    thread; at any other time such an exception could interrupt Dask mid-call, or Python's ``Thread.join`` (which
+    then takes a running thread for finished), and the caller may prefer to leave the process at once.  Raises
     :class:`ScenarioError` for bad input (exit 2), including a second sweep on the same ``out`` (the parts
     folder is locked while a sweep writes there), a part that cannot be written (a full disk; the parts
     finished are kept) and a table that cannot be written.
@@ -1881,8 +1882,6 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
                           cancel=cancel, evaluator=evaluator, on_chunk=on_chunk)
     elif todo:
         run.status = "interrupted"
-    if stage is not None:
-        stage("assemble")  # from here on this thread calls no Dask code (a closing cluster is closed by `closer`)
     computed = run.done - reused
     redo = (f"; {len(rejected)} part(s) failed a check and were computed again: " + ", ".join(rejected[:5])
             + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")) if rejected else ""
@@ -1896,11 +1895,15 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
                                f"{parts} (run again with --resume to compute only the rest){redo}", total, computed,
                                reused, 0, 0, 0, 0, 0, None, None, run.n_workers, run.address or scheduler or "local",
                                time.perf_counter() - t0, run.compute_s, sorted(run.chunks), run.n_tasks)
+        if stage is not None:
+            stage("assemble")  # no Dask call in this thread (nor a join of `closer`) until stage "close"
         try:
             counts = _assemble(spec, parts, out)
         except OSError as e:
             raise _parts_failure(spec, parts, f"the output {out}", e.strerror or str(e)) from None
         recording = str(write_atlas(spec, out)) if record else None
+        if stage is not None:
+            stage("close")
     finally:
         if closer is not None:
             closer.join()
