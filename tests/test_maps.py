@@ -342,6 +342,11 @@ def test_batch_case2_matches_analyze_gait_and_first_order_equilibria(rng):
             np.testing.assert_allclose(b.hinge_fixed_point[p], an.attracting_cycle.hinge, atol=1e-14)
             np.testing.assert_allclose(b.multipliers_abs[p], np.abs(an.attracting_cycle.multipliers), atol=1e-14)
             assert b.converge_cycles[p] == an.converge_cycles
+            # the fold: the same numbers from the batch kernel and the single-gait call
+            np.testing.assert_allclose(b.fold_distance[p], an.fold_distance, atol=1e-14)
+            np.testing.assert_allclose(b.fold_distance_min[p], an.fold_distance_min, atol=1e-14)
+            np.testing.assert_allclose(an.fold_distance, np.pi - np.abs(an.attracting_cycle.hinge), atol=1e-14)
+            assert np.all(b.folded[p] == an.folded) and b.unfolded_stable[p] == an.unfolded_stable
         else:
             assert np.all(np.isnan(b.hinge_fixed_point[p])) and b.converge_cycles[p] == -1
         eqs = sb.first_order_equilibria(g, x[:3], gait, 2)
@@ -364,7 +369,17 @@ def test_batch_case1_matches_analyze_gait(rng):
         np.testing.assert_allclose(b.shape_change_per_cycle[p], an.shape_change_per_cycle, atol=1e-14)
         assert [maps.CLASS_NAMES[c] for c in b.root_class[p]] == [m.cls for m in an.root_maps]
         np.testing.assert_allclose(b.root_rotation_number[p], [m.rotation_number for m in an.root_maps], atol=1e-14)
-    assert np.all(b.folded[0] == [True, False, True])  # Fig. 5: attractors -pi, -3.071, -pi
+        np.testing.assert_allclose(b.fold_distance[p], an.fold_distance, atol=1e-14)
+        assert np.all(b.folded[p] == an.folded) and np.all(np.isnan(b.fold_distance_min[p]))
+    # Fig. 5: attractors -pi, -3.071, -pi: fold distances 0, 0.07, 0, all inside the paper robot's margin
+    # asin(0.2) (links a tenth of their length wide); with a margin of 0.05 rad the middle one is unfolded
+    hinge_attr = [m.attractor for m in maps.analyze_gait(PAPER, pts[0][2], FIG5, case=1).branch_maps]
+    np.testing.assert_allclose(b.fold_distance[0], np.pi - np.abs(hinge_attr), atol=1e-14)
+    assert b.fold_distance[0, 1] == pytest.approx(np.pi - 3.071, abs=5e-4) and b.fold_margin[0] == np.arcsin(0.2)
+    assert np.all(b.folded[0])
+    narrow = maps.analyze_batch(*(np.array([v]) for v in (1.0, 2.0, 1.0)), pts[0][2][None], FIG5.K1[None],
+                                FIG5.K2[None], np.array([FIG5.epsilon]), np.array([FIG5.omega]), case=1, fold_margin=0.05)
+    assert np.all(narrow.folded[0] == [True, False, True])
 
 
 def _singular_roots(geom):

@@ -349,7 +349,8 @@ def test_table_columns_and_nulls(tmp_path):
                                   "robot.link_length"]
     assert t.column_names[6:] == ["status", "message", "K1", "K2", "margin_min", "displacement_per_cycle", "speed",
                                   "branch_class", "folded", "stable", "unfolded_stable", "hinge_fixed_point",
-                                  "multipliers_abs", "converge_cycles", "first_order_hinge", "first_order_rho"]
+                                  "multipliers_abs", "converge_cycles", "first_order_hinge", "first_order_rho",
+                                  "fold_distance", "fold_distance_min", "fold_margin"]
     rows = t.to_pylist()
     assert {r["status"] for r in rows} <= {"ok", "singular", "invalid"}
     assert {r["status"] for r in rows} == {"ok", "singular", "invalid"}

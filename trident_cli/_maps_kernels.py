@@ -478,6 +478,58 @@ def classify(Ys, b, parabolic_tol, fp, mult, fp_lam):
 
 
 # ---------------------------------------------------------------------------------------------
+# the fold: how close a hinge orbit comes to +-pi (the numba twins of maps.fold_distance and
+# maps.fold_distance_along; the formulas are documented there)
+
+
+@njit(cache=True, error_model="numpy")
+def fold_offset(y0, y1):
+    """Signed angle phi - pi (wrapped) of the hinge vector (y0, y1), phi = 2 atan2(y0, y1): formed as
+    2 atan2(-y1, y0), accurate near the fold (y1 -> 0) where phi - pi would cancel."""
+    return _wrap(2.0 * np.arctan2(-y1, y0))
+
+
+@njit(cache=True, error_model="numpy")
+def fold_min_periodic(s):
+    """The least |s(t)| over one period from the signed fold offsets ``s`` (n,) at n equally spaced
+    times (a periodic sample: s[n] = s[0]).  0 when s changes sign between samples (the orbit passes
+    through the fold); otherwise the smallest sample, refined by the vertex of the parabola through a
+    sample at a discrete minimum and its two neighbours.  Jumps of at least pi (the wrap at phi = 0,
+    the far side from the fold) are neither crossings nor smooth."""
+    n = s.shape[0]
+    best = np.inf
+    for k in range(n):
+        a = s[k - 1] if k > 0 else s[n - 1]
+        c = s[k]
+        e = s[k + 1] if k + 1 < n else s[0]
+        if c * e <= 0.0 and abs(c - e) < np.pi:
+            return 0.0
+        ac = abs(c)
+        best = min(best, ac)
+        if ac <= abs(a) and ac <= abs(e) and abs(a - c) < np.pi and abs(e - c) < np.pi:
+            curv = a - 2.0 * c + e
+            if curv * c > 0.0:
+                sv = c - (e - a) * (e - a) / (8.0 * curv)
+                if sv * c <= 0.0:
+                    return 0.0
+                best = min(best, abs(sv))
+    return best
+
+
+@njit(cache=True, error_model="numpy")
+def fold_min_along(Ys, b, phi):
+    """The least fold distance along the cycle of branch ``b``'s hinge orbit through ``phi`` at t = 0:
+    the step-end matrices ``Ys`` (n+1, 3, 2, 2) (Ys[0] = I) applied to the vector (sin phi/2, cos phi/2)."""
+    n = Ys.shape[0] - 1
+    v0 = np.sin(0.5 * phi)
+    v1 = np.cos(0.5 * phi)
+    s = np.empty(n)
+    for k in range(n):
+        s[k] = fold_offset(Ys[k, b, 0, 0] * v0 + Ys[k, b, 0, 1] * v1, Ys[k, b, 1, 0] * v0 + Ys[k, b, 1, 1] * v1)
+    return fold_min_periodic(s)
+
+
+# ---------------------------------------------------------------------------------------------
 # first order (eq. (19)-(22), (25)): Delta phi_i2 = pi eps^2 (A + B cos phi + C sin phi)
 
 
@@ -825,9 +877,10 @@ def first_order_pick(abc, eps, K1, K2, near, out_h):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def case2_batch(rb, L, d, xi0, K1, K2, eps, om, beta, gl_c, gl_a, gl_b, phases, threshold, tol, ptol,
-                folded_tol, conv_factor, status, margin_min, disp, branch_class, folded, stable, unfolded_stable,
-                hinge_fp, mult_abs, converge, fo_hinge, fo_rho, steps, err, chunks):
-    """Many Case-2 analyses (row p of every array), in ``chunks`` parallel chunks with their own scratch."""
+                fold_margin, conv_factor, status, margin_min, disp, branch_class, folded, fold_dist, fold_dist_min,
+                stable, unfolded_stable, hinge_fp, mult_abs, converge, fo_hinge, fo_rho, steps, err, chunks):
+    """Many Case-2 analyses (row p of every array), in ``chunks`` parallel chunks with their own scratch.
+    A hinge is folded when its attracting orbit comes within ``fold_margin[p]`` of +-pi along the cycle."""
     P = xi0.shape[0]
     s = gl_b.shape[0]
     for ch in prange(chunks):
@@ -858,7 +911,12 @@ def case2_batch(rb, L, d, xi0, K1, K2, eps, om, beta, gl_c, gl_a, gl_b, phases, 
                 branch_class[p, i] = cls[i] if st == ST_OK else CLS_NONE
                 hyp = st == ST_OK and cls[i] == CLS_HYPERBOLIC
                 all_h = all_h and hyp
-                f = hyp and abs(np.pi - abs(fp[i, 0])) <= folded_tol
+                fold_dist[p, i] = np.nan
+                fold_dist_min[p, i] = np.nan
+                if hyp:
+                    fold_dist[p, i] = np.pi - abs(_wrap(fp[i, 0]))
+                    fold_dist_min[p, i] = fold_min_along(work[0][: int(scal[SCAL_STEPS]) + 1], i, fp[i, 0])
+                f = hyp and fold_dist_min[p, i] <= fold_margin[p]
                 folded[p, i] = f
                 any_f = any_f or f
                 if hyp:
@@ -1053,9 +1111,11 @@ def case1_point(xi0, K1, K2, eps, om, rb, L, d, beta, tab_a, tab_b, tab_c, tol, 
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def case1_batch(rb, L, d, xi0, K1, K2, eps, om, beta, tab_a, tab_b, tab_c, tol, ptol, folded_tol,
-                status, branch_class, folded, mult_abs, shape_change, root_class, root_rot, steps, err, chunks):
-    """Many Case-1 analyses in parallel chunks (see :func:`case1_point`)."""
+def case1_batch(rb, L, d, xi0, K1, K2, eps, om, beta, tab_a, tab_b, tab_c, tol, ptol, fold_margin,
+                status, branch_class, folded, fold_dist, mult_abs, shape_change, root_class, root_rot, steps, err,
+                chunks):
+    """Many Case-1 analyses in parallel chunks (see :func:`case1_point`).  There is no hinge orbit (the
+    roots drift): a hinge is folded when its map's attractor is within ``fold_margin[p]`` of +-pi."""
     P = xi0.shape[0]
     for ch in prange(chunks):
         lo = (P * ch) // chunks
@@ -1082,7 +1142,8 @@ def case1_batch(rb, L, d, xi0, K1, K2, eps, om, beta, tab_a, tab_b, tab_c, tol, 
                 root_rot[p, i] = rot[i]
                 branch_class[p, i] = cls[3 + i]
                 hyp = st == ST_OK and cls[3 + i] == CLS_HYPERBOLIC
-                folded[p, i] = hyp and abs(np.pi - abs(fp[3 + i, 0])) <= folded_tol
+                fold_dist[p, i] = np.pi - abs(_wrap(fp[3 + i, 0])) if hyp else np.nan
+                folded[p, i] = hyp and fold_dist[p, i] <= fold_margin[p]
                 if hyp:
                     mult_abs[p, i] = abs(mult[3 + i, 0])
                 elif st == ST_OK and cls[3 + i] == CLS_PARABOLIC:
@@ -1128,8 +1189,8 @@ P_PHI1, P_K1, P_K2, P_EPS, P_OM, P_RB, P_L, P_D, P_THR, P_TOL, P_PTOL, P_H0, N_P
     0, 3, 6, 9, 10, 11, 12, 13, 14, 15, 16, 17, 21)
 # output vector of case2_flat
 O_SCAL, O_RHO, O_M, O_POSE, O_CLS, O_FP, O_MULT, O_LAM, O_ROT, O_ABC = 0, 5, 6, 18, 21, 24, 30, 36, 42, 45
-O_FOR, O_FOS, O_FOP, O_NCYC, O_CYC_H, O_CYC_MU, O_NFO, O_DISP, O_SE2, O_EPS, N_OUT = (
-    54, 60, 66, 69, 70, 94, 118, 121, 124, 133, 134)
+O_FOR, O_FOS, O_FOP, O_NCYC, O_CYC_H, O_CYC_MU, O_NFO, O_DISP, O_SE2, O_EPS, O_FDMIN, N_OUT = (
+    54, 60, 66, 69, 70, 94, 118, 121, 124, 133, 134, 140)
 P_TH0 = N_PAR - 1  # the start heading rides in the last parameter slot (see maps._case2_flat)
 
 
@@ -1137,18 +1198,12 @@ P_TH0 = N_PAR - 1  # the start heading rides in the last parameter slot (see map
 def case2_flat(par, out):
     """Everything :func:`trident_cli.maps.analyze_gait` reports for Case 2, from ``par`` (N_PAR,) into
     ``out`` (N_OUT,) (layout: the O_* offsets): the maps, their classes and fixed points, the pose step,
-    the loop margin, the first-order roots and the nearest stable equilibrium, every exact orbit."""
-    M = np.empty((3, 2, 2))
-    pose = np.empty(3)
-    cls = np.empty(3, dtype=np.int64)
-    fp = np.empty((3, 2))
-    mult = np.empty((3, 2))
-    lam = np.empty((3, 2))
-    rot = np.empty(3)
-    abc = np.empty((3, 3))
-    scal = np.empty(N_SCAL)
-    case2_point(par[0:3], par[3:6], par[6:9], par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D], BETA, GL_C,
-                GL_A, GL_B, PHASES, par[P_THR], par[P_TOL], par[P_PTOL], M, pose, cls, fp, mult, lam, rot, abc, scal)
+    the loop margin, the first-order roots and the nearest stable equilibrium, every exact orbit, and
+    the least fold distance along the cycle of every fixed point's orbit (O_FDMIN, [branch, fixed point])."""
+    work, nodes, pwork, M, pose, cls, fp, mult, lam, rot, abc, scal = point_buffers(GL_B.shape[0])
+    case2_point_work(par[0:3], par[3:6], par[6:9], par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D], BETA, GL_C,
+                     GL_A, GL_B, PHASES, par[P_THR], par[P_TOL], par[P_PTOL], M, pose, cls, fp, mult, lam, rot, abc,
+                     scal, work, nodes, pwork)
     out[:] = np.nan
     for q in range(N_SCAL):
         out[O_SCAL + q] = scal[q]
@@ -1167,6 +1222,9 @@ def case2_flat(par, out):
         out[O_ROT + b] = rot[b]
         for r in range(3):
             out[O_ABC + 3 * b + r] = abc[b, r]
+        for r in range(2):
+            if np.isfinite(fp[b, r]):
+                out[O_FDMIN + 2 * b + r] = fold_min_along(work[0][: int(scal[SCAL_STEPS]) + 1], b, fp[b, r])
     # first order: roots and slopes per branch, and the stable equilibrium nearest the attractor
     eps = par[P_EPS]
     out[O_EPS] = eps

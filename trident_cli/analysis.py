@@ -67,13 +67,20 @@ class AnalysisReport:
         if m is None:
             return {"exact_cycles": [], "branch_maps": [], "root_maps": [], "exact_maps": None,
                     "exact_maps_reason": self.exact_maps_reason}
+        fd, fdm, fo = m.fold_distance, m.fold_distance_min, m.folded
+        num = lambda v: float(v) if np.isfinite(v) else None
         return {"exact_cycles": [c.as_dict() for c in m.exact_cycles],
-                "branch_maps": [b.as_dict() for b in m.branch_maps],
+                # per branch, the fold of its map's attractor: pi - |phi_i2*| at t = kT, the least along the cycle
+                "branch_maps": [{**b.as_dict(), "fold_distance": num(fd[i]), "fold_distance_min": num(fdm[i]),
+                                 "folded": bool(fo[i])} for i, b in enumerate(m.branch_maps)],
                 "root_maps": [b.as_dict() for b in m.root_maps],
                 "exact_maps": {"status": m.status, "message": m.message, "converge_cycles": m.converge_cycles,
                                "basins": [b.basin() for b in m.branch_maps],
                                "displacement_per_cycle": m.displacement_per_cycle.tolist(),
                                "margin_min": m.margin_min,
+                               "fold_margin": m.fold_margin, "fold_distance": [num(v) for v in fd],
+                               "fold_distance_min": [num(v) for v in fdm], "folded": fo.tolist(),
+                               "unfolded_stable": m.unfolded_stable,
                                "shape_change_per_cycle": None if m.shape_change_per_cycle is None
                                else m.shape_change_per_cycle.tolist()},
                 "exact_maps_reason": self.exact_maps_reason}

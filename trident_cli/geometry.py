@@ -6,7 +6,9 @@ Conventions (see ``CONVENTIONS.md`` of the project and the README):
   Vertex ``i`` (i = 0, 1, 2 for the paper's branches 1, 2, 3) sits at body-frame angle
   ``beta_i`` = -120 deg, 0 deg, +120 deg; vertex 2 (index 1) is the front, on the body x-axis.
 * Branch ``i`` has ``N = links_per_branch`` links of length ``link_length``; link (i, j)
-  carries one passive wheel at ``wheel_offset`` from its proximal joint.
+  carries one passive wheel at ``wheel_offset`` from its proximal joint.  ``link_width`` (links and
+  wheels alike) sets the fold margin, the hinge angle at which a branch folds shut
+  (:func:`collision_angle`).
 * Angles are counter-clockwise positive.  ``phi_i1 = 0`` points link (i, 1) radially
   outward; ``phi_ij`` (j >= 2) is link (i, j)'s angle relative to link (i, j-1).
 * The shape vector is ordered joint by joint, as the paper orders it:
@@ -22,6 +24,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+#: Width of a link and of its wheel when none is given, as a fraction of the link length: 0.2 on the
+#: paper's robot (L = 2), whose fold margin is then asin(0.2 / 1) = 0.2014 rad (11.5 deg).
+DEFAULT_WIDTH_FRACTION = 0.1
 
 #: Body-frame angles of the three vertices (branch 1, 2, 3), radians.
 VERTEX_ANGLES = np.array([-2.0 * np.pi / 3.0, 0.0, 2.0 * np.pi / 3.0])
@@ -39,6 +45,7 @@ class Geometry:
     link_length: float = 2.0
     wheel_offset: float = 1.0
     links_per_branch: int = 2
+    link_width: float | None = None  #: width of a link and its wheel; None: DEFAULT_WIDTH_FRACTION * link_length
 
     def __post_init__(self) -> None:
         for name in ("body_radius", "link_length", "wheel_offset"):
@@ -51,6 +58,19 @@ class Geometry:
             )
         if int(self.links_per_branch) != self.links_per_branch or self.links_per_branch < 1:
             raise ValueError(f"links_per_branch must be a whole number >= 1, got {self.links_per_branch!r}")
+        w = self.link_width
+        if w is not None and not (np.isfinite(w) and 0.0 <= w <= self.link_length):
+            raise ValueError(f"link_width must be within [0, link_length = {self.link_length}], got {w!r}")
+
+    @property
+    def width(self) -> float:
+        """The link (and wheel) width in effect: ``link_width``, or a tenth of the link length."""
+        return float(DEFAULT_WIDTH_FRACTION * self.link_length if self.link_width is None else self.link_width)
+
+    @property
+    def fold_margin(self) -> float:
+        """The hinge's collision angle alpha (rad) for this robot's link width: see :func:`collision_angle`."""
+        return float(collision_angle(self.width, self.link_length, self.wheel_offset))
 
     @property
     def N(self) -> int:
@@ -83,6 +103,29 @@ class Geometry:
 
 
 PAPER_GEOMETRY = Geometry()
+
+
+def collision_angle(width, link_length, wheel_offset):
+    """The fold margin alpha(w, L, d) (rad): a branch is folded shut when the angle between its distal
+    link and its proximal link's backward direction, pi - |phi_i2| (the fold distance), is below it.
+
+    Model: the links are bars of width w joined at the hinge in two layers (a bar passes over the
+    other), each carrying its wheel, as wide as the bar, on the link's axis at d from its proximal
+    joint.  A wheel cannot pass the other layer's bar.  Folded by delta = pi - |phi_i2| (< pi/2), the
+    distal wheel, at d from the hinge, is d sin(delta) from the proximal bar's axis, and the proximal
+    wheel, at L - d from the hinge, is (L - d) sin(delta) from the distal bar's axis; either touches
+    the other bar when that distance is w (half a wheel plus half a bar).  So the first contact is at
+
+        alpha = asin(min(1, w / min(d, L - d))),
+
+    pi/2 when w >= min(d, L - d) (a wheel on the hinge touches the other bar at any fold).  With the
+    wheel at mid-link (L = 2d) both wheels touch together, at asin(w / d).  Vectorised.
+    """
+    w = np.asarray(width, dtype=float)
+    r = np.minimum(np.asarray(wheel_offset, dtype=float), np.asarray(link_length, dtype=float) - wheel_offset)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(r > 0.0, w / np.where(r > 0.0, r, 1.0), np.where(w > 0.0, np.inf, 0.0))
+    return np.arcsin(np.minimum(1.0, ratio))
 
 
 def branch_angles(geom: Geometry, phi: np.ndarray) -> np.ndarray:

@@ -78,7 +78,8 @@ are not resolved (see :class:`BatchAnalysis`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from itertools import product
 
 import numpy as np
 
@@ -90,7 +91,8 @@ CYCLE_TOL = 1e-13
 #: A map is parabolic when |tr^2 - 4| / 4 (about | |tr| - 2 |) is at most this: the multiplier is then 1
 #: within ~2 sqrt(tol) = 2e-5 (the matrix itself is computed to ~1e-13).
 PARABOLIC_TOL = 1e-10
-#: An attractor within this of +-pi is "folded" (the links lie back along each other).
+#: Kept for callers of the old criterion (an attractor within this of +-pi); "folded" is now physical:
+#: the attracting orbit comes within the robot's fold margin of +-pi along the cycle (see :func:`fold_distance`).
 FOLDED_TOL = 1e-6
 #: Hinge convergence target for ``converge_cycles``: cycles until a deviation shrinks by this factor.
 CONVERGE_FACTOR = 1e-6
@@ -118,6 +120,55 @@ def _k():
 
 def _wrap(a):
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# ---------------------------------------------------------------------------------------------
+# the fold (pure functions of arrays; the compiled twins are _maps_kernels.fold_offset,
+# fold_min_periodic and fold_min_along, held to these by tests/test_maps.py)
+
+
+def fold_distance(phi) -> np.ndarray:
+    """pi - |phi| (phi wrapped): the angle between the distal link and the proximal link's backward
+    direction, 0 when the branch lies folded back on itself (phi_i2 = +-pi).  Vectorised."""
+    return np.pi - np.abs(_wrap(phi))
+
+
+def _fold_offset(Y: np.ndarray, phi) -> np.ndarray:
+    """Signed phi(t_k) - pi (wrapped) of the hinge orbit through ``phi``: Y (..., 2, 2) applied to
+    (sin phi/2, cos phi/2), formed as 2 atan2(-y1, y0) (accurate at the fold, where y1 -> 0)."""
+    y = Y @ np.array([np.sin(0.5 * phi), np.cos(0.5 * phi)])
+    return _wrap(2.0 * np.arctan2(-y[..., 1], y[..., 0]))
+
+
+def fold_min_periodic(s) -> float:
+    """The least |s(t)| over one period from signed fold offsets ``s`` (n,) at n equally spaced times
+    (s[n] = s[0]): 0 when s changes sign between two samples (the orbit passes through the fold), else
+    the smallest sample refined by the vertex of the parabola through a discrete minimum and its two
+    neighbours (error O(h^3) in the step h, against O(h^2) for the bare samples).  Steps of pi or more
+    are the wrap at phi = 0, the far side of the circle: neither a crossing nor smooth."""
+    s = np.asarray(s, dtype=float)
+    a, e = np.roll(s, 1), np.roll(s, -1)
+    if np.any((s * e <= 0.0) & (np.abs(s - e) < np.pi)):
+        return 0.0
+    smooth = (np.abs(a - s) < np.pi) & (np.abs(e - s) < np.pi)
+    at_min = smooth & (np.abs(s) <= np.abs(a)) & (np.abs(s) <= np.abs(e))
+    curv = a - 2.0 * s + e
+    ok = at_min & (curv * s > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sv = np.where(ok, s - (e - a) ** 2 / (8.0 * np.where(ok, curv, 1.0)), s)
+    if np.any(ok & (sv * s <= 0.0)):
+        return 0.0
+    return float(min(np.min(np.abs(s)), np.min(np.abs(sv))))
+
+
+def fold_distance_along(Ys, phi) -> float:
+    """The least fold distance along one cycle of the hinge orbit through ``phi`` at t = 0: the
+    step propagators' products ``Ys`` (n+1, 2, 2) (Ys[0] = I, Ys[k] = the fundamental matrix of (M1)'s
+    linearisation at the k-th of n equal steps, Ys[n] the one-cycle Mobius matrix) applied to the
+    vector (sin phi/2, cos phi/2), then :func:`fold_min_periodic`.  For a fixed point of the map the
+    samples are periodic (Ys[n] maps the vector to a multiple of itself)."""
+    Ys = np.asarray(Ys, dtype=float)
+    return fold_min_periodic(_fold_offset(Ys[:-1], float(phi)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -193,10 +244,17 @@ class ExactCycle:
 
     hinge: np.ndarray  #: (3,) phi_.2 at the section t = kT, wrapped
     multipliers: np.ndarray  #: (3,) real Floquet multipliers (the hinges decouple per branch)
+    #: (3,) least fold distance of each hinge along the cycle (NaN when not computed)
+    fold_distance_min: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
 
     @property
     def multipliers_abs(self) -> np.ndarray:
         return np.abs(self.multipliers)
+
+    @property
+    def fold_distance(self) -> np.ndarray:
+        """(3,) pi - |phi_i2| at the section t = kT (:func:`fold_distance`)."""
+        return fold_distance(self.hinge)
 
     @property
     def stable(self) -> bool:
@@ -208,7 +266,8 @@ class ExactCycle:
 
     def as_dict(self) -> dict:
         return {"hinge": self.hinge.tolist(), "multipliers": self.multipliers.tolist(),
-                "multipliers_abs": self.multipliers_abs.tolist(), "stable": self.stable}
+                "multipliers_abs": self.multipliers_abs.tolist(), "stable": self.stable,
+                "fold_distance": _floats(self.fold_distance), "fold_distance_min": _floats(self.fold_distance_min)}
 
 
 @dataclass(eq=False, slots=True)
@@ -231,6 +290,11 @@ class FirstOrderSummary:
 _NO_ORBITS = np.zeros((0, 3))
 
 
+def _floats(a) -> list:
+    """A float array as a JSON list, NaN as None."""
+    return [None if not np.isfinite(v) else float(v) for v in np.asarray(a, dtype=float).reshape(-1)]
+
+
 @dataclass(eq=False, slots=True)
 class GaitAnalysis:
     """The complete exact analysis of one gait from one state (Case 2; see ``case`` for Case 1).
@@ -244,6 +308,11 @@ class GaitAnalysis:
     Case 1: ``root_maps`` (state-independent, for the start's theta0), ``branch_maps`` the hinges' maps
     given their roots' start, ``shape_change_per_cycle`` the exact first-cycle change (continuous
     lift), no orbits (the roots drift), displacement 0 (the pose returns every cycle), no margin.
+
+    The fold, per branch: ``fold_distance`` = pi - |attractor| at t = kT, ``fold_distance_min`` its least
+    value along the cycle (Case 2; NaN in Case 1, which has no orbit), ``folded`` when that (Case 1: the
+    attractor's) is at most ``fold_margin`` (the robot's collision angle,
+    :func:`trident_cli.geometry.collision_angle`); NaN / False for a branch without an attractor.
     """
 
     case: int
@@ -262,6 +331,35 @@ class GaitAnalysis:
     error_estimate: float
     root_maps: list = field(default_factory=list)
     shape_change_per_cycle: np.ndarray | None = None
+    fold_margin: float = float("nan")  #: the collision angle (rad) ``folded`` is judged by
+    #: (3, 2) least fold distance along the cycle of each branch's fixed points' orbits (Case 2; NaN: none)
+    fold_min_fixed_points: np.ndarray = field(default_factory=lambda: np.full((3, 2), np.nan))
+    cycle_fold_min: np.ndarray = field(default_factory=lambda: _NO_ORBITS)  #: (n_orbits, 3) the same for the rows of ``cycle_hinges``
+
+    @property
+    def fold_distance(self) -> np.ndarray:
+        """(3,) pi - |attractor| of each branch's hinge map at t = kT (NaN without an attractor)."""
+        return np.array([np.nan if m.attractor is None else float(fold_distance(m.attractor))
+                         for m in self.branch_maps] or [np.nan] * 3)
+
+    @property
+    def fold_distance_min(self) -> np.ndarray:
+        """(3,) the least fold distance along the cycle of each branch's attracting orbit (Case 2)."""
+        hyp = [m.attractor is not None for m in self.branch_maps] or [False] * 3
+        return np.where(hyp, self.fold_min_fixed_points[:, 0], np.nan)
+
+    @property
+    def folded(self) -> np.ndarray:
+        """(3,) bool: the branch's attracting orbit comes within ``fold_margin`` of +-pi (Case 2: along the
+        cycle; Case 1: the map's attractor)."""
+        d = self.fold_distance if self.case == 1 else self.fold_distance_min
+        with np.errstate(invalid="ignore"):
+            return np.asarray(d <= self.fold_margin, dtype=bool)
+
+    @property
+    def unfolded_stable(self) -> bool:
+        """Every hinge has an attractor (Case 2: the attracting orbit exists) and none is folded."""
+        return bool(self.attracting and not self.folded.any())
 
     @property
     def first_order(self) -> FirstOrderSummary | None:
@@ -270,11 +368,16 @@ class GaitAnalysis:
 
     @property
     def exact_cycles(self) -> list[ExactCycle]:
-        return [ExactCycle(h, m) for h, m in zip(self.cycle_hinges, self.cycle_multipliers)]
+        return [ExactCycle(h, m, f) for h, m, f in zip(self.cycle_hinges, self.cycle_multipliers, self._cycle_fold())]
+
+    def _cycle_fold(self) -> np.ndarray:
+        n = self.cycle_hinges.shape[0]
+        return self.cycle_fold_min if self.cycle_fold_min.shape[0] == n else np.full((n, 3), np.nan)
 
     @property
     def attracting_cycle(self) -> ExactCycle | None:
-        return ExactCycle(self.cycle_hinges[0], self.cycle_multipliers[0]) if self.attracting else None
+        return ExactCycle(self.cycle_hinges[0], self.cycle_multipliers[0], self._cycle_fold()[0]) \
+            if self.attracting else None
 
     @property
     def converge_cycles(self) -> int | None:
@@ -297,6 +400,9 @@ class GaitAnalysis:
             "error_estimate": self.error_estimate,
             "shape_change_per_cycle": None if self.shape_change_per_cycle is None
             else self.shape_change_per_cycle.tolist(),
+            "fold_margin": self.fold_margin, "fold_distance": _floats(self.fold_distance),
+            "fold_distance_min": _floats(self.fold_distance_min), "folded": self.folded.tolist(),
+            "unfolded_stable": self.unfolded_stable,
         }
 
 
@@ -357,9 +463,13 @@ def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
     MU = out[k.O_CYC_MU : k.O_CYC_MU + 3 * nc].reshape(nc, 3)
     # row 0 combines every branch's first fixed point: the attractors, when all three maps are hyperbolic
     attr = nc == 8
+    fmin = out[k.O_FDMIN : k.O_FDMIN + 6].reshape(3, 2).copy()
+    # the orbits' rows in the kernel's order (branch 1's fixed point slowest), with their fold minima
+    nfp = [_NFP.get(m.cls, 0) for m in bm]
+    cfold = np.array([[fmin[b, r] for b, r in enumerate(idx)] for idx in product(*map(range, nfp))]).reshape(-1, 3)
     return GaitAnalysis(2, "ok", f"{nc} exact periodic orbit(s)", bm, H, MU, attr, out[k.O_DISP : k.O_DISP + 3],
                         out[k.O_SE2 : k.O_SE2 + 9].reshape(3, 3), float(out[1]), float(out[2]), out, int(out[3]),
-                        float(out[4]))
+                        float(out[4]), fold_min_fixed_points=fmin, cycle_fold_min=cfold)
 
 
 def _first_order_summary(out: np.ndarray) -> FirstOrderSummary:
@@ -402,14 +512,21 @@ def exact_cycles(geom: Geometry, xi0, gait: Gait, *, threshold: float = 1e-3) ->
     return analyze_gait(geom, xi0, gait, 2, threshold=threshold).exact_cycles
 
 
-def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3) -> GaitAnalysis:
+def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3,
+                 fold_margin: float | None = None) -> GaitAnalysis:
     """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitAnalysis`).
 
     Raises :class:`MapsUnavailable` for N != 2.  A Case-2 root loop whose singularity margin falls to
-    ``threshold`` gives status "singular" (with the margin and when), and no maps.
+    ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``fold_margin``
+    (rad): the collision angle "folded" is judged by (default ``geom.fold_margin``, from the link width).
     """
     _require_two_links(geom)
     xi0 = _state(geom, xi0)
+    margin = geom.fold_margin if fold_margin is None else float(fold_margin)
+    return replace(_analyze(geom, xi0, gait, case, threshold), fold_margin=margin)
+
+
+def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: float) -> GaitAnalysis:
     if case == 1:
         return _analyze_case1(geom, xi0, gait)
     if case != 2:
@@ -485,7 +602,11 @@ class BatchAnalysis:
     (Case 2: the same every cycle in the body frame; Case 1: 0, the pose returns).
     ``branch_class`` (P, 3) int: the hinge maps' classes, 0 hyperbolic, 1 parabolic, 2 elliptic,
     3 identity (every point fixed), -1 none (status != 0).
-    ``folded`` (P, 3) bool: the hinge's attractor is +-pi (within :data:`FOLDED_TOL`).
+    ``folded`` (P, 3) bool: the hinge's attracting orbit comes within ``fold_margin`` of +-pi somewhere
+    along the cycle (Case 1: its map's attractor is within it).
+    ``fold_distance`` (P, 3): pi - |attractor| at t = kT; ``fold_distance_min`` (P, 3): its least value
+    along the cycle (Case 2; NaN in Case 1); NaN for a branch without an attractor.
+    ``fold_margin`` (P,): the collision angle each point was judged by (rad).
     ``stable`` (P,): every hinge has an attractor (all three maps hyperbolic); ``unfolded_stable``:
     stable and no attractor folded.
     ``hinge_fixed_point`` (P, 3): the attracting orbit (NaN when not stable).
@@ -517,15 +638,19 @@ class BatchAnalysis:
     shape_change_per_cycle: np.ndarray | None = None
     root_class: np.ndarray | None = None
     root_rotation_number: np.ndarray | None = None
+    fold_distance: np.ndarray | None = None
+    fold_distance_min: np.ndarray | None = None
+    fold_margin: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.status.shape[0])
 
 
 #: Bytes of input and output per point of :func:`analyze_batch` (Case 2): 21 input floats (168 B) and the
-#: outputs (21 eight-byte numbers and 5 booleans, 173 B).  Scratch is per parallel chunk, not per point:
-#: about 100 kB (two 257-step stacks of 2x2 matrices, the node tables, the pose stacks).
-BATCH_BYTES_PER_POINT = 8 * 21 + 8 * 21 + 5
+#: outputs (21 eight-byte numbers and 5 booleans, 173 B), the fold margin in (8 B) and the fold distances
+#: out (48 B).  Scratch is per parallel chunk, not per point: about 100 kB (two 257-step stacks of 2x2
+#: matrices, the node tables, the pose stacks).
+BATCH_BYTES_PER_POINT = 8 * 21 + 8 * 21 + 5 + 8 + 48
 BATCH_SCRATCH_BYTES_PER_CHUNK = 8 * (2 * 257 * 12 + 3 * 256 * 6 + 2 * 257 * 3)
 
 
@@ -541,13 +666,27 @@ def _batch_inputs(P_arrays: dict) -> dict:
     return out
 
 
+def _fold_margins(P: int, link_length: np.ndarray, wheel_offset: np.ndarray, link_width, fold_margin) -> np.ndarray:
+    """(P,) collision angles: ``fold_margin`` when given, else from ``link_width`` (None: a tenth of the link)."""
+    from .geometry import DEFAULT_WIDTH_FRACTION, collision_angle
+
+    if fold_margin is not None:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(fold_margin, dtype=float), (P,)))
+    w = DEFAULT_WIDTH_FRACTION * link_length if link_width is None else np.broadcast_to(
+        np.asarray(link_width, dtype=float), (P,))
+    return np.ascontiguousarray(collision_angle(w, link_length, wheel_offset), dtype=float)
+
+
 def analyze_batch(body_radius, link_length, wheel_offset, xi0, K1, K2, epsilon, omega, *, case: int = 2,
-                  threshold: float = 1e-3, chunks: int | None = None) -> BatchAnalysis:
+                  threshold: float = 1e-3, chunks: int | None = None, link_width=None,
+                  fold_margin=None) -> BatchAnalysis:
     """Exact analyses of P points at once (see :class:`BatchAnalysis`), parallel over numba's threads.
 
     Arrays with leading dimension P: ``body_radius``, ``link_length``, ``wheel_offset`` (P,),
     ``xi0`` (P, 9), ``K1``, ``K2`` (P, 3), ``epsilon``, ``omega`` (P,).  Two links per branch.
     ``chunks``: parallel work units (default 8 per thread, so that uneven points balance).
+    ``link_width`` (P,) or scalar (default a tenth of each link length) sets each point's fold margin,
+    :func:`trident_cli.geometry.collision_angle`; ``fold_margin`` (P,) or scalar (rad) overrides it.
     """
     import numba
 
@@ -558,39 +697,41 @@ def analyze_batch(body_radius, link_length, wheel_offset, xi0, K1, K2, epsilon, 
     if chunks is None:
         chunks = max(1, min(P, 8 * numba.get_num_threads()))
     k = _k()
+    fm = _fold_margins(P, a["link_length"], a["wheel_offset"], link_width, fold_margin)
     if case == 1:
-        return _batch_case1(a, P, chunks)
+        return _batch_case1(a, P, chunks, fm)
     if case != 2:
         raise ValueError(f"case must be 1 or 2, got {case!r}")
     f3 = lambda: np.empty((P, 3))
     o = {"status": np.empty(P, dtype=np.int64), "margin_min": np.empty(P), "displacement_per_cycle": f3(),
          "branch_class": np.empty((P, 3), dtype=np.int64), "folded": np.empty((P, 3), dtype=np.bool_),
-         "stable": np.empty(P, dtype=np.bool_), "unfolded_stable": np.empty(P, dtype=np.bool_),
+         "fold_distance": f3(), "fold_distance_min": f3(), "stable": np.empty(P, dtype=np.bool_), "unfolded_stable": np.empty(P, dtype=np.bool_),
          "hinge_fixed_point": f3(), "multipliers_abs": f3(), "converge_cycles": np.empty(P, dtype=np.int64),
          "first_order_hinge": f3(), "first_order_rho": np.empty(P), "steps_per_cycle": np.empty(P, dtype=np.int64),
          "error_estimate": np.empty(P)}
     if P:
         k.case2_batch(a["body_radius"], a["link_length"], a["wheel_offset"], a["xi0"], a["K1"], a["K2"],
                       a["epsilon"], a["omega"], k.BETA, k.GL_C, k.GL_A, k.GL_B, k.PHASES, float(threshold), CYCLE_TOL,
-                      PARABOLIC_TOL, FOLDED_TOL, CONVERGE_FACTOR, *o.values(), int(chunks))
-    return BatchAnalysis(2, **o)
+                      PARABOLIC_TOL, fm, CONVERGE_FACTOR, *o.values(), int(chunks))
+    return BatchAnalysis(2, fold_margin=fm, **o)
 
 
-def _batch_case1(a: dict, P: int, chunks: int) -> BatchAnalysis:
+def _batch_case1(a: dict, P: int, chunks: int, fm: np.ndarray) -> BatchAnalysis:
     """Case 1: hinge maps given the roots' start (class, folded, |mu|), root maps, shape change; the
     Case-2 quantities (margin, orbits, first order) are NaN / -1 / False."""
     k = _k()
     f3 = lambda: np.empty((P, 3))
     o = {"status": np.empty(P, dtype=np.int64), "branch_class": np.empty((P, 3), dtype=np.int64),
-         "folded": np.empty((P, 3), dtype=np.bool_), "multipliers_abs": f3(),
+         "folded": np.empty((P, 3), dtype=np.bool_), "fold_distance": f3(), "multipliers_abs": f3(),
          "shape_change_per_cycle": np.empty((P, 6)), "root_class": np.empty((P, 3), dtype=np.int64),
          "root_rotation_number": f3(), "steps_per_cycle": np.empty(P, dtype=np.int64), "error_estimate": np.empty(P)}
     if P:
         k.case1_batch(a["body_radius"], a["link_length"], a["wheel_offset"], a["xi0"], a["K1"], a["K2"],
-                      a["epsilon"], a["omega"], k.BETA, *_dop853(), CYCLE_TOL, PARABOLIC_TOL, FOLDED_TOL,
+                      a["epsilon"], a["omega"], k.BETA, *_dop853(), CYCLE_TOL, PARABOLIC_TOL, fm,
                       *o.values(), int(chunks))
     nan3 = np.full((P, 3), np.nan)
     return BatchAnalysis(1, margin_min=np.full(P, np.nan), displacement_per_cycle=np.zeros((P, 3)),
+                         fold_distance_min=nan3.copy(), fold_margin=fm,
                          stable=np.zeros(P, dtype=np.bool_), unfolded_stable=np.zeros(P, dtype=np.bool_),
                          hinge_fixed_point=nan3, converge_cycles=np.full(P, -1, dtype=np.int64),
                          first_order_hinge=nan3.copy(), first_order_rho=np.full(P, np.nan), **o)

@@ -1149,7 +1149,8 @@ class LiveRecording:
 # The atlas recording of `trident sweep` (trident_cli.sweep computes the table and its summary; this
 # section only draws them).  Entity paths: atlas/<group>/stability/{unfolded_stable,folded,not_stable,
 # singular,invalid,paper,axes} and atlas/<group>/speed/{points,paper,axes} (kappa directions on the unit
-# sphere, one group per value of the other swept keys, e.g. per epsilon), atlas/grid/{stability,speed}
+# sphere, one group per value of the other swept keys, e.g. per epsilon), atlas/<group>/fold/{points,
+# folded,paper,axes} (stable points coloured by how near a hinge comes to +-pi), atlas/grid/{stability,speed}
 # (2-D product sweeps: heat maps with labelled axes), atlas/summary (Markdown).
 
 #: Anchors of the viridis colour map (dark purple -> yellow).
@@ -1195,6 +1196,11 @@ def _atlas_markdown(info: dict) -> str:
         if "unfolded_stable" in g:
             lines.append(f"- stable (every hinge attracted): {g['stable']:,}; **unfolded stable: {g['unfolded_stable']:,} "
                          f"({100 * g['fraction_unfolded_stable']:.1f} %)**")
+            if g.get("fold_margin"):
+                lo, hi = g["fold_margin"]
+                m = f"{lo:.4f}" if hi == lo else f"{lo:.4f} to {hi:.4f}"
+                lines.append(f"- folded (stable, but a hinge comes within the fold margin {m} rad of +-pi along its "
+                             f"cycle): {g['folded']:,}")
         f = g.get("fastest")
         if f:
             k = "" if f.get("kappa") is None else " kappa = [" + ", ".join(f"{v:.4f}" for v in f["kappa"]) + "],"
@@ -1218,7 +1224,10 @@ def _atlas_markdown(info: dict) -> str:
                "purple: slowest; 2nd to 98th percentile); small grey: stable but a hinge attracted to the folded "
                "posture +-pi; small white: not stable; red: singular root loop; magenta: invalid"),
               ("- speed: every analysed point coloured by |(dx, dy)| / T (yellow: fastest); unfolded stable points "
-               "drawn larger"), ""]
+               "drawn larger"),
+              ("- fold distance: stable points coloured by the least pi - |phi_i2| of any hinge along its attracting "
+               "cycle, from 0 (purple: the links lie back on each other) to pi/2 or more (yellow); the folded ones "
+               "(within the fold margin, a wheel touching the other link) drawn larger"), ""]
     return "\n".join(lines)
 
 
@@ -1237,7 +1246,7 @@ def _atlas_markers(rr, rec, base: str, info: dict) -> None:
     paper = paper / np.linalg.norm(paper) * 1.04
     axes = rr.Arrows3D(vectors=np.eye(3) * 1.3, origins=np.zeros((3, 3)), colors=[(200, 200, 200)] * 3,
                        labels=["k12", "k23", "k31"], radii=0.006)
-    for v in (f"{base}/stability", f"{base}/speed"):
+    for v in (f"{base}/stability", f"{base}/speed", f"{base}/fold"):
         rec.log(f"{v}/paper", rr.Points3D([paper], colors=[(0, 230, 255)], radii=0.05, labels=["paper"],
                                           show_labels=True), static=True)
         rec.log(f"{v}/axes", axes, static=True)
@@ -1249,7 +1258,8 @@ def _atlas_sphere_views(rr, base: str, label: str, live: bool = False) -> list:
     kw = ({"time_ranges": [rrb.VisibleTimeRange(ATLAS_TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                                  end=rrb.TimeRangeBoundary.infinite())]} if live else {})
     return [rrb.Spatial3DView(origin=f"/{base}/stability", name=f"max |mu| -- {label}", **kw),
-            rrb.Spatial3DView(origin=f"/{base}/speed", name=f"speed -- {label}", **kw)]
+            rrb.Spatial3DView(origin=f"/{base}/speed", name=f"speed -- {label}", **kw),
+            rrb.Spatial3DView(origin=f"/{base}/fold", name=f"fold distance -- {label}", **kw)]
 
 
 def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict, info: dict, ranges: dict, *,
@@ -1280,6 +1290,13 @@ def _atlas_sphere(rr, rec, base: str, u: np.ndarray, sel: np.ndarray, cols: dict
     points(f"{sp}/points", sel[ok & ~ustable[sel]], lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.012)
     points(f"{sp}/unfolded_stable", sel[ok & ustable[sel]],
            lambda i: _atlas_cmap(_atlas_norm(cols["speed"][i], slo, shi)), 0.022)
+    # the fold: stable points by their least fold distance over [0, pi/2] (purple: at +-pi, yellow: a right
+    # angle or more); the folded ones (within the fold margin) drawn larger
+    fo = f"{base}/fold"
+    has = ok & stable[sel] & np.isfinite(cols["fold_min"][sel])
+    fcol = lambda i: _atlas_cmap(_atlas_norm(cols["fold_min"][i], 0.0, np.pi / 2))
+    points(f"{fo}/points", sel[has & ustable[sel]], fcol, 0.012)
+    points(f"{fo}/folded", sel[has & ~ustable[sel]], fcol, 0.022)
     if markers:
         _atlas_markers(rr, rec, base, info)
     return _atlas_sphere_views(rr, base, ranges["label"])
@@ -1347,6 +1364,10 @@ def _atlas_cols(table, info: dict) -> dict:
         cols["unfolded_stable"] = _tcol(table, "unfolded_stable", False).astype(bool)
         cols["speed"] = _tcol(table, "speed")
         mult = _tlcol(table, "multipliers_abs", 3)
+        # the closest any hinge's attracting orbit comes to +-pi along the cycle (NaN: no column, or no attractor)
+        fdm = _tlcol(table, "fold_distance_min", 3) if "fold_distance_min" in table.column_names else np.full((P, 3), np.nan)
+        with np.errstate(invalid="ignore"):
+            cols["fold_min"] = np.where(np.all(np.isnan(fdm), axis=1), np.nan, np.nanmin(np.nan_to_num(fdm, nan=9.0), 1))
         with np.errstate(invalid="ignore"):
             cols["max_mult"] = np.where(np.all(np.isnan(mult), axis=1), np.nan, np.nanmax(np.nan_to_num(mult, nan=-1), 1))
     else:
@@ -1355,6 +1376,7 @@ def _atlas_cols(table, info: dict) -> dict:
         cols["unfolded_stable"] = np.zeros(P, bool)
         cols["speed"] = np.linalg.norm(sc, axis=1)  # the picture's "speed": |shape change| per cycle
         cols["max_mult"] = np.full(P, np.nan)
+        cols["fold_min"] = np.full(P, np.nan)
     # attraction rate log10(1 - max|mu|), larger is faster (yellow)
     with np.errstate(divide="ignore", invalid="ignore"):
         cols["rate"] = np.log10(np.maximum(1e-16, 1.0 - cols["max_mult"]))

@@ -298,6 +298,11 @@ class Robot(_Strict):
                                 "0 < d <= L" + _LENGTH_NOTE,
                                 json_schema_extra={"minimum": LENGTH_RANGE[0], "maximum": LENGTH_RANGE[1]})
     links_per_branch: int = Field(2, ge=1, le=8, description="links N per branch (2: the paper's robot; 1: single-linked)")
+    link_width: float | None = Field(None, ge=0, description="width w of a link and of its wheel (length), 0 <= w <= "
+                                     "L; default (omitted) a tenth of link_length, 0.2 on the paper's robot.  It sets the "
+                                     "fold margin alpha = asin(min(1, w / min(d, L - d))) (rad, 0.2014 on the paper's robot): "
+                                     "a hinge attractor within alpha of +-pi anywhere along its cycle counts as folded, a "
+                                     "wheel touching the other link's bar")
     singularity_threshold: float = Field(1e-3, gt=0, json_schema_extra={"exclusiveMaximum": MAX_MARGIN}, description="stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a run pass through a singular posture) and < sqrt(3/2), the most any posture's margin can be (the block's first two columns hold three unit normals), so that some posture is not singular")
 
     @field_validator("body_radius", "link_length", "wheel_offset")
@@ -323,6 +328,9 @@ class Robot(_Strict):
     def _d_le_L(self) -> Robot:
         if self.wheel_offset > self.link_length:
             raise ValueError(f"wheel_offset ({self.wheel_offset:.6g}) must not exceed link_length ({self.link_length:.6g})")
+        if self.link_width is not None and not self.link_width <= self.link_length:
+            raise ValueError(f"link_width ({self.link_width:.6g}) must not exceed link_length ({self.link_length:.6g}): "
+                             "it is the width of a link and its wheel (omit it for a tenth of the link length)")
         lengths = {"body_radius": self.body_radius, "link_length": self.link_length, "wheel_offset": self.wheel_offset}
         big = max(lengths, key=lengths.get)
         small = min(lengths, key=lengths.get)
@@ -334,7 +342,7 @@ class Robot(_Strict):
         return self
 
     def geometry(self) -> Geometry:
-        return Geometry(self.body_radius, self.link_length, self.wheel_offset, self.links_per_branch)
+        return Geometry(self.body_radius, self.link_length, self.wheel_offset, self.links_per_branch, self.link_width)
 
 
 class Initial(_Strict):

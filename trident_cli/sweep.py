@@ -64,6 +64,7 @@ from pydantic import (
     WithJsonSchema,
 )
 
+from .geometry import DEFAULT_WIDTH_FRACTION
 from .scenario import (
     Angle,
     GaitTable,
@@ -217,7 +218,7 @@ def _params(n_shape: int = 6) -> tuple[dict[str, Param], dict[str, TypeAdapter]]
         p[key] = Param(key, kind, columns)
         ad[key] = adapter
 
-    for name in ("body_radius", "link_length", "wheel_offset", "singularity_threshold"):
+    for name in ("body_radius", "link_length", "wheel_offset", "singularity_threshold", "link_width"):
         add(f"robot.{name}", "scalar", (f"robot.{name}",), _field_adapter(Robot, name))
     for i in range(n_shape):
         add(f"initial.shape.{i}", "scalar", (f"initial.shape.{i}",), _ANGLE)
@@ -265,7 +266,7 @@ def _resolve_key(src: str, table: str, key: str) -> Param:
     hint = f" Did you mean `{close[0]}`?" if close else ""
     raise ScenarioError(
         f"{src}: invalid sweep: unknown key {where}.{hint} A key is a dotted scenario key naming a number: "
-        "robot.body_radius, robot.link_length, robot.wheel_offset, robot.singularity_threshold, "
+        "robot.body_radius, robot.link_length, robot.wheel_offset, robot.singularity_threshold, robot.link_width, "
         "initial.shape.0 .. initial.shape.5, initial.pose.0 .. initial.pose.2, gait.epsilon, gait.omega, "
         "gait.kappa (or gait.kappa.k12 / .k23 / .k31), gait.K1 / gait.K2 (or gait.K1.0 ...).")
 
@@ -446,6 +447,7 @@ class Points:
     epsilon: np.ndarray
     omega: np.ndarray
     invalid: list  #: (P,) None, or why the point cannot be analysed
+    link_width: np.ndarray | None = None  #: (P,) width of a link and its wheel (None: a tenth of each link)
 
     def __len__(self) -> int:
         return int(self.index.size)
@@ -543,6 +545,9 @@ class SweepSpec:
         L = scalar("robot.link_length", r.link_length)
         d = scalar("robot.wheel_offset", r.wheel_offset)
         thr = scalar("robot.singularity_threshold", r.singularity_threshold)
+        # an omitted width is a tenth of each point's link (geometry.DEFAULT_WIDTH_FRACTION)
+        width = scalar("robot.link_width", r.link_width) if r.link_width is not None or "robot.link_width" in vals \
+            else DEFAULT_WIDTH_FRACTION * L
         shape = vec("initial.shape", sc.initial.shape)
         pose = vec("initial.pose", sc.initial.pose)
         g = sc.gait
@@ -562,7 +567,7 @@ class SweepSpec:
         invalid: list = [None] * P
         if any(k.startswith("robot.") for k in vals):
             # the robot's own rules (wheel_offset <= link_length, the lengths' ratio, ...), once per robot
-            combos, inv = np.unique(np.stack([body, L, d, thr], axis=1), axis=0, return_inverse=True)
+            combos, inv = np.unique(np.stack([body, L, d, thr, width], axis=1), axis=0, return_inverse=True)
             inv = np.asarray(inv).reshape(-1)
             for c, row in enumerate(combos):
                 why = _robot_problem(r, row)
@@ -582,7 +587,7 @@ class SweepSpec:
             for j, c in enumerate(p.columns):
                 columns[c] = np.ascontiguousarray(v[:, j], dtype=float)
         return Points(self.case, np.arange(start, stop, dtype=np.int64), columns, body, L, d, thr,
-                      np.concatenate([shape, pose], axis=1), K1, K2, eps, om, invalid)
+                      np.concatenate([shape, pose], axis=1), K1, K2, eps, om, invalid, width)
 
     # -- the table --------------------------------------------------------------------------------
 
@@ -611,10 +616,13 @@ def _loop_bound() -> float:
 
 
 def _robot_problem(base: Robot, row: np.ndarray) -> str | None:
-    """Why a robot (body_radius, link_length, wheel_offset, singularity_threshold) is not valid, or None."""
+    """Why a robot (body_radius, link_length, wheel_offset, singularity_threshold[, link_width]) is not valid,
+    or None."""
     data = base.model_dump()
     data.update(body_radius=float(row[0]), link_length=float(row[1]), wheel_offset=float(row[2]),
                 singularity_threshold=float(row[3]))
+    if len(row) > 4:
+        data.update(link_width=float(row[4]))
     try:
         Robot.model_validate(data)
     except ValidationError as err:
@@ -952,7 +960,10 @@ def table_schema(swept: list[str], mode: str, metadata: dict | None = None):
                    pa.field("multipliers_abs", pa.list_(f64, 3)),
                    pa.field("converge_cycles", i64),
                    pa.field("first_order_hinge", pa.list_(f64, 3)),
-                   pa.field("first_order_rho", f64)]
+                   pa.field("first_order_rho", f64),
+                   pa.field("fold_distance", pa.list_(f64, 3)),
+                   pa.field("fold_distance_min", pa.list_(f64, 3)),
+                   pa.field("fold_margin", f64)]
     return pa.schema(fields, metadata=metadata)
 
 
@@ -963,6 +974,17 @@ def _fixed(values: np.ndarray, width: int, null: np.ndarray, typ):
     n = values.shape[0]
     flat = pa.array(values.reshape(n * width), type=typ)
     return pa.FixedSizeListArray.from_arrays(flat, width, mask=pa.array(null, type=pa.bool_()))
+
+
+def _fixed_finite(values: np.ndarray, width: int, null: np.ndarray):
+    """As :func:`_fixed` for floats, with every non-finite entry a null of its own (a branch without an
+    attractor next to two with one)."""
+    import pyarrow as pa
+
+    flat = np.asarray(values, dtype=float).reshape(-1)
+    fin = np.isfinite(flat)
+    vals = pa.array(np.where(fin, flat, 0.0), pa.float64(), mask=~fin)
+    return pa.FixedSizeListArray.from_arrays(vals, width, mask=pa.array(null, type=pa.bool_()))
 
 
 def _branch_names() -> dict[int, str]:
@@ -1004,7 +1026,8 @@ def table_from_analysis(points: Points, an: Any, valid: np.ndarray | None = None
 
     def full(attr: str, shape: tuple, fill, dtype=float) -> np.ndarray:
         out = np.full((P,) + shape, fill, dtype=dtype)
-        if vi.size:
+        # an analysis without the attribute (one made before the fold distances existed) leaves it null
+        if vi.size and getattr(an, attr, None) is not None:
             out[vi] = np.asarray(getattr(an, attr)).reshape((vi.size,) + shape)
         return out
 
@@ -1072,6 +1095,11 @@ def table_from_analysis(points: Points, an: Any, valid: np.ndarray | None = None
         fo_null = ~ok | ~np.all(np.isfinite(foh), axis=1) | ~np.isfinite(forho)
         cols["first_order_hinge"] = _fixed(foh, 3, fo_null, pa.float64())
         cols["first_order_rho"] = pa.array(np.where(fo_null, 0.0, forho), pa.float64(), mask=fo_null)
+        # the fold (per branch, null for a branch without an attractor) and the margin it was judged by
+        cols["fold_distance"] = _fixed_finite(full("fold_distance", (3,), np.nan), 3, ~ok)
+        cols["fold_distance_min"] = _fixed_finite(full("fold_distance_min", (3,), np.nan), 3, ~ok)
+        fm = full("fold_margin", (), np.nan)
+        cols["fold_margin"] = pa.array(np.where(np.isfinite(fm), fm, 0.0), pa.float64(), mask=~np.isfinite(fm))
     schema = table_schema(list(points.columns), "reshape" if points.case == 1 else "translate")
     return pa.table([cols[f.name] for f in schema], schema=schema)
 
@@ -1102,7 +1130,8 @@ def evaluate_chunk(points: Points):
         if thresholds.size == 1:
             an = maps.analyze_batch(points.body_radius[v], points.link_length[v], points.wheel_offset[v],
                                     points.xi0[v], points.K1[v], points.K2[v], points.epsilon[v], points.omega[v],
-                                    case=points.case, threshold=float(thresholds[0]))
+                                    case=points.case, threshold=float(thresholds[0]),
+                                    link_width=None if points.link_width is None else points.link_width[v])
         else:
             an = _analyze_by_threshold(maps, points, v, thresholds)
     return table_from_analysis(points, an, valid)
@@ -1119,7 +1148,9 @@ def _analyze_by_threshold(maps, points: Points, v: np.ndarray, thresholds: np.nd
         parts[float(t)] = (sel, maps.analyze_batch(points.body_radius[sel], points.link_length[sel],
                                                    points.wheel_offset[sel], points.xi0[sel], points.K1[sel],
                                                    points.K2[sel], points.epsilon[sel], points.omega[sel],
-                                                   case=points.case, threshold=float(t)))
+                                                   case=points.case, threshold=float(t),
+                                                   link_width=None if points.link_width is None
+                                                   else points.link_width[sel]))
     pos = {int(p): k for k, p in enumerate(vi)}
     first = next(iter(parts.values()))[1]
     attrs = [a for a in vars(first) if isinstance(getattr(first, a), np.ndarray)] if hasattr(first, "__dict__") else \
@@ -1719,6 +1750,7 @@ def atlas_summary(table, info: dict) -> dict:
     if translate:
         stable = _col(table, "stable", False).astype(bool)
         ustable = _col(table, "unfolded_stable", False).astype(bool)
+        fmargin = _col(table, "fold_margin") if "fold_margin" in names else np.full(P, np.nan)
         speed = _col(table, "speed")
         mult = _list_col(table, "multipliers_abs", 3)
         disp = _list_col(table, "displacement_per_cycle", 3)
@@ -1736,6 +1768,10 @@ def atlas_summary(table, info: dict) -> dict:
         if translate:
             G["stable"] = int(stable[sel].sum())
             G["unfolded_stable"] = int(ustable[sel].sum())
+            # stable, but some hinge's attracting orbit comes within the fold margin of +-pi
+            G["folded"] = G["stable"] - G["unfolded_stable"]
+            fm = fmargin[sel][np.isfinite(fmargin[sel])]
+            G["fold_margin"] = [float(fm.min()), float(fm.max())] if fm.size else None
             G["fraction_unfolded_stable"] = G["unfolded_stable"] / max(1, sel.size)
             us = sel[ustable[sel]]
             if us.size:
