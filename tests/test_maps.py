@@ -525,3 +525,148 @@ def test_closed_form_lifted_angles_per_cycle_on_random_gaits(geom, rng):
         r = simulate_closed(geom, xi0, gait, 40, samples_per_cycle=1)
         for kk in (0, 13, 39):
             np.testing.assert_allclose(general_cycle(geom, r.poincare[kk], gait, 2), r.poincare[kk + 1], atol=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------
+# the fold: fold_distance, its least value along the cycle, and the physical criterion
+
+
+def test_collision_angle_is_where_a_wheel_touches_the_other_link():
+    """geometry.collision_angle against the robot's own placement of links and wheels (body_points): at the
+    fold angle alpha the nearer wheel is exactly w from the other link's axis, and further out it is clear."""
+    from trident_cli.geometry import body_points, collision_angle
+
+    def clearance(geom, delta):
+        """Least distance of a wheel of one link from the other link's axis, branch 2 folded by delta."""
+        pts = body_points(geom, np.array([0.0, 0.0, 0.0, 0.0, np.pi - delta, 0.0]))
+        j0, j1, j2 = pts["joints"][1]
+        w1, w2 = pts["wheels"][1]
+
+        def dist(p, a, b):  # point to segment
+            t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+            return np.linalg.norm(p - (a + t * (b - a)))
+
+        return min(dist(w2, j0, j1), dist(w1, j1, j2))
+
+    for L, d, w in [(2.0, 1.0, 0.2), (2.2, 1.0, 0.1), (1.95, 1.0, 0.3), (3.0, 0.8, 0.25)]:
+        geom = Geometry(1.0, L, d, 2, w)
+        a = geom.fold_margin
+        assert a == collision_angle(w, L, d) and 0 < a < np.pi / 2
+        assert clearance(geom, a) == pytest.approx(w, rel=1e-12)
+        assert clearance(geom, a * 1.01) > w > clearance(geom, a * 0.99)
+    assert Geometry().width == 0.2 and Geometry().fold_margin == pytest.approx(np.arcsin(0.2), abs=1e-15)
+    assert collision_angle(0.0, 2.0, 1.0) == 0.0 and collision_angle(0.5, 1.1, 1.1) == np.pi / 2
+    with pytest.raises(ValueError, match="link_width"):
+        Geometry(link_length=2.0, link_width=2.5)
+
+
+def _kernel_steps(geom, gait, xi0, n):
+    """The step-end fundamental matrices of the three hinges (n+1, 3, 2, 2) from the compiled integrator."""
+    k = maps._k()
+    s = k.GL_B.shape[0]
+    Ys, pose = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
+    nodes = np.empty((3, n * s))
+    k.case2_integrate(np.ascontiguousarray(xi0[:3]), gait.K1, gait.K2, gait.epsilon, gait.omega, geom.body_radius,
+                      geom.link_length, geom.wheel_offset, k.BETA, k.GL_C, k.GL_A, k.GL_B, n, Ys, pose, nodes[0],
+                      nodes[1], nodes[2])
+    return Ys
+
+
+def test_fold_functions_numpy_and_compiled_twins_agree(rng):
+    """maps.fold_distance_along / fold_min_periodic (numpy, for routes without compilation) and the kernels'
+    fold_min_along / fold_min_periodic give the same numbers: on the propagators of random gaits and on
+    synthetic periodic samples with crossings of the fold and wraps at phi = 0."""
+    k = maps._k()
+    for _ in range(6):
+        gait = Gait(rng.uniform(-0.8, 0.8, 3), rng.uniform(-0.8, 0.8, 3), 0.2, 1.0)
+        geom = Geometry(1.0, rng.uniform(1.8, 2.4), 1.0)
+        Ys = _kernel_steps(geom, gait, PAPER_XI0, 24)
+        for b in range(3):
+            for phi in rng.uniform(-np.pi, np.pi, 4):
+                assert maps.fold_distance_along(Ys[:, b], phi) == pytest.approx(k.fold_min_along(Ys, b, phi),
+                                                                                abs=1e-14)
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    for c, a in [(0.3, 0.2), (np.pi - 0.1, 0.3), (np.pi, 0.05), (0.1, 3.0), (2.0, 1.5)]:
+        s = maps._wrap(c + a * np.sin(t) - np.pi)
+        assert maps.fold_min_periodic(s) == pytest.approx(k.fold_min_periodic(s), abs=1e-15)
+    np.testing.assert_allclose(maps.fold_distance([np.pi, -np.pi, 0.0, 3.0, -7.0]),
+                               [0.0, 0.0, np.pi, np.pi - 3.0, np.pi - abs(wrap(-7.0))], atol=1e-15)
+
+
+@pytest.mark.parametrize("L", [1.8, 2.05, 2.2])
+def test_fold_distance_min_against_a_dense_integration(L):
+    """The least fold distance along the attracting cycle, from the accepted integration's step ends (often
+    only 12 per cycle) refined by a parabola, against 4,000 samples of an adaptive DOP853 run of the general
+    model (simulate_input) from the attracting orbit: within 3e-3 rad (measured: 1.8e-3 at worst)."""
+    from trident_cli.simulate import simulate_input
+
+    geom = Geometry(1.0, L, 1.0)
+    kappas = [(0.338, -0.338, 0.0), (0.2, 0.3, -0.3), (-0.1, 0.4, 0.2), (0.3, 0.1, 0.35)]
+    checked = 0
+    for kap in kappas:
+        gait = Gait.from_kappa(Kappa(*kap), 0.2, 1.0)
+        a = maps.analyze_gait(geom, PAPER_XI0, gait)
+        if a.attracting_cycle is None:
+            continue
+        x = PAPER_XI0.copy()
+        x[3:6] = a.attracting_cycle.hinge
+        r = simulate_input(geom, x, gait.input, (0.0, gait.period), 2, t_eval=np.linspace(0, gait.period, 4001),
+                           rtol=1e-12, atol=1e-13)
+        dense = np.min(np.pi - np.abs(wrap(r.xi[:, 3:6])), axis=0)
+        np.testing.assert_allclose(a.fold_distance_min, dense, atol=3e-3)
+        np.testing.assert_allclose(a.attracting_cycle.fold_distance_min, a.fold_distance_min, atol=0)
+        assert np.all(a.fold_distance_min <= a.fold_distance)
+        checked += 1
+    assert checked >= 2
+
+
+def _kappa_sample(n):
+    from trident_cli.sweep import canonical_K_batch, fibonacci_sphere
+
+    return canonical_K_batch(fibonacci_sphere(n) * 0.478)
+
+
+def _batch_at(L, K1, K2, eps=0.1, **kw):
+    P = K1.shape[0]
+    return maps.analyze_batch(np.ones(P), np.full(P, L), np.ones(P), np.tile(PAPER_XI0, (P, 1)), K1, K2,
+                              np.full(P, eps), np.ones(P), **kw)
+
+
+def test_the_fold_is_exact_at_L_2d_and_continuous_in_L():
+    """With the wheel at mid-link (L = 2d), +-pi is an exact fixed point of every hinge map, and a folded
+    attractor sits on it: fold distance 0 at the section and all along the cycle (the orbit stays at z =
+    infinity).  Off L = 2d the same attractor moves off +-pi continuously, linearly in L - 2d."""
+    K1, K2 = _kappa_sample(60)
+    an = _batch_at(2.0, K1, K2)
+    at_pi = an.stable & np.any(an.fold_distance <= 1e-6, axis=1)
+    assert at_pi.sum() >= 30  # most directions fold some hinge on the paper's robot
+    p = np.flatnonzero(at_pi)
+    b = np.argmin(an.fold_distance[p], axis=1)
+    fd = an.fold_distance[p, b]
+    assert np.all(fd <= 1e-14) and np.all(an.fold_distance_min[p, b] <= 1e-14) and np.all(an.folded[p, b])
+    d4, d3 = (_batch_at(2.0 + dL, K1[p], K2[p]).fold_distance[np.arange(p.size), b] for dL in (1e-4, 1e-3))
+    assert np.all((d4 > 0) & (d4 < d3) & (d3 < 0.05))
+    # linear in L - 2d, with a slope that grows as the attraction weakens (|mu| -> 1): measured 0.8 to 14
+    brisk = an.multipliers_abs[p, b] < 0.99
+    assert brisk.sum() >= 20
+    np.testing.assert_allclose(d4[brisk] / d3[brisk], 0.1, atol=0.002)
+
+
+def test_folded_changes_smoothly_with_link_length():
+    """issue 15: with FOLDED_TOL the share of folded attractors fell from ~95 % at L = 2 to 0 at L = 2.025 (an
+    equality tolerance at a fixed point that exists at L = 2d only); with the fold margin it moves by a few
+    per cent per 0.025 of L over 1.95..2.2 (d = 1), while the old criterion's jump is reproduced alongside."""
+    K1, K2 = _kappa_sample(300)
+    Ls = np.linspace(1.95, 2.2, 11)
+    share, old_share = [], []
+    for L in Ls:
+        an = _batch_at(L, K1, K2)
+        st = an.stable
+        share.append(np.sum(st & an.folded.any(1)) / st.sum())
+        old_share.append(np.sum(st & (an.fold_distance <= maps.FOLDED_TOL).any(1)) / st.sum())
+        assert np.all(an.folded == (an.fold_distance_min <= an.fold_margin[:, None]))
+        assert np.all(an.unfolded_stable == (st & ~an.folded.any(1)))
+    share, old_share = np.array(share), np.array(old_share)
+    assert np.max(np.abs(np.diff(share))) < 0.06 and np.all(share > 0.7)
+    i2 = int(np.argmin(np.abs(Ls - 2.0)))
+    assert old_share[i2] > 0.9 and old_share[i2 + 1] == 0.0 and old_share[i2 - 1] == 0.0
