@@ -40,21 +40,71 @@ def test_atlas_size(atlas):
     assert set(c["status"]) == {"ok"}
 
 
-@pytest.mark.parametrize("eps, count", [(0.1, 188), (0.2, 194)])
+@pytest.mark.parametrize("eps, count", [(0.1, 171), (0.2, 169)])
 def test_fraction_with_an_unfolded_stable_cycle(atlas, eps, count):
-    """README: 4.7 % of the directions at eps = 0.1 (188 of 4000), 4.85 % at eps = 0.2 (194): almost every
-    direction sends some hinge to the folded posture +-pi, where the robot loses controllability."""
+    """README: 4.3 % of the directions at eps = 0.1 (171 of 4000), 4.2 % at eps = 0.2 (169) have a stable cycle
+    whose hinges all stay more than the fold margin asin(0.2) = 0.2014 rad (links a tenth of their length wide)
+    from +-pi; almost every direction sends some hinge into the fold."""
     _, c = atlas
     sel = np.array(c["gait.epsilon"]) == eps
     us = np.array(c["unfolded_stable"], dtype=bool)[sel]
     assert int(us.sum()) == count
     stable = np.array(c["stable"], dtype=bool)[sel]
     assert int(stable.sum()) >= 3990  # nearly all have an attractor: it is folded, not missing
+    # the criterion, from the table's own columns: folded <=> least fold distance along the cycle <= margin
+    margin = np.array(c["fold_margin"])[sel]
+    np.testing.assert_allclose(margin, np.arcsin(0.2), rtol=1e-15)
+    fdm = np.array([[np.nan if v is None else v for v in r] for r in np.array(c["fold_distance_min"], dtype=object)[sel]])
+    with np.errstate(invalid="ignore"):
+        assert np.all(us == (stable & ~np.any(fdm <= margin[:, None], axis=1)))
+    # the verdicts are well-conditioned: no point's least fold distance (over its hinges) is within 5e-5 rad of
+    # the margin (measured: 1.1e-4 at the nearest), and the samples are good to ~1e-5
+    with np.errstate(invalid="ignore"):
+        closest = np.nanmin(np.where(np.isnan(fdm), np.inf, fdm), axis=1)
+    assert np.min(np.abs(closest[stable] - margin[stable])) > 5e-5
+
+
+def _atlas_with(tmp_path, robot_line: str, eps: float):
+    """The shipped atlas at one epsilon with one more [robot] key, through the sweep's own evaluator."""
+    text = ATLAS.read_text().replace("links_per_branch = 2\n", f"links_per_branch = 2\n{robot_line}\n")
+    text = text.replace('"gait.epsilon" = [0.1, 0.2]', f'"gait.epsilon" = [{eps}]')
+    p = tmp_path / "atlas.toml"
+    p.write_text(text)
+    spec = sweep.load_sweep(p)
+    t = sweep.evaluate_chunk(spec.points(0, spec.n_points))
+    return {k: np.array(t.column(k).to_pylist(), dtype=object) for k in ("stable", "unfolded_stable", "fold_margin")}
+
+
+@pytest.mark.parametrize("eps, old_count", [(0.1, 188), (0.2, 194)])
+def test_zero_width_gives_back_the_exact_fold_count(tmp_path, eps, old_count):
+    """With link_width = 0 (margin 0) a hinge is folded only when its orbit reaches +-pi exactly, which on the
+    paper's robot (L = 2d) is the exact fixed point: the old FOLDED_TOL answer (188 and 194 of 4000) comes back."""
+    c = _atlas_with(tmp_path, "link_width = 0.0", eps)
+    assert set(c["fold_margin"]) == {0.0}
+    assert int(c["unfolded_stable"].astype(bool).sum()) == old_count
+
+
+def test_a_longer_link_changes_the_answer_a_little(tmp_path):
+    """issue 15: at L = 2.05 the old tolerance found no folded attractor at all (3,718 unfolded stable); the fold
+    margin keeps the share of folded stable attractors within a percent of L = 2's."""
+    c0 = _atlas_with(tmp_path, "", 0.1)
+    text_L = "link_length = 2.0"
+    c1 = {}
+    text = ATLAS.read_text().replace(text_L, "link_length = 2.05").replace('"gait.epsilon" = [0.1, 0.2]',
+                                                                            '"gait.epsilon" = [0.1]')
+    p = tmp_path / "long.toml"
+    p.write_text(text)
+    spec = sweep.load_sweep(p)
+    t = sweep.evaluate_chunk(spec.points(0, spec.n_points))
+    for k in ("stable", "unfolded_stable"):
+        c1[k] = np.array(t.column(k).to_pylist(), dtype=bool)
+    share = [1 - c["unfolded_stable"].astype(bool).sum() / c["stable"].astype(bool).sum() for c in (c0, c1)]
+    assert share[0] > 0.9 and abs(share[1] - share[0]) < 0.01
 
 
 @pytest.mark.parametrize("eps, kappa, speed, ratio, angle, mu", [
-    (0.1, (0.3198, -0.3321, 0.1263), 0.005355, 1.33, 15.4, 0.9991),
-    (0.2, (0.3059, -0.3303, 0.1607), 0.021713, 1.33, 19.8, 0.9957),
+    (0.1, (0.2999, -0.3451, 0.1395), 0.005116, 1.27, 17.4, 0.9970),
+    (0.2, (0.2855, -0.3417, 0.1739), 0.020933, 1.28, 21.9, 0.9888),
 ])
 def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle, mu):
     """README: the fastest unfolded-stable direction, its speed (length per unit time) and the ratio to the paper
@@ -84,3 +134,4 @@ def test_paper_gait_is_unfolded_stable():
     xi0 = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0])
     a = maps.analyze_gait(PAPER_GEOMETRY, xi0, g)
     assert a.attracting_cycle is not None and np.all(np.abs(np.abs(a.attracting_cycle.hinge) - np.pi) > 0.5)
+    assert a.unfolded_stable and np.all(a.fold_distance_min > 5 * a.fold_margin)

@@ -596,8 +596,8 @@ def test_fold_functions_numpy_and_compiled_twins_agree(rng):
 @pytest.mark.parametrize("L", [1.8, 2.05, 2.2])
 def test_fold_distance_min_against_a_dense_integration(L):
     """The least fold distance along the attracting cycle, from the accepted integration's step ends (often
-    only 12 per cycle) refined by a parabola, against 4,000 samples of an adaptive DOP853 run of the general
-    model (simulate_input) from the attracting orbit: within 3e-3 rad (measured: 1.8e-3 at worst)."""
+    only 12 per cycle; at least FOLD_STEPS = 96 are sampled) refined by a parabola, against 4,000 samples of an adaptive DOP853 run of the general
+    model (simulate_input) from the attracting orbit: within 2e-5 rad (measured: 1.8e-3 at worst from 12 steps)."""
     from trident_cli.simulate import simulate_input
 
     geom = Geometry(1.0, L, 1.0)
@@ -613,7 +613,7 @@ def test_fold_distance_min_against_a_dense_integration(L):
         r = simulate_input(geom, x, gait.input, (0.0, gait.period), 2, t_eval=np.linspace(0, gait.period, 4001),
                            rtol=1e-12, atol=1e-13)
         dense = np.min(np.pi - np.abs(wrap(r.xi[:, 3:6])), axis=0)
-        np.testing.assert_allclose(a.fold_distance_min, dense, atol=3e-3)
+        np.testing.assert_allclose(a.fold_distance_min, dense, atol=2e-5)
         np.testing.assert_allclose(a.attracting_cycle.fold_distance_min, a.fold_distance_min, atol=0)
         assert np.all(a.fold_distance_min <= a.fold_distance)
         checked += 1

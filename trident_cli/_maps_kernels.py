@@ -516,6 +516,25 @@ def fold_min_periodic(s):
     return best
 
 
+#: Least steps per cycle of the fold samples: the parabola's error is O(h^3), about 1e-3 rad at 12 steps
+#: (what the ladder often accepts) and below 1e-5 at 96 (measured against a dense DOP853 run).
+FOLD_STEPS = 96
+FOLD_RUNG = 7  # STEP_LADDER[FOLD_RUNG] == FOLD_STEPS (the phase table of that rung is reused)
+
+
+@njit(cache=True, error_model="numpy")
+def fold_propagators(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, phases, nb, work, nodes, pwork):
+    """The step-end matrices the fold samples are taken from: the accepted run's (work[0][:nb+1]) when it
+    has at least FOLD_STEPS steps, else one run of FOLD_STEPS steps into work[1] (free once
+    :func:`case2_point_work` has returned)."""
+    if nb >= FOLD_STEPS:
+        return work[0][: nb + 1]
+    case2_integrate_cs(phi10, K1, K2, eps, om, rb, L, d, beta, gl_c, gl_a, gl_b, FOLD_STEPS,
+                       2.0 * np.pi / om / FOLD_STEPS, phases[FOLD_RUNG], work[1], pwork[1], nodes[0], nodes[1],
+                       nodes[2], False)
+    return work[1][: FOLD_STEPS + 1]
+
+
 @njit(cache=True, error_model="numpy")
 def fold_min_along(Ys, b, phi):
     """The least fold distance along the cycle of branch ``b``'s hinge orbit through ``phi`` at t = 0:
@@ -907,6 +926,13 @@ def case2_batch(rb, L, d, xi0, K1, K2, eps, om, beta, gl_c, gl_a, gl_b, phases, 
             all_h = st == ST_OK
             any_f = False
             mmax = 0.0
+            any_h = False
+            for i in range(3):
+                any_h = any_h or (st == ST_OK and cls[i] == CLS_HYPERBOLIC)
+            Yf = work[0][:1]
+            if any_h:
+                Yf = fold_propagators(xi0[p, :3], K1[p], K2[p], eps[p], om[p], rb[p], L[p], d[p], beta, gl_c, gl_a,
+                                      gl_b, phases, int(scal[SCAL_STEPS]), work, nodes, pwork)
             for i in range(3):
                 branch_class[p, i] = cls[i] if st == ST_OK else CLS_NONE
                 hyp = st == ST_OK and cls[i] == CLS_HYPERBOLIC
@@ -915,7 +941,7 @@ def case2_batch(rb, L, d, xi0, K1, K2, eps, om, beta, gl_c, gl_a, gl_b, phases, 
                 fold_dist_min[p, i] = np.nan
                 if hyp:
                     fold_dist[p, i] = np.pi - abs(_wrap(fp[i, 0]))
-                    fold_dist_min[p, i] = fold_min_along(work[0][: int(scal[SCAL_STEPS]) + 1], i, fp[i, 0])
+                    fold_dist_min[p, i] = fold_min_along(Yf, i, fp[i, 0])
                 f = hyp and fold_dist_min[p, i] <= fold_margin[p]
                 folded[p, i] = f
                 any_f = any_f or f
@@ -1210,6 +1236,8 @@ def case2_flat(par, out):
     out[O_NCYC] = 0.0
     if scal[SCAL_STATUS] != ST_OK:
         return
+    Yf = fold_propagators(par[0:3], par[3:6], par[6:9], par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D], BETA,
+                          GL_C, GL_A, GL_B, PHASES, int(scal[SCAL_STEPS]), work, nodes, pwork)
     for b in range(3):
         for r in range(2):
             out[O_M + 4 * b + 2 * r] = M[b, r, 0]
@@ -1224,7 +1252,7 @@ def case2_flat(par, out):
             out[O_ABC + 3 * b + r] = abc[b, r]
         for r in range(2):
             if np.isfinite(fp[b, r]):
-                out[O_FDMIN + 2 * b + r] = fold_min_along(work[0][: int(scal[SCAL_STEPS]) + 1], b, fp[b, r])
+                out[O_FDMIN + 2 * b + r] = fold_min_along(Yf, b, fp[b, r])
     # first order: roots and slopes per branch, and the stable equilibrium nearest the attractor
     eps = par[P_EPS]
     out[O_EPS] = eps
