@@ -670,3 +670,34 @@ def test_folded_changes_smoothly_with_link_length():
     assert np.max(np.abs(np.diff(share))) < 0.06 and np.all(share > 0.7)
     i2 = int(np.argmin(np.abs(Ls - 2.0)))
     assert old_share[i2] > 0.9 and old_share[i2 + 1] == 0.0 and old_share[i2 - 1] == 0.0
+
+
+def test_analyze_json_reports_the_fold_per_branch_and_refuses_a_wide_link(tmp_path):
+    """`trident analyze --json`: per branch fold_distance / fold_distance_min / folded (added keys), the margin
+    from robot.link_width = asin(w / d) at L = 2d; a width beyond the link length is bad input (exit 2, one
+    JSON object naming the field)."""
+    import json
+    import subprocess
+    import sys
+
+    text = ('name = "w"\n[robot]\nlink_width = {w}\n[gait]\nepsilon = 0.2\n'
+            'kappa = {{ k12 = 0.338, k23 = -0.338, k31 = 0.0 }}\n')
+    code = "import sys; from trident_cli.cli import main; sys.argv[0] = 'trident'; sys.exit(main())"
+    run = lambda w: subprocess.run([sys.executable, "-c", code, "analyze", str(_write(tmp_path, text.format(w=w))),
+                                    "--json"], capture_output=True, text=True)
+    r = run(0.3)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    m = d["exact_maps"]
+    assert m["fold_margin"] == pytest.approx(np.arcsin(0.3), rel=1e-14) and m["unfolded_stable"] is True
+    assert [b["fold_distance_min"] for b in d["branch_maps"]] == m["fold_distance_min"]
+    assert all(b["folded"] is False and b["fold_distance_min"] <= b["fold_distance"] for b in d["branch_maps"])
+    assert {"fold_distance", "fold_distance_min"} <= set(d["exact_cycles"][0])
+    bad = run(2.5)
+    assert bad.returncode == 2 and "link_width" in json.loads(bad.stdout)["message"]
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return p
