@@ -64,41 +64,35 @@ def test_fraction_with_an_unfolded_stable_cycle(atlas, eps, count):
     assert np.min(np.abs(closest[stable] - margin[stable])) > 5e-5
 
 
-def _atlas_with(tmp_path, robot_line: str, eps: float):
-    """The shipped atlas at one epsilon with one more [robot] key, through the sweep's own evaluator."""
+def _atlas_with(tmp_path, eps: float, robot_line: str = "", link_length: float = 2.0):
+    """The shipped atlas at one epsilon, with one more [robot] key or another link length, through the sweep's
+    own evaluator."""
     text = ATLAS.read_text().replace("links_per_branch = 2\n", f"links_per_branch = 2\n{robot_line}\n")
+    text = text.replace("link_length = 2.0", f"link_length = {link_length}")
     text = text.replace('"gait.epsilon" = [0.1, 0.2]', f'"gait.epsilon" = [{eps}]')
     p = tmp_path / "atlas.toml"
     p.write_text(text)
     spec = sweep.load_sweep(p)
     t = sweep.evaluate_chunk(spec.points(0, spec.n_points))
-    return {k: np.array(t.column(k).to_pylist(), dtype=object) for k in ("stable", "unfolded_stable", "fold_margin")}
+    return {k: np.array(t.column(k).to_pylist()) for k in ("stable", "unfolded_stable", "fold_margin")}
 
 
 @pytest.mark.parametrize("eps, old_count", [(0.1, 188), (0.2, 194)])
 def test_zero_width_gives_back_the_exact_fold_count(tmp_path, eps, old_count):
     """With link_width = 0 (margin 0) a hinge is folded only when its orbit reaches +-pi exactly, which on the
     paper's robot (L = 2d) is the exact fixed point: the old FOLDED_TOL answer (188 and 194 of 4000) comes back."""
-    c = _atlas_with(tmp_path, "link_width = 0.0", eps)
+    c = _atlas_with(tmp_path, eps, "link_width = 0.0")
     assert set(c["fold_margin"]) == {0.0}
-    assert int(c["unfolded_stable"].astype(bool).sum()) == old_count
+    assert int(c["unfolded_stable"].sum()) == old_count
 
 
 def test_a_longer_link_changes_the_answer_a_little(tmp_path):
-    """issue 15: at L = 2.05 the old tolerance found no folded attractor at all (3,718 unfolded stable); the fold
-    margin keeps the share of folded stable attractors within a percent of L = 2's."""
-    c0 = _atlas_with(tmp_path, "", 0.1)
-    text_L = "link_length = 2.0"
-    c1 = {}
-    text = ATLAS.read_text().replace(text_L, "link_length = 2.05").replace('"gait.epsilon" = [0.1, 0.2]',
-                                                                            '"gait.epsilon" = [0.1]')
-    p = tmp_path / "long.toml"
-    p.write_text(text)
-    spec = sweep.load_sweep(p)
-    t = sweep.evaluate_chunk(spec.points(0, spec.n_points))
-    for k in ("stable", "unfolded_stable"):
-        c1[k] = np.array(t.column(k).to_pylist(), dtype=bool)
-    share = [1 - c["unfolded_stable"].astype(bool).sum() / c["stable"].astype(bool).sum() for c in (c0, c1)]
+    """issue 15: at L = 2.05 the old tolerance found no folded attractor at all (3,718 unfolded stable of 3,718
+    stable); with the fold margin the share of stable cycles that fold stays within a percent of L = 2's."""
+    share = []
+    for L in (2.0, 2.05):
+        c = _atlas_with(tmp_path, 0.1, link_length=L)
+        share.append(1 - c["unfolded_stable"].sum() / c["stable"].sum())
     assert share[0] > 0.9 and abs(share[1] - share[0]) < 0.01
 
 

@@ -861,3 +861,47 @@ def test_atlas_recording_of_a_reshape_sweep(tmp_path):
     info = sweep.spec_info(spec)
     info["summary"] = sweep.atlas_summary(t, info)
     assert "/atlas/summary" in _entities(write_atlas_recording(tmp_path / "r.rrd", t, info))
+
+
+# ---------------------------------------------------------------------------------------------
+# the fold (issue 15): robot.link_width as an axis, and the fold columns of the real evaluator
+
+FOLD = """
+name = "fold"
+[initial]
+shape = ["pi/2", 0, "-pi/2", 0, 0, 0]
+[gait]
+epsilon = 0.1
+kappa = { k12 = 0.338, k23 = -0.338, k31 = 0.0 }
+[sweep]
+chunk = 50
+[sweep.axes]
+"gait.kappa" = { sphere = 40, norm = 0.478 }
+"robot.link_width" = [0.0, 0.2, 2.5]
+"""
+
+
+def test_link_width_axis_sets_the_fold_margin_and_nothing_else(tmp_path):
+    """A sweep over robot.link_width: the margin column is geometry.collision_angle of each width (0, asin 0.2);
+    the maps' numbers (fixed points, fold distances) do not depend on it; folded <=> fold_distance_min <= margin;
+    a width beyond the link length is an invalid row that names the key."""
+    from trident_cli.geometry import collision_angle
+
+    spec = sweep.load_sweep(write(tmp_path, FOLD))
+    t = sweep.evaluate_chunk(spec.points(0, spec.n_points)).to_pydict()
+    w = np.array(t["robot.link_width"])
+    st = np.array(t["status"])
+    assert set(st[w == 2.5]) == {"invalid"} and all("link_width" in m for m in np.array(t["message"])[w == 2.5])
+    ok = st == "ok"
+    np.testing.assert_allclose(np.array(t["fold_margin"], dtype=float)[ok], collision_angle(w[ok], 2.0, 1.0),
+                               rtol=1e-15)
+    fdm = {v: [r for r, wi, o in zip(t["fold_distance_min"], w, ok) if wi == v and o] for v in (0.0, 0.2)}
+    assert fdm[0.0] == fdm[0.2]  # the width moves the verdict, not the orbit
+    for i in np.flatnonzero(ok & np.array([r is not None for r in t["fold_distance_min"]])):
+        d = np.array([np.nan if v is None else v for v in t["fold_distance_min"][i]])
+        with np.errstate(invalid="ignore"):
+            assert t["folded"][i] == list(d <= t["fold_margin"][i])
+        fd = np.array([np.nan if v is None else v for v in t["fold_distance"][i]])
+        assert np.all(np.isnan(d) | (d <= fd))
+    us = {v: sum(bool(u) for u, wi, o in zip(t["unfolded_stable"], w, ok) if wi == v and o) for v in (0.0, 0.2)}
+    assert us[0.2] <= us[0.0]  # a wider link folds sooner
