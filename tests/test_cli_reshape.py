@@ -119,12 +119,13 @@ def test_reshape_help():
 
 def test_default_json_contract(paper_run):
     code, d = paper_run
-    # Procedure 2 ends about 0.0017 rad off, beyond reshape.tolerance = 1e-3: not reached, exit 1, and said so
-    assert code == 1
+    # Procedure 2's plan converges and the run ends on the target, within reshape.tolerance = 1e-3: exit 0
+    assert code == 0
     assert RESHAPE_KEYS <= set(d), RESHAPE_KEYS - set(d)
-    assert d["status"] == "not_reached"
-    assert d["final_shape_error"] > 1e-3 and f"{d['final_shape_error']:.2e}" in d["message"]
-    assert 'method = "exact"' in d["message"]
+    assert d["status"] == "ok" and d["reached"] is True
+    assert d["plan_converged"] is True and d["plan"]["plan_converged"] is True
+    assert d["final_shape_error"] <= 1e-3 and f"{d['final_shape_error']:.2e}" in d["message"]
+    assert "converged" in d["message"]
     assert isinstance(d["message"], str) and d["message"]
     assert d["recording"] is None
     cycles = 120
@@ -151,7 +152,7 @@ def test_default_reported_numbers_are_the_states(paper_run):
     target = np.zeros(6)
     np.testing.assert_allclose(d["target_shape"], target)
     assert d["final_shape_error"] == pytest.approx(shape_error(d["final_state"], target), abs=1e-12)
-    assert d["final_shape_error"] <= 5e-3  # not exact (first-order slaving), about 0.0017 with the default split
+    assert d["final_shape_error"] <= 1e-8  # the plan converged (the simulated end within the planner's 1e-9)
     assert d["pose_drift"] == pytest.approx(float(np.max(np.abs(P[:, 6:] - P[0, 6:]))), abs=1e-15)
     assert d["pose_drift"] < 1e-9
     # the hinges land on phi_.2^ref; at the switch they were near phi_.2^# = -2.7
@@ -175,6 +176,34 @@ def test_default_is_the_paper_file(paper_run):
     assert d["name"] == "paper-fig6-8-reshape" and d["method"] == "paper"
     assert default_scenario_path(DEFAULT_RESHAPE).read_bytes() == PAPER.read_bytes()
     np.testing.assert_array_equal(d["poincare"][0], XI0)
+
+
+def test_even_split_not_reached_exits_1_and_says_the_plan_did_not_converge(tmp_path):
+    """The 60 + 60 split (reshape.approach_cycles = 60): the plan of the switch stalls, the run ends off the target
+    beyond reshape.tolerance, exit 1, and the JSON, the message and the recording's design text say the plan did
+    not converge."""
+    text = PAPER.read_text(encoding="utf-8").replace('method = "paper"', 'method = "paper"\napproach_cycles = 60')
+    out = tmp_path / "even.rrd"
+    r = invoke(["reshape", scenario_file(tmp_path, text), "--json", "--out", out])
+    d = assert_failure(r, 1, "not_reached")
+    assert d["phases"] == {"M1 approach": 0, "M2 transfer": 60}
+    assert d["plan_converged"] is False and d["plan"]["plan_converged"] is False
+    assert "did not converge" in d["message"] and d["final_shape_error"] > 1e-3
+    assert any("solved only to" in w for w in d["warnings"])
+    assert "not converged" in _design_text(out)
+
+
+def _design_text(path: Path) -> str:
+    """The recording's design text (its markdown document), read back."""
+    import rerun as rr  # a hard dependency: imported, not skipped
+    texts = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        rb = chunk.to_record_batch()
+        for name in rb.schema.names:
+            if name.endswith(":text"):
+                texts += [t[0] if isinstance(t, list) else t for t in rb.column(name).to_pylist()]
+    assert texts, "no text in the recording"
+    return "\n".join(str(t) for t in texts)
 
 
 # ---------------------------------------------------------------------------------------------

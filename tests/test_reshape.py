@@ -9,7 +9,13 @@ Truths used, none of them the module's own bookkeeping:
 * the structure of the first-order matrices (eq. (28), (29)): the hinge rows are the root rows scaled
   per branch, and the scale has the closed form c_i = -(L/d)(1 + cos phi_i2) (exact to rounding for every
   geometry tried); integrated, it gives the first-order invariant tan(phi_i2 / 2) + (L/d) phi_i1 of
-  each branch, which predicts Fig. 5's creep towards -pi (a double root: c ~ -(L/2d) (phi_i2 + pi)^2).
+  each branch, which predicts Fig. 5's creep towards -pi (a double root: c ~ -(L/2d) (phi_i2 + pi)^2);
+* for the planner's derivatives: central differences of the plan's own residual; for its damped steps: the
+  normal equations of damped least squares.
+
+Tests marked ``numerics`` pin numbers of iterative solvers; each has a companion that moves the start by a few
+ulps (1e-14 relative, :data:`ULPS`) and requires the number to stay within its tolerance: rounding differences
+between machines are such moves.  ``.ci/run`` runs them under numba's generic CPU target.
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ XI0 = np.concatenate([PHI0, np.zeros(3)])
 EPS, OMEGA = 0.1, 1.0
 SHARP = -2.7
 CASE1 = 1
+#: the relative move of the start by which the ``numerics`` companions perturb it: a few ulps
+ULPS = 1e-14
+numerics = pytest.mark.numerics
 
 
 def shape_error(xi: np.ndarray, target: np.ndarray) -> float:
@@ -240,12 +249,10 @@ def test_exact_reshape_unreachable_budget():
 # Procedure 2 on the paper's scenario (one run, shared)
 
 
-@pytest.fixture(scope="module")
-def paper_p2():
+def _run_p2(xi0: np.ndarray):
     sc = load_scenario(PAPER_RESHAPE)
-    geom, xi0 = sc.geometry(), sc.xi0()
+    geom = sc.geometry()
     target = np.array(sc.reshape.target_shape, dtype=float)
-    np.testing.assert_array_equal(xi0, XI0)  # the scenario is the paper's problem
     assert (sc.gait.epsilon, sc.gait.omega, sc.gait.cycles, sc.reshape.hinge_vicinity) == (EPS, OMEGA, 120, SHARP)
     k_a = reshape.approach_cycles(sc.reshape.approach_cycles, sc.gait.cycles)
     assert k_a == 20  # the default split: a short M1 approach, a long M2 transfer
@@ -256,18 +263,46 @@ def paper_p2():
                                  warnings=warns, plan=plan, res=res, k_a=k_a)
 
 
-def test_procedure2_final_shape(paper_p2):
-    p = paper_p2
+@pytest.fixture(scope="module")
+def paper_p2():
+    xi0 = load_scenario(PAPER_RESHAPE).xi0()
+    np.testing.assert_array_equal(xi0, XI0)  # the scenario is the paper's problem
+    return _run_p2(xi0)
+
+
+@pytest.fixture(scope="module")
+def paper_p2_ulps():
+    """The same problem from a start moved by a few ulps (what another machine's rounding does)."""
+    return _run_p2(XI0 * (1 + ULPS * np.array([1, -2, 3, -1, 2, -3, 0, 0, 0])))
+
+
+def _assert_p2_reaches(p):
     assert len(p.schedule) == 120 and p.res.status == "ok" and p.res.cycles == 120
     P = p.res.poincare
-    # not exact (first-order slaving, see the module docstring), but the long transfer's O(eps^3) drift
-    # brings it close: about 0.0017 rad (the issue's aim was under 0.1 rad)
-    err = shape_error(P[-1], p.target)
-    assert err <= 5e-3
+    # the plan converged: the switch lies on M2 to the planner's tolerance (1e-9), so the simulated run ends on
+    # the target to that and the integration's accuracy (the simulator takes its own step count)
+    assert p.plan["plan_converged"] is True and p.plan["plan_stop"] == "converged"
+    assert p.plan["switch_residual"] < 1e-9
+    assert shape_error(P[-1], p.target) <= 1e-8
     # the hinges land on phi_.2^ref
-    assert np.max(np.abs(wrap(P[-1, 3:6] - p.target[3:6]))) < 1e-6
+    assert np.max(np.abs(wrap(P[-1, 3:6] - p.target[3:6]))) < 1e-8
     # the pose never moves
     assert np.max(np.abs(P[:, 6:] - P[0, 6:])) < 1e-9
+
+
+@numerics
+def test_procedure2_final_shape(paper_p2):
+    """With the exact Jacobian and damped steps the switch onto M2 is solved: the long transfer's O(eps^3)
+    drift, steered by phi_.1^M and the waypoint, carries the roots onto phi_.1^ref."""
+    _assert_p2_reaches(paper_p2)
+
+
+@numerics
+def test_procedure2_final_shape_survives_ulps(paper_p2, paper_p2_ulps):
+    """A few ulps on the start change neither the verdict nor the plan beyond rounding's reach."""
+    _assert_p2_reaches(paper_p2_ulps)
+    for key in ("phi1_M", "waypoint", "switch_hinges"):
+        np.testing.assert_allclose(paper_p2_ulps.plan[key], paper_p2.plan[key], rtol=0, atol=1e-6)
 
 
 def test_procedure2_phases_and_switch(paper_p2):
@@ -287,13 +322,44 @@ def test_procedure2_phases_and_switch(paper_p2):
 def test_procedure2_exact_plan_beats_the_first_order_plan(paper_p2):
     p = paper_p2
     plan = p.plan
-    assert plan["switch_residual"] < plan["switch_residual_first_order_plan"]
+    assert plan["switch_residual"] < 1e-6 * plan["switch_residual_first_order_plan"]
     # the residual is the final root error (the hinges land exactly), as the simulator measures it
     root_err = float(np.max(np.abs(wrap(p.res.xi_end[:3] - p.target[:3]))))
     assert plan["switch_residual"] == pytest.approx(root_err, abs=1e-9)
     assert shape_error(p.res.xi_end, p.target) == pytest.approx(root_err, abs=1e-9)
-    # not solved to tolerance: said so
-    assert any("switch onto M2" in w for w in p.warnings)
+    # solved to tolerance in a few trial plans: no warning about the switch
+    assert 1 <= plan["plan_iterations"] <= 40
+    assert not any("switch onto M2" in w for w in p.warnings)
+
+
+def test_procedure2_switch_jacobian_is_exact():
+    """dr/dp of the plan's residual (forward sensitivities and the implicit function theorem through every
+    cycle) against central differences of the plan itself (h = 1e-5: truncation ~1e-10, the inner solves' noise
+    1e-11 / h ~ 1e-6 of the entries), at the first-order plan of the default problem."""
+    planner, p0 = reshape._first_plan(PAPER_GEOMETRY, XI0, np.zeros(6), np.full(3, SHARP), EPS, OMEGA, 20, 100)
+    r, plan, J = planner.residual(p0, np.zeros(3), sens=True)
+    assert planner.exact(plan) and J.shape == (3, 6)
+    h = 1e-5
+    Jc = np.stack([(planner.residual(p0 + h * e, np.zeros(3))[0] - planner.residual(p0 - h * e, np.zeros(3))[0])
+                   / (2 * h) for e in np.eye(6)], axis=1)
+    np.testing.assert_allclose(J, Jc, rtol=0, atol=1e-6 * np.max(np.abs(J)))
+    # not a vacuous check: r does depend on p, on three independent directions
+    assert np.linalg.svd(J, compute_uv=False)[-1] > 0.01
+
+
+def test_lm_step_solves_the_damped_normal_equations(rng):
+    """The truncated-SVD step is the damped least-squares step (J^T J + mu I) s = -J^T r on full rank, and drops
+    the directions whose singular values fall below the fixed cut RANK_CUT (there it must not grow)."""
+    J, r = rng.normal(size=(3, 6)), rng.normal(size=3)
+    for mu in (1e-6, 0.1, 10.0):
+        s = reshape._lm_step(J, r, mu)
+        np.testing.assert_allclose((J.T @ J + mu * np.eye(6)) @ s, -J.T @ r, rtol=0, atol=1e-12)
+    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    sv[-1] = 0.1 * reshape.RANK_CUT * sv[0]  # one direction below the cut
+    Jc = U @ np.diag(sv) @ Vt
+    s = reshape._lm_step(Jc, r, 1e-30)
+    assert abs(Vt[-1] @ s) < 1e-12 * np.linalg.norm(s)
+    np.testing.assert_allclose(Vt[:2] @ s, -(U[:, :2].T @ r) / sv[:2], rtol=1e-9)
 
 
 def test_procedure2_replay(paper_p2):
@@ -324,9 +390,10 @@ def test_run_scenario_paper_matches_procedure2(paper_p2, monkeypatch):
     assert calls == {"k_a": 20, "k_b": 100, "sharp": SHARP, "eps": EPS, "om": OMEGA}
     np.testing.assert_allclose(run.result.xi_end, p.res.xi_end, rtol=0, atol=1e-12)
     assert run.final_shape_error == pytest.approx(shape_error(p.res.xi_end, p.target), abs=1e-12)
-    # 0.0017 rad from the target: beyond reshape.tolerance (1e-3), so not "ok" (the status tells the truth)
-    assert run.pose_drift < 1e-9 and run.status == "not_reached" and run.method == "paper"
-    assert "method = \"exact\"" in run.message and f"{run.final_shape_error:.2e}" in run.message
+    # the plan converged, so the run ends on the target within reshape.tolerance (1e-3): "ok", and said so
+    assert run.pose_drift < 1e-9 and run.status == "ok" and run.method == "paper"
+    assert "converged" in run.message and f"{run.final_shape_error:.2e}" in run.message
+    assert run.as_json()["plan_converged"] is True
     assert run.phases == {"M1 approach": 0, "M2 transfer": 20}
 
 
@@ -402,12 +469,29 @@ def test_fig5_follows_the_first_order_invariant(fig5_runs):
         assert np.max(e[-1]) < 0.03
 
 
+def _even_split(xi0: np.ndarray):
+    return reshape.procedure2(Geometry(), xi0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
+
+
+def _assert_even_split_limit(r):
+    """The properties of the 60 + 60 plan that do not depend on rounding: its switch solve stalls (it is not
+    converged, and says so), yet ends below the first-order plan's residual, and the run ends short of
+    reshape.tolerance = 1e-3 (the README's table).  Its digits are where the planner stalled: not pinned."""
+    dist, warns, plan = r.distances, r.warnings, r.plan
+    assert plan["plan_converged"] is False and plan["plan_stop"] in ("stalled", "no improving step", "max_iter")
+    assert any("solved only to" in w for w in warns)
+    assert 1e-3 < dist["ref"][-1] < plan["switch_residual_first_order_plan"]
+    assert plan["switch_residual"] == pytest.approx(dist["ref"][-1], abs=1e-9)
+
+
+@numerics
 def test_an_even_split_shows_the_first_order_limit():
     """With the phases split evenly (60 + 60) the transfer has too few cycles near phi_.2^# for its O(eps^3)
-    drift to carry the roots onto phi_ref: the exact plan stays about 0.2 rad off (the README's table),
-    against 0.0017 rad for the default 20 + 100."""
-    r = reshape.procedure2(Geometry(), XI0, np.zeros(6), SHARP, EPS, OMEGA, k_a=60, k_b=60)
-    dist, warns, plan = r.distances, r.warnings, r.plan
-    assert dist["ref"][-1] == pytest.approx(0.217, abs=5e-4)  # the README's table
-    assert plan["switch_residual"] < plan["switch_residual_first_order_plan"]
-    assert any("solved only to" in w for w in warns)
+    drift to carry the roots onto phi_ref: the switch solve stalls where an inner solve changes branch, and the
+    run ends off the target (the README's table), against a converged plan for the default 20 + 100."""
+    _assert_even_split_limit(_even_split(XI0))
+
+
+@numerics
+def test_an_even_split_shows_the_first_order_limit_survives_ulps():
+    _assert_even_split_limit(_even_split(XI0 * (1 + ULPS * np.array([1, -2, 3, -1, 2, -3, 0, 0, 0]))))

@@ -376,7 +376,8 @@ class ReshapeRun(RunResult):
         out = self._common_json()
         out.update({"method": self.method, "target_shape": self.target, "final_shape_error": self.final_shape_error,
                     "reached": self.reached, "pose_drift": self.pose_drift, "phases": self.phases,
-                    "plan": self.plan or None, "distances_log10": dict(self.distances),
+                    "plan": self.plan or None, "plan_converged": self.plan.get("plan_converged"),
+                    "distances_log10": dict(self.distances),
                     "timing": {"simulate_s": self.simulate_s, "design_s": self.design_s}})
         return out
 
@@ -389,7 +390,7 @@ class ReshapeRun(RunResult):
                  f"- target shape = {_fmt_vec(self.target)}",
                  f"- phases (cycle at which each began): {self.phases}",
                  f"- final shape error = {self.final_shape_error:.3e} rad, pose drift = {self.pose_drift:.1e}",
-                 "", f"**status**: {self.status}: {self.message}"]
+                 *_plan_lines(self.plan), "", f"**status**: {self.status}: {self.message}"]
         lines += [f"- warning: {w}" for w in self.warnings]
         names = {"M1": "distance/log10_M1", "M2": "distance/log10_M2", "ref": "distance/log10_ref"}
         return RecordingData(
@@ -398,6 +399,16 @@ class ReshapeRun(RunResult):
             phases=sorted((int(c), str(name)) for name, c in self.phases.items()),
             cycle_series={names.get(k, f"distance/log10_{k}"): v for k, v in self.distances.items()},
             status=self.status, message=self.message)
+
+
+def _plan_lines(plan: dict) -> list[str]:
+    """The design text's lines on Procedure 2's plan (Step 3's switch onto M2): none for other methods."""
+    if not plan:
+        return []
+    how = "converged" if plan.get("plan_converged") else f"not converged (stopped: {plan.get('plan_stop')})"
+    return [f"- plan: phi_.1^M = {_fmt_vec(plan['phi1_M'])}, waypoint = {_fmt_vec(plan['waypoint'])}",
+            f"- plan: switch residual {plan['switch_residual']:.2e} rad (first-order plan "
+            f"{plan['switch_residual_first_order_plan']:.2e}), {how} after {plan.get('plan_iterations')} trial plans"]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -739,12 +750,15 @@ def _reshape_verdict(dsn: _ReshapeDesign, res: SimulationResult, method: str, er
     if method == "open loop":
         return errors.OK, f"ran the gait open loop for {res.cycles} cycles.", True
     if err <= tol:
-        how = (f"({dsn.phases['M2 transfer']} + {res.cycles - dsn.phases['M2 transfer']} cycles)"
+        how = (f"({dsn.phases['M2 transfer']} + {res.cycles - dsn.phases['M2 transfer']} cycles, its plan of the "
+               f"switch onto M2 {'converged' if dsn.plan.get('plan_converged') else 'did not converge'})"
                if method == "paper" else f"in {res.cycles} cycles")
         return errors.OK, f"{name} reached the target {how}: shape error {err:.2e} rad.", True
     if method == "paper":
+        how = "converged" if dsn.plan.get("plan_converged") else "did not converge"
         return errors.NOT_REACHED, (f"Procedure 2 ended {err:.2e} rad from the target shape, more than "
-                                    f"reshape.tolerance = {tol:g}: to first order each hinge is slaved to its root, "
+                                    f"reshape.tolerance = {tol:g} (its plan of the switch onto M2 {how}): "
+                                    "to first order each hinge is slaved to its root, "
                                     "so Procedure 2 reaches a target only through O(eps^3) drift. Use "
                                     "method = \"exact\" for an exact reshape, or try another split "
                                     "(reshape.approach_cycles) or more cycles."), False

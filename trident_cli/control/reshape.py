@@ -20,17 +20,20 @@ Procedure 2 (Sec. V), as implemented here (``method = "paper"``):
 * D_k is predicted exactly: by running the phase-B law itself on the exact per-cycle map from the
   switch state, so the transfer lands where it was predicted to land.  The switch state is steered
   onto M = M1 n M2 by choosing phase A's end point phi_.1^M and a waypoint half-way through it:
-  a minimal-norm Gauss-Newton solve for the six that make the predicted end land on phi_.1^ref.
+  damped least squares (Levenberg-Marquardt, truncated SVD with a fixed rank cut) for the six that make the
+  predicted end land on phi_.1^ref, with the residual's derivative exact: forward sensitivities through the
+  chain of cycles, the implicit function theorem at every per-cycle solve.  The plan says whether it
+  converged (``plan_converged``).
 
-Why Procedure 2 cannot be exact: to first order each hinge is slaved to its own root.  In Case 1 the
+Why Procedure 2 is not exact in general: to first order each hinge is slaved to its own root.  In Case 1 the
 hinge rows of [g12 g23 g31] are the root rows scaled per branch, G2 = diag(c(phi)) G1 (tested), so
 dphi_i2 = c_i(phi_i1, phi_i2) dphi_i1 whatever the gait: every branch moves along a fixed curve of its
 (root, hinge) plane.  The transfer then retraces, to first order, the curve that the approach came
 along, and where it ends does not depend on phi_.1^M: only the O(eps^3) drift, largest where the hinges
 creep near -pi (c -> 0 there: the double root), moves a branch onto another curve.  That is why the
 paper's D_k (first order) misses, and why the transfer needs many cycles near phi_.2^#: with an even
-split of 120 cycles the exact plan ends 0.22 rad off, with a short approach (20 + 100) 0.0017 rad
-(see the README for the numbers).
+split of 120 cycles the exact plan stalls about 0.006 rad off, with a short approach (20 + 100) it converges
+(final error ~1e-12 rad; see the README for the numbers).
 
 The exact method (``method = "exact"``) runs blocks of ``block`` cycles; in each it solves, by
 Gauss-Newton with minimal-norm steps, for all 6 * block gait parameters (K1, K2 of every cycle) that
@@ -82,6 +85,10 @@ class CycleDesign:
     jacobian: np.ndarray  #: d(rows' change)/d kappa, exact at some iterate (reused by the next cycle)
 
 
+#: the per-cycle solve's tolerance on the wanted change (rad): a plan is exact where every cycle meets it
+INNER_TOL = 1e-11
+
+
 class _Solver:
     """Per-cycle exact solve of kappa for a wanted change of the roots or of the hinges.
 
@@ -121,13 +128,13 @@ class _Solver:
         nxt, JK = flow_derivatives(self.geom, xi, g, CASE_BASE, self.steps, np.zeros((self.geom.n_state, 6)), W)
         return g, nxt, JK[sl] @ canonical_K_jacobian(kappa)
 
-    def solve(self, xi: np.ndarray, want: np.ndarray, rows: str, tol: float = 1e-11, max_iter: int = 30,
+    def solve(self, xi: np.ndarray, want: np.ndarray, rows: str, tol: float = INNER_TOL, max_iter: int = 30,
               guess: CycleDesign | None = None) -> CycleDesign:
         """kappa whose exact cycle from ``xi`` changes ``rows`` ("roots" or "hinges") by ``want``.
 
         ``guess``: the previous cycle's design; its kappa and Jacobian start the iteration (the
-        Jacobian is refreshed only when a step fails to improve), which makes a run of similar
-        cycles cheap.
+        Jacobian is taken again only when a step fails to improve or converges slowly), which makes a run of
+        similar cycles cheap.
         """
         n = self.geom.n_shape
         sl = slice(0, 3) if rows == "roots" else slice(3, n)
@@ -138,11 +145,11 @@ class _Solver:
             if not np.any(kap):
                 kap = np.full(3, 1e-9)
             g, nxt, J = self._evaluate(xi, kap, sl, True)
-            fresh = True
+            stale = False  # J was taken at the current kappa
         else:
             kap = guess.kappa.pairs.copy()
             g, nxt, _ = self._evaluate(xi, kap, sl, False)
-            J, fresh = guess.jacobian, False
+            J, stale = guess.jacobian, True
         err = want - (nxt[sl] - xi[sl])
         res = float(np.max(np.abs(err)))
         it = 0
@@ -167,18 +174,52 @@ class _Solver:
                     break
                 lam *= 0.5
             if not improved:
-                if fresh:
-                    break
+                if not stale:
+                    break  # not even the exact Jacobian at this kappa gives a better one
                 _, _, J = self._evaluate(xi, kap, sl, True)
-                fresh = True
+                stale = False
                 continue
             slow = rq > 0.05 * res
             kap, g, nxt, err, res = kq, gq, nq, eq, rq
-            if (lam < 1.0 or slow) and not fresh and res >= tol:
-                # a stale Jacobian converges slowly: refresh it once
+            stale = True
+            if (lam < 1.0 or slow) and res >= tol:
+                # an old Jacobian converges slowly (a chord method): take it again at the new kappa (Newton)
                 _, _, J = self._evaluate(xi, kap, sl, True)
-                fresh = True
-        return CycleDesign(g, Kappa.from_pairs(kap), nxt, it, res, J)
+                stale = False
+        d = CycleDesign(g, Kappa.from_pairs(kap), nxt, it, res, J)
+        if res >= tol and guess is not None:
+            # the previous cycle's kappa can lead Newton astray where the wanted change turns (phase A's
+            # waypoint): start again from the first-order guess, and keep the better of the two
+            again = self.solve(xi, want, rows, tol, max_iter)
+            if again.residual < res:
+                return again
+        return d
+
+    def sensitivity(self, xi: np.ndarray, d: CycleDesign, S: np.ndarray, dwant: np.ndarray, rows: str
+                    ) -> np.ndarray:
+        """d(shape after the cycle)/dp, from S = d(shape before)/dp and dwant = d(want)/dp (3, m).
+
+        The implicit function theorem at the solved kappa: rows(Phi(x, K(kappa))) - rows(x) = want(x, p)
+        gives B dkappa = dwant - (A - S)[rows], with A = dPhi/dx S and B = dPhi/dK dK/dkappa, both exact
+        (complex step through the integrator; the canonical map by forward-mode AD).  The pose returns
+        after every Case-1 cycle whatever x and K, so only the shape carries sensitivities."""
+        from ..gait import canonical_K_jacobian
+
+        geom, n, m = self.geom, self.geom.n_shape, S.shape[1]
+        sl = slice(0, 3) if rows == "roots" else slice(3, n)
+        R = rotation3(float(xi[n + 2]))
+        dK = canonical_K_jacobian(d.kappa)
+        V = np.zeros((geom.n_state, m + 3))
+        V[:n, :m] = S
+        W = np.zeros((6, m + 3))
+        W[:3, m:], W[3:, m:] = R @ dK[:3], R @ dK[3:]
+        _, J = flow_derivatives(geom, xi, d.gait, CASE_BASE, self.steps, V, W)
+        A, B = J[:n, :m], J[:n, m:]
+        try:
+            dkap = np.linalg.solve(B[sl], dwant - A[sl] + S[sl])
+        except np.linalg.LinAlgError:
+            return np.full_like(S, np.nan)  # kappa is not a smooth function of the state here
+        return A + B @ dkap
 
 
 def transfer(solver: _Solver, xi: np.ndarray, k: int, phi2_ref: np.ndarray) -> tuple[list[CycleDesign], np.ndarray]:
@@ -187,15 +228,22 @@ def transfer(solver: _Solver, xi: np.ndarray, k: int, phi2_ref: np.ndarray) -> t
     Returns the cycle designs and the end state.  It is both the predictor D_k (eq. (33)): the roots'
     displacement ``end[:3] - xi[:3]``, and what phase B runs.
     """
+    out, x, _ = _transfer(solver, xi, k, phi2_ref, None)
+    return out, x
+
+
+def _transfer(solver: _Solver, xi: np.ndarray, k: int, phi2_ref: np.ndarray, S: np.ndarray | None):
+    """:func:`transfer`, and the sensitivity S = d(shape)/dp carried through its cycles (None: not wanted)."""
     n = solver.geom.n_shape
     x = np.asarray(xi, dtype=float).copy()
     out: list[CycleDesign] = []
     for j in range(k):
-        want = wrap(phi2_ref - x[3:n]) / (k - j)
-        d = solver.solve(x, want, "hinges", guess=out[-1] if out else None)
+        d = solver.solve(x, wrap(phi2_ref - x[3:n]) / (k - j), "hinges", guess=out[-1] if out else None)
+        if S is not None:
+            S = solver.sensitivity(x, d, S, -S[3:n] / (k - j), "hinges")
         out.append(d)
         x = d.xi_next
-    return out, x
+    return out, x, S
 
 
 def _shape_error(geom: Geometry, xi: np.ndarray, target: np.ndarray) -> float:
@@ -215,36 +263,54 @@ class Procedure2Result:
 
 class _Planner:
     """Phase A (two legs of equal root steps, through a waypoint W to phi_.1^M) and phase B (the transfer)
-    on the exact per-cycle map, from one start."""
+    on the exact per-cycle map, from one start; with ``sens=True`` also d(shape)/dp along the whole chain."""
 
     def __init__(self, solver: _Solver, x0: np.ndarray, k_a: int, k_b: int, phi2_ref: np.ndarray) -> None:
         self.solver, self.x0, self.k_a, self.k_b, self.phi2_ref = solver, x0, k_a, k_b, phi2_ref
         self.k1 = k_a // 2
 
-    def leg(self, state: np.ndarray, goal: np.ndarray, cycles: int, guess: CycleDesign | None):
+    def leg(self, state: np.ndarray, goal: np.ndarray, cycles: int, guess: CycleDesign | None,
+            S: np.ndarray | None = None, dgoal: np.ndarray | None = None):
         out: list[CycleDesign] = []
         for i in range(cycles):
             d = self.solver.solve(state, (goal - state[:3]) / (cycles - i), "roots", guess=out[-1] if out else guess)
+            if S is not None:
+                S = self.solver.sensitivity(state, d, S, (dgoal - S[:3]) / (cycles - i), "roots")
             out.append(d)
             state = d.xi_next
-        return out, state
+        return out, state, S
 
-    def plan(self, p: np.ndarray):
-        """(phase-A designs, phase-B designs, switch state, end state) for p = [W, phi_.1^M]."""
-        a1, s1 = self.leg(self.x0, p[:3], self.k1, None)
-        a2, sw = self.leg(s1, p[3:], self.k_a - self.k1, a1[-1] if a1 else None)
-        b, end = transfer(self.solver, sw, self.k_b, self.phi2_ref)
-        return a1 + a2, b, sw, end
+    def plan(self, p: np.ndarray, sens: bool = False):
+        """(phase-A designs, phase-B designs, switch state, end state, d end-shape/dp or None) for
+        p = [W, phi_.1^M]."""
+        n = self.solver.geom.n_shape
+        S = np.zeros((n, 6)) if sens else None
+        e = np.eye(6)
+        a1, s1, S = self.leg(self.x0, p[:3], self.k1, None, S, e[:3])
+        a2, sw, S = self.leg(s1, p[3:], self.k_a - self.k1, a1[-1] if a1 else None, S, e[3:])
+        b, end, S = _transfer(self.solver, sw, self.k_b, self.phi2_ref, S)
+        return a1 + a2, b, sw, end, S
 
-    def residual(self, p: np.ndarray, phi1_ref: np.ndarray):
-        A, B, sw, end = self.plan(p)
-        return phi1_ref - end[:3], (A, B, sw, end)
+    def residual(self, p: np.ndarray, phi1_ref: np.ndarray, sens: bool = False):
+        """r(p) = phi_.1^ref - end[:3], the plan, and (``sens``) dr/dp (3, 6), exact to the inner tolerance."""
+        A, B, sw, end, S = self.plan(p, sens)
+        return phi1_ref - end[:3], (A, B, sw, end), (None if S is None else -S[:3])
 
-    def trial(self, p: np.ndarray, phi1_ref: np.ndarray):
+    def trial(self, p: np.ndarray, phi1_ref: np.ndarray, sens: bool = False):
+        """:meth:`residual`, or an infinite residual where a cycle cannot be designed or, with ``sens``, where an
+        inner solve stopped short of its tolerance (there r(p) is not the smooth function whose derivative the
+        sensitivities give)."""
         try:
-            return self.residual(p, phi1_ref)
+            r, plan, J = self.residual(p, phi1_ref, sens)
         except DesignError:
-            return np.full(3, np.inf), None
+            return np.full(3, np.inf), None, None
+        if sens and not self.exact(plan):
+            return np.full(3, np.inf), plan, None
+        return r, plan, J
+
+    def exact(self, plan) -> bool:
+        """Every cycle of the plan solved to its inner tolerance (:data:`INNER_TOL`)."""
+        return all(d.residual < INNER_TOL for d in plan[0] + plan[1])
 
 
 def procedure2(
@@ -259,7 +325,7 @@ def procedure2(
     k_a: int | None = None,
     k_b: int | None = None,
     tol: float = 1e-9,
-    max_iter: int = 12,
+    max_iter: int = 40,
     progress: Callable[..., None] | None = None,
     cancel: Callable[[], bool] | None = None,
 ) -> Procedure2Result:
@@ -267,7 +333,10 @@ def procedure2(
     :func:`approach_cycles`, the same default as the command line: ``cycles // 6``, tuned on the paper's
     problem only) and ``k_b`` of M2 transfer (default: the rest; given, it overrides ``cycles``).
 
-    ``cancel()`` is read at every planning iteration (True raises :class:`~trident_cli.errors.Cancelled`).
+    Step 3's solve (:func:`_solve_switch`): at most ``max_iter`` trial plans (0: the first-order plan alone),
+    converged when the final root error is below ``tol``; ``plan["plan_converged"]`` says whether it was, and
+    ``plan["plan_stop"]`` why it stopped.  ``cancel()`` is read at every planning iteration (True raises
+    :class:`~trident_cli.errors.Cancelled`).
     """
     if geom.N != 2:
         raise ValueError("Procedure 2 is defined for two links per branch (phi_.1 and phi_.2)")
@@ -277,59 +346,117 @@ def procedure2(
     sharp = np.broadcast_to(np.asarray(phi2_sharp, dtype=float), (3,)).copy()
     target = np.asarray(target, dtype=float)
     x0 = np.asarray(xi0, dtype=float).copy()
-    # Steps 1-2 as the paper plans them, to first order: the first guess of phi_.1^M
-    M0, _ = first_order_plan(geom, x0, target, sharp, epsilon, k_a, k_b)
-    solver = _Solver(geom, epsilon, omega, 32)
-    probe = solver.solve(np.concatenate([M0, sharp, x0[n:]]), wrap(target[3:n] - sharp) / k_b, "hinges")
-    solver = _Solver(geom, epsilon, omega, max(16, choose_steps(geom, x0, probe.gait, CASE_BASE)))
-    planner = _Planner(solver, x0, k_a, k_b, target[3:n])
-    p, f, f_first, best = _solve_switch(planner, np.concatenate([0.5 * (x0[:3] + M0), M0]), target[:3], tol,
-                                        max_iter, progress, cancel)
+    planner, p0 = _first_plan(geom, x0, target, sharp, epsilon, omega, k_a, k_b)
+    sol = _solve_switch(planner, p0, target[:3], tol, max_iter, progress, cancel)
+    p, f, f_first, best = sol.p, sol.residual, sol.residual_first, sol.best
+    M0 = p0[3:]
     warnings: list[str] = []
-    if f >= tol:
-        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error): to first "
-                        "order each hinge is slaved to its root, so phi_.1^M steers the end only at O(eps^3)")
+    if not sol.converged:
+        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error; the planner "
+                        f"stopped: {sol.reason}): to first order each hinge is slaved to its root, so phi_.1^M "
+                        "steers the end only at O(eps^3)")
     A, B, sw, end = best
     schedule, dist = _replay(geom, x0, A + B, k_a, p[3:], sharp, target, end, progress)
     far = float(np.max(np.abs(wrap(sw[3:n] - sharp))))
     if far > 0.3:
         warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (M1 not reached)")
     plan = {"phi1_M_first_order": M0, "phi1_M": p[3:], "waypoint": p[:3], "switch_hinges": sw[3:n],
-            "switch_residual_first_order_plan": f_first, "switch_residual": f}
+            "switch_residual_first_order_plan": f_first, "switch_residual": f, "plan_converged": sol.converged,
+            "plan_stop": sol.reason, "plan_iterations": sol.iterations}
     return Procedure2Result(schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, plan)
 
 
-def _solve_switch(planner: _Planner, p: np.ndarray, phi1_ref: np.ndarray, tol: float, max_iter: int, progress,
-                  cancel):
-    """Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on M2, i.e.
-    the transfer from it lands on phi_ref (minimal-norm Gauss-Newton, difference Jacobian).
+def _first_plan(geom: Geometry, x0: np.ndarray, target: np.ndarray, sharp: np.ndarray, epsilon: float, omega: float,
+                k_a: int, k_b: int) -> tuple[_Planner, np.ndarray]:
+    """The planner of Procedure 2 and its first guess p0 = [waypoint, phi_.1^M] (Steps 1-2 as the paper plans
+    them, to first order; the waypoint half-way), with the step count that the transfer's first cycle needs."""
+    n = geom.n_shape
+    M0, _ = first_order_plan(geom, x0, target, sharp, epsilon, k_a, k_b)
+    solver = _Solver(geom, epsilon, omega, 32)
+    probe = solver.solve(np.concatenate([M0, sharp, x0[n:]]), wrap(target[3:n] - sharp) / k_b, "hinges")
+    solver = _Solver(geom, epsilon, omega, max(16, choose_steps(geom, x0, probe.gait, CASE_BASE)))
+    return _Planner(solver, x0, k_a, k_b, target[3:n]), np.concatenate([0.5 * (x0[:3] + M0), M0])
 
-    Returns (p, final residual, the first plan's residual, the best plan)."""
-    r, best = planner.residual(p, phi1_ref)
+
+#: the truncated SVD's relative rank cut of the switch's least squares: singular values below RANK_CUT times the
+#: largest are dropped (a fixed cut, so that the step does not depend on LAPACK's rounding-level rcond)
+RANK_CUT = 1e-8
+
+
+@dataclass
+class SwitchSolve:
+    """How Step 3's Levenberg-Marquardt solve ended (see :func:`_solve_switch`)."""
+
+    p: np.ndarray  #: [waypoint, phi_.1^M]
+    residual: float  #: max |r| of the best plan (the final root error)
+    residual_first: float  #: max |r| of the first-order plan
+    best: tuple  #: (phase-A designs, phase-B designs, switch state, end state) of the best plan
+    converged: bool  #: max |r| < tol
+    reason: str  #: why it stopped
+    iterations: int  #: plans tried after the first
+
+
+def _lm_step(J: np.ndarray, r: np.ndarray, mu: float) -> np.ndarray:
+    """The damped least-squares step argmin |r + J s|^2 + mu |s|^2, on the singular directions above the rank cut
+    (truncated SVD): s = -sum_i s_i / (s_i^2 + mu) (u_i . r) v_i."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > RANK_CUT * s[0] if s.size and s[0] > 0 else np.zeros(s.size, bool)
+    return -Vt[keep].T @ ((s[keep] / (s[keep] ** 2 + mu)) * (U[:, keep].T @ r))
+
+
+def _solve_switch(planner: _Planner, p: np.ndarray, phi1_ref: np.ndarray, tol: float, max_iter: int, progress,
+                  cancel) -> SwitchSolve:
+    """Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on M2, i.e.
+    the transfer from it lands on phi_ref: r(p) = phi_.1^ref - end[:3] = 0, 3 equations in 6 unknowns.
+
+    Levenberg-Marquardt (Nielsen's damping update) on |r|^2 with the exact Jacobian dr/dp
+    (:meth:`_Planner.residual`) and a truncated SVD (:data:`RANK_CUT`); a trial plan whose cycles are not all
+    solved exactly counts as a failed step.  Converged: max |r| < tol.  Otherwise it stops when it stalls (see
+    :func:`_stalled`) or after ``max_iter`` trial plans."""
+    r, best, J = planner.residual(p, phi1_ref, sens=max_iter > 0)
+    J = J if planner.exact(best) else None  # where an inner solve stopped short, r has no derivative here
     f = f_first = float(np.max(np.abs(r)))
-    for it in range(max_iter):
+    mu, nu = (1e-3 * float(np.max(np.sum(J * J, axis=0))) if J is not None else 0.0), 2.0
+    history = [f]  #: the best max |r| after each trial
+    it, reason = 0, "converged" if f < tol else "max_iter"
+    while max_iter > 0:
         check_cancel(cancel)
         if progress is not None:
-            progress(it, max_iter, "planning the switch onto M2 (Gauss-Newton)")
-        if f < tol:
+            progress(it, max_iter, "planning the switch onto M2 (Levenberg-Marquardt)")
+        reason = "converged" if f < tol else "max_iter" if it >= max_iter else _stalled(history, mu, J, r)
+        if reason:
             break
-        h = 1e-6
-        J = np.stack([(planner.trial(p + h * e, phi1_ref)[0] - r) / h for e in np.eye(6)], axis=1)
-        if not np.all(np.isfinite(J)):
-            break
-        step = np.linalg.lstsq(J, -r, rcond=None)[0]
-        lam = 1.0
-        while lam > 1e-3:
-            q = p + lam * step
-            rq, bq = planner.trial(q, phi1_ref)
-            fq = float(np.max(np.abs(rq)))
-            if np.all(np.isfinite(rq)) and fq < f:
-                break
-            lam *= 0.5
+        it += 1
+        step = _lm_step(J, r, mu)
+        rq, bq, Jq = planner.trial(p + step, phi1_ref, sens=True)
+        pred = float(r @ r - np.sum((r + J @ step) ** 2))  # the linear model's decrease of |r|^2
+        gain = float(r @ r - rq @ rq) / pred if Jq is not None and np.all(np.isfinite(rq)) and pred > 0 else -1.0
+        if gain > 1e-4 and np.all(np.isfinite(Jq)):
+            p, r, best, J = p + step, rq, bq, Jq
+            f = float(np.max(np.abs(r)))
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+            nu = 2.0
         else:
-            break
-        p, r, best, f = q, rq, bq, fq
-    return p, f, f_first, best
+            mu, nu = mu * nu, 2.0 * nu
+        history.append(f)
+    return SwitchSolve(p, f, f_first, best, reason == "converged", reason, it)
+
+
+def _stalled(history: list[float], mu: float, J: np.ndarray | None, r: np.ndarray) -> str:
+    """Why the switch's solve should stop short of its tolerance, or "" to go on: "no derivative" (the
+    first plan has none: an inner solve stopped short); "stationary" (|J^T r| below 1e-14 |r|: a least-squares
+    minimum that is not a solution); "no improving step" (damping beyond 1e12 |J|^2); "stalled" (the best max |r|
+    fell by less than 5 % over the last 10 trials: creeping along a kink of r, where an inner solve changes
+    branch or fails)."""
+    if J is None or not np.all(np.isfinite(J)):
+        return "no derivative"
+    if float(np.linalg.norm(J.T @ r)) <= 1e-14 * float(np.linalg.norm(r)):
+        return "stationary"
+    if mu > 1e12 * max(float(np.max(np.sum(J * J, axis=0))), 1e-300):
+        return "no improving step"
+    if len(history) > 10 and history[-1] > 0.95 * history[-11]:
+        return "stalled"
+    return ""
 
 
 def _replay(geom: Geometry, x0: np.ndarray, designs: list[CycleDesign], k_a: int, M: np.ndarray, sharp: np.ndarray,
@@ -518,8 +645,9 @@ def approach_cycles(given: int | None, cycles: int) -> int:
 
     Why a short approach: to first order the transfer retraces the approach's curve (see the module
     docstring), so what brings the end onto phi_ref is the O(eps^3) drift of the transfer's cycles near
-    phi_.2^#. Measured on the paper's problem (eps = 0.1, 120 cycles): an even split 60 + 60 ends 0.22 rad
-    off, 40 + 80 0.034 rad, 20 + 100 0.0017 rad, with the hinges still within 0.3 rad of phi_.2^# at the switch.
+    phi_.2^#. Measured on the paper's problem (eps = 0.1, 120 cycles): the plans of an even split 60 + 60
+    (0.006 rad off) and of 40 + 80 (0.12 rad) stall, that of 20 + 100 converges (~1e-12 rad), with the hinges
+    still within 0.3 rad of phi_.2^# at the switch.
     """
     if given is not None:
         return max(1, min(int(given), cycles - 1))
