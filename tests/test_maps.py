@@ -21,6 +21,13 @@ PAPER = Geometry()
 PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
 PAPER_XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 FIG5 = Gait.from_kappa(Kappa(0.5, 0.0, 0.0), 0.1, 1.0)
+#: the numerics companions: a pinned fixed point from the printed start and from one moved by a few ulps
+ULPS = {"as printed": 0.0, "ulps": 1e-14}
+
+
+def _moved(x: np.ndarray, start: str) -> np.ndarray:
+    """x moved by a few ulps (1e-14 relative, 1e-14 where an entry is 0) for the "ulps" start."""
+    return x + ULPS[start] * np.maximum(np.abs(x), 1.0) * np.resize([1, -2, 3, -1, 2, -3, 0, 0, 0], x.shape)
 ELLIPTIC_GEOM = Geometry(body_radius=1.0, link_length=2.0, wheel_offset=0.5)
 
 
@@ -197,8 +204,10 @@ def test_decoupling_other_branches_and_pose_unaffected():
 # the paper's gaits
 
 
-def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one():
-    xi0 = np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0])
+@pytest.mark.numerics
+@pytest.mark.parametrize("start", list(ULPS))
+def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one(start):
+    xi0 = _moved(np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0]), start)
     an = maps.analyze_gait(PAPER, xi0, FIG5, case=1)
     mu_at_pi, other = [], []
     for m in an.branch_maps:
@@ -218,9 +227,12 @@ def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one():
         assert m1.cls == "elliptic"
 
 
-def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi():
-    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
-    newton = sb.exact_periodic_orbit(PAPER, PAPER_XI0[:3], PAPER_GAIT, np.array([np.pi / 3, 0.0, -np.pi / 3]))
+@pytest.mark.numerics
+@pytest.mark.parametrize("start", list(ULPS))
+def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi(start):
+    xi0 = _moved(PAPER_XI0, start)
+    an = maps.analyze_gait(PAPER, xi0, PAPER_GAIT)
+    newton = sb.exact_periodic_orbit(PAPER, xi0[:3], PAPER_GAIT, np.array([np.pi / 3, 0.0, -np.pi / 3]))
     assert newton.converged
     att = an.attracting_cycle
     assert att is not None and att.stable
@@ -233,10 +245,10 @@ def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi():
     assert len(an.exact_cycles) == 8 and sum(c.stable for c in an.exact_cycles) == 1
     # every orbit is a fixed point of the general integrator's hinge map
     for c in an.exact_cycles:
-        x = np.r_[PAPER_XI0[:3], c.hinge, 0.0, 0.0, 0.0]
+        x = np.r_[xi0[:3], c.hinge, 0.0, 0.0, 0.0]
         np.testing.assert_allclose(wrap(general_cycle(PAPER, x, PAPER_GAIT, 2)[3:6] - c.hinge), 0, atol=1e-10)
     np.testing.assert_allclose(an.displacement_per_cycle, newton.displacement_per_cycle, atol=1e-10)
-    assert an.margin_min == pytest.approx(loop_min_margin(PAPER, PAPER_XI0, PAPER_GAIT)[0], rel=1e-5)
+    assert an.margin_min == pytest.approx(loop_min_margin(PAPER, xi0, PAPER_GAIT)[0], rel=1e-5)
     d = an.as_dict()
     assert set(d["exact_cycles"][0]) >= {"hinge", "multipliers", "multipliers_abs", "stable"}
     assert set(d["branch_maps"][0]) >= {"class", "fixed_points", "multipliers", "rotation_number"}

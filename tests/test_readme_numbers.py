@@ -47,6 +47,10 @@ SEED = 20240611  # the suite's per-test seed (conftest.rng), so the random state
 
 #: the paper's reshape problem (Sec. V-C)
 RESHAPE_XI0 = np.array([-0.7, -1.0, -0.8, 2.2, 2.3, 2.2, 0.0, 0.0, 0.0])
+#: the start moved by a few ulps (1e-14 relative): the ``numerics`` companions' perturbation, what another
+#: machine's rounding does
+RESHAPE_XI0_ULPS = RESHAPE_XI0 * (1 + 1e-14 * np.array([1, -2, 3, -1, 2, -3, 0, 0, 0]))
+numerics = pytest.mark.numerics
 
 
 def half_unit(printed: str) -> float:
@@ -260,14 +264,27 @@ EPS_TABLE = {  # the README's table: eps -> (first-order phi22*, exact phi22, ma
 }
 
 
-@pytest.fixture(scope="module")
-def eps_rows():
+def _ulps(x: np.ndarray) -> np.ndarray:
+    """x moved by a few ulps (1e-14 relative, 1e-14 where an entry is 0; alternating signs): what another
+    machine's rounding does."""
+    x = np.asarray(x, dtype=float)
+    return x + 1e-14 * np.maximum(np.abs(x), 1.0) * np.resize([1, -2, 3, -1, 2, -3], x.shape)
+
+
+#: the numerics companions: each pinned number of an iterative solver from the printed start and from a start
+#: moved by a few ulps, against the same printed digits
+STARTS = ["as printed", "ulps"]
+
+
+@pytest.fixture(scope="module", params=STARTS)
+def eps_rows(request):
     rows = {}
+    phi1 = PHI1 if request.param == "as printed" else _ulps(PHI1)
     for eps in EPS_TABLE:
         g = Gait(PAPER.K1, PAPER.K2, eps, 1.0)
-        eqs = sb.first_order_equilibria(PAPER_GEOMETRY, PHI1, g, 2)
+        eqs = sb.first_order_equilibria(PAPER_GEOMETRY, phi1, g, 2)
         st = sb.nearest_stable(eqs, np.zeros(3))
-        orb = sb.exact_periodic_orbit(PAPER_GEOMETRY, PHI1, g, st.hinge)
+        orb = sb.exact_periodic_orbit(PAPER_GEOMETRY, phi1, g, st.hinge)
         assert orb.converged
         diff = float(np.max(np.abs(wrap(orb.hinge - st.hinge))))
         rows[eps] = (st, orb, (st.hinge[1], orb.hinge[1], diff, diff / eps, st.spectral_radius,
@@ -275,6 +292,7 @@ def eps_rows():
     return rows
 
 
+@numerics
 def test_rho_0_9129(eps_rows):
     """README, Limit cycles: "[pi/3, 0, -pi/3] is the only stable one (rho = 0.9129)" (tests/test_stability.py
     asserts only rho < 1)."""
@@ -283,6 +301,7 @@ def test_rho_0_9129(eps_rows):
     assert_printed(st.spectral_radius, "0.9129")
 
 
+@numerics
 @pytest.mark.parametrize("eps", list(EPS_TABLE))
 def test_eps_table_row(eps, eps_rows):
     """README, Limit cycles, the table "eps | first-order phi22* | exact phi22 | max difference | difference / eps |
@@ -293,6 +312,7 @@ def test_eps_table_row(eps, eps_rows):
         assert abs(v - float(p)) <= half_unit(p) + 1e-15, (eps, name, v, p)
 
 
+@numerics
 def test_exact_multipliers_0_8948_0_9070_0_9407(eps_rows):
     """The exact orbit's Floquet multipliers of the literal paper gait at eps = 0.2, 0.8948 / 0.9070 / 0.9407 (the
     paper numbers of issue 8's brief; the README's table prints the largest, 0.94066), by the README's route
@@ -303,12 +323,23 @@ def test_exact_multipliers_0_8948_0_9070_0_9407(eps_rows):
         assert_printed(v, p)
 
 
-def test_exact_orbits_of_the_literal_and_the_centred_default():
+def _scenario_from(name: str, start: str):
+    """A shipped scenario, its initial shape moved by a few ulps for the "ulps" start."""
+    sc = load_scenario(SCEN / name)
+    if start == "ulps":
+        sc = sc.model_copy(deep=True)
+        sc.initial.shape = [float(v) for v in _ulps(sc.xi0()[:6])]
+    return sc
+
+
+@numerics
+@pytest.mark.parametrize("start", STARTS)
+def test_exact_orbits_of_the_literal_and_the_centred_default(start):
     """README, Translation: "its exact orbit (the default trident analyze: hinges [0.990, -0.056, -1.052],
     |multipliers| 0.906-0.917) lies much closer to the first-order [pi/3, 0, -pi/3] than the literal run's [1.027,
     0.282, -1.012]", by ``run_analyze`` of the two shipped Fig. 3 scenarios."""
-    cen = runs.run_analyze(load_scenario(SCEN / "paper_fig3_translation.toml")).exact_cycle
-    lit = runs.run_analyze(load_scenario(SCEN / "paper_fig3_literal.toml")).exact_cycle
+    cen = runs.run_analyze(_scenario_from("paper_fig3_translation.toml", start)).exact_cycle
+    lit = runs.run_analyze(_scenario_from("paper_fig3_literal.toml", start)).exact_cycle
     assert cen is not None and lit is not None and cen.converged and lit.converged
     for v, p in zip(cen.hinge, ("0.990", "-0.056", "-1.052")):
         assert_printed(v, p)
@@ -335,24 +366,29 @@ def test_first_order_kappa_about_9_degrees_off():
     assert_printed(_angle_deg(meas[:2], [1.0, 0.0]), "9")
 
 
-def test_designed_displacement_equals_request_to_1e_11():
+@numerics
+@pytest.mark.parametrize("start", STARTS)
+def test_designed_displacement_equals_request_to_1e_11(start):
     """README, Translation: "the measured displacement per cycle equals the request to ~1e-11" (the requests of
     tests/test_translate.py, which asserts 1 degree / 2 % / 1e-4), measured by the simulator at its own step count."""
+    xi0 = PAPER_XI0 if start == "as printed" else _ulps(PAPER_XI0)
     worst = 0.0
     for request in ([0.02, 0.0], [0.0, 0.02], [-0.01, 0.015], [0.01, 0.01, 0.003]):
         req = np.zeros(3)
         req[: len(request)] = request
-        d = tr.design(PAPER_GEOMETRY, PAPER_XI0, req, 0.1)
+        d = tr.design(PAPER_GEOMETRY, xi0, req, 0.1)
         assert d.converged
-        meas = S.simulate(PAPER_GEOMETRY, PAPER_XI0, d.gait, 1, 2, route="general").poincare[1, 6:] - PAPER_XI0[6:]
+        meas = S.simulate(PAPER_GEOMETRY, xi0, d.gait, 1, 2, route="general").poincare[1, 6:] - xi0[6:]
         worst = max(worst, float(np.max(np.abs(meas - req))))
     assert_order(worst, 1e-11)
 
 
-def test_goal_mode_reaches_to_1e_12_in_ceil_cycles():
+@numerics
+@pytest.mark.parametrize("start", STARTS)
+def test_goal_mode_reaches_to_1e_12_in_ceil_cycles(start):
     """README, Translation: "The goal mode ... reaches the goal to ~1e-12 in ceil(distance / max_step) cycles"
     (tests/test_translate.py asserts 1e-3 and a cycle range), on the shipped ``translate_goal.toml``."""
-    sc = load_scenario(SCEN / "translate_goal.toml")
+    sc = _scenario_from("translate_goal.toml", start)
     run = runs.run_translate(sc)
     assert run.status == "ok" and run.reached
     goal = np.array(sc.translate.goal, dtype=float)
@@ -421,14 +457,7 @@ def test_literal_run_ends_at_the_wide_arc():
 # "Reshaping": the exact method
 
 
-def test_exact_reshape_3e_10_in_16_cycles():
-    """README, Reshaping, exact method: "blocks of 4 cycles ... an intermediate target at most 0.6 rad away per
-    joint ... The paper's problem (phi0 = [-0.7, -1, -0.8, 2.2, 2.3, 2.2] -> 0) reaches 3e-10 rad in 16 cycles"
-    (tests/test_reshape.py asserts <= 1e-3 in <= 300 cycles), by the shipped ``reshape_exact.toml``, the final
-    error as the simulator measures it."""
-    sc = load_scenario(SCEN / "reshape_exact.toml")
-    np.testing.assert_array_equal(sc.xi0(), RESHAPE_XI0)
-    run = runs.run_reshape(sc)
+def _assert_exact_reshape_3e_10(run) -> None:
     assert run.status == "ok" and run.method == "exact"
     assert len(run.schedule) == 16
     assert_one_digit(run.final_shape_error, 3e-10)
@@ -438,34 +467,73 @@ def test_exact_reshape_3e_10_in_16_cycles():
     assert_order(run.pose_drift, 1e-13)
 
 
+@numerics
+def test_exact_reshape_3e_10_in_16_cycles():
+    """README, Reshaping, exact method: "blocks of 4 cycles ... an intermediate target at most 0.6 rad away per
+    joint ... The paper's problem (phi0 = [-0.7, -1, -0.8, 2.2, 2.3, 2.2] -> 0) reaches 3e-10 rad in 16 cycles"
+    (tests/test_reshape.py asserts <= 1e-3 in <= 300 cycles), by the shipped ``reshape_exact.toml``, the final
+    error as the simulator measures it."""
+    sc = load_scenario(SCEN / "reshape_exact.toml")
+    np.testing.assert_array_equal(sc.xi0(), RESHAPE_XI0)
+    _assert_exact_reshape_3e_10(runs.run_reshape(sc))
+
+
+@numerics
+def test_exact_reshape_3e_10_in_16_cycles_survives_ulps():
+    """The same README number from a start moved by a few ulps."""
+    sc = load_scenario(SCEN / "reshape_exact.toml").model_copy(deep=True)
+    sc.initial.shape = [float(v) for v in RESHAPE_XI0_ULPS[:6]]
+    assert 0 < np.max(np.abs(sc.xi0() - RESHAPE_XI0)) < 1e-13
+    _assert_exact_reshape_3e_10(runs.run_reshape(sc))
+
+
 # ---------------------------------------------------------------------------------------------
 # "Reshaping": Procedure 2 on the paper's problem (the default 20 + 100 split; one run, ~15 s)
 
 
+def _p2_scenario(xi0: np.ndarray):
+    sc = load_scenario(SCEN / "paper_fig6_8_reshape.toml").model_copy(deep=True)
+    sc.initial.shape = [float(v) for v in xi0[:6]]
+    assert (sc.gait.epsilon, sc.gait.cycles, sc.reshape.hinge_vicinity) == (0.1, 120, -2.7)
+    return sc
+
+
 @pytest.fixture(scope="module")
 def p2_default():
-    sc = load_scenario(SCEN / "paper_fig6_8_reshape.toml")
-    np.testing.assert_array_equal(sc.xi0(), RESHAPE_XI0)
-    assert (sc.gait.epsilon, sc.gait.cycles, sc.reshape.hinge_vicinity) == (0.1, 120, -2.7)
-    return runs.run_reshape(sc)
+    np.testing.assert_array_equal(load_scenario(SCEN / "paper_fig6_8_reshape.toml").xi0(), RESHAPE_XI0)
+    return runs.run_reshape(_p2_scenario(RESHAPE_XI0))
 
 
-def test_procedure2_final_error_0_0017(p2_default):
-    """README, Reshaping: "Measured on the paper's problem (120 cycles, eps = 0.1, phi_.2^# = -2.7): final error
-    0.0017 rad with the default 20 + 100 split (the hinges at the switch -2.61, -2.46, -2.83 ...; the hinges end
-    on phi_.2^ref to 1e-11 ...)" and the table's 20 + 100 column: 0.0017 exact plan, 0.29 with the paper's
-    first-order phi_.1^M (tests/test_reshape.py asserts <= 5e-3 and "within 0.3")."""
-    run = p2_default
+@pytest.fixture(scope="module")
+def p2_default_ulps():
+    return runs.run_reshape(_p2_scenario(RESHAPE_XI0_ULPS))
+
+
+def _assert_p2_default(run) -> None:
     assert run.method == "paper" and run.phases == {"M1 approach": 0, "M2 transfer": 20}
-    # Commands: "the default paper problem ends 0.0017 rad off against the tolerance 1e-3, so trident reshape with
-    # no file exits 1 and says so"
-    assert run.status == "not_reached" and run.sc.reshape.tolerance == 1e-3
+    # Commands: "the default paper problem ends on the target (1e-12 rad) against the tolerance 1e-3, so trident
+    # reshape with no file exits 0"
+    assert run.status == "ok" and run.sc.reshape.tolerance == 1e-3 and run.plan["plan_converged"] is True
     P = run.result.poincare
-    assert_printed(run.final_shape_error, "0.0017")
+    assert_order(run.final_shape_error, 1e-12)
     for v, p in zip(P[20, 3:6], ("-2.61", "-2.46", "-2.83")):
         assert_printed(v, p)
-    assert_order(np.max(np.abs(wrap(P[-1, 3:6] - run.target[3:6]))), 1e-11)
+    assert_order(np.max(np.abs(wrap(P[-1, 3:6] - run.target[3:6]))), 1e-12)
     assert_printed(run.plan["switch_residual_first_order_plan"], "0.29")
+
+
+@numerics
+def test_procedure2_final_error_1e_12(p2_default):
+    """README, Reshaping: "Measured on the paper's problem (120 cycles, eps = 0.1, phi_.2^# = -2.7): final error
+    ~1e-12 rad with the default 20 + 100 split (the plan converged; the hinges at the switch -2.61, -2.46, -2.83
+    ...; the hinges end on phi_.2^ref to 1e-12 ...)" and the table's 20 + 100 column: 0.29 with the paper's
+    first-order phi_.1^M (tests/test_reshape.py asserts the simulated run ends within 1e-8)."""
+    _assert_p2_default(p2_default)
+
+
+@numerics
+def test_procedure2_final_error_1e_12_survives_ulps(p2_default_ulps):
+    _assert_p2_default(p2_default_ulps)
 
 
 def test_procedure2_pose_drift_1e_13(p2_default):
@@ -474,25 +542,47 @@ def test_procedure2_pose_drift_1e_13(p2_default):
     assert_order(p2_default.pose_drift, 1e-13)
 
 
-@pytest.mark.parametrize("k_a,k_b,printed", [(60, 60, "0.31"), (40, 80, "0.24"), (30, 90, "0.24"), (30, 120, "0.27"),
-                                             (40, 160, "0.28")])
-def test_procedure2_first_order_plan_row(k_a, k_b, printed):
-    """README, Reshaping, the table's row "same plan with the paper's first-order phi_.1^M" (20 + 100 is in
-    test_procedure2_final_error_0_0017): the first-order plan alone is cheap (procedure2 with no Gauss-Newton
-    iteration of the switch, ~1 s), its final error as the simulator measures it."""
-    r = reshape.procedure2(PAPER_GEOMETRY, RESHAPE_XI0, np.zeros(6), -2.7, 0.1, 1.0, cycles=k_a + k_b, k_a=k_a,
+FIRST_ORDER_ROWS = [(60, 60, "0.31"), (40, 80, "0.24"), (30, 90, "0.24"), (30, 120, "0.27"), (40, 160, "0.28")]
+
+
+def _assert_first_order_row(xi0, k_a, k_b, printed) -> None:
+    r = reshape.procedure2(PAPER_GEOMETRY, xi0, np.zeros(6), -2.7, 0.1, 1.0, cycles=k_a + k_b, k_a=k_a,
                            k_b=k_b, max_iter=0)
-    res = S.simulate(PAPER_GEOMETRY, RESHAPE_XI0, r.schedule, case=1)
+    res = S.simulate(PAPER_GEOMETRY, xi0, r.schedule, case=1)
     err = float(np.max(np.abs(wrap(res.xi_end[:6]))))
     assert err == pytest.approx(r.plan["switch_residual_first_order_plan"], abs=1e-8)
     assert_printed(err, printed)
 
 
-def test_procedure2_first_order_plan_at_minus_2_9_is_627_rad_off():
+@numerics
+@pytest.mark.parametrize("k_a,k_b,printed", FIRST_ORDER_ROWS)
+def test_procedure2_first_order_plan_row(k_a, k_b, printed):
+    """README, Reshaping, the table's row "same plan with the paper's first-order phi_.1^M" (20 + 100 is in
+    test_procedure2_final_error_1e_12): the first-order plan alone is cheap (procedure2 with no iteration of
+    the switch, ~1 s), its final error as the simulator measures it."""
+    _assert_first_order_row(RESHAPE_XI0, k_a, k_b, printed)
+
+
+@numerics
+@pytest.mark.parametrize("k_a,k_b,printed", FIRST_ORDER_ROWS)
+def test_procedure2_first_order_plan_row_survives_ulps(k_a, k_b, printed):
+    _assert_first_order_row(RESHAPE_XI0_ULPS, k_a, k_b, printed)
+
+
+def _assert_first_order_at_minus_2_9(xi0) -> None:
+    r = reshape.procedure2(PAPER_GEOMETRY, xi0, np.zeros(6), -2.9, 0.1, 1.0, cycles=120, max_iter=0)
+    assert_printed(r.plan["switch_residual_first_order_plan"], "3.2")
+
+
+@numerics
+def test_procedure2_first_order_plan_at_minus_2_9_is_3_rad_off():
     """README, Reshaping: "phi_.2^# closer to -pi makes the transfer's first cycles need enormous loops (at -2.9,
-    with the default split, the first-order plan ends 627 rad off)": the paper's problem, 120 cycles, the default
-    split, the first-order plan
-    alone (procedure2 with no Gauss-Newton iteration of the switch); "off" is the unwrapped root error at the end
-    (the plan's own residual: the wrapped shape error is 2.48 rad)."""
-    r = reshape.procedure2(PAPER_GEOMETRY, RESHAPE_XI0, np.zeros(6), -2.9, 0.1, 1.0, cycles=120, max_iter=0)
-    assert r.plan["switch_residual_first_order_plan"] == pytest.approx(627.0, abs=0.5)
+    with the default split, some of them cannot be solved and the first-order plan ends 3.2 rad off)": the
+    paper's problem, 120 cycles, the default split, the first-order plan alone (procedure2 with no iteration of
+    the switch); "off" is the unwrapped root error at the end (the plan's own residual)."""
+    _assert_first_order_at_minus_2_9(RESHAPE_XI0)
+
+
+@numerics
+def test_procedure2_first_order_plan_at_minus_2_9_survives_ulps():
+    _assert_first_order_at_minus_2_9(RESHAPE_XI0_ULPS)
