@@ -589,6 +589,7 @@ def test_fold_functions_numpy_and_compiled_twins_agree(rng):
     for c, a in [(0.3, 0.2), (np.pi - 0.1, 0.3), (np.pi, 0.05), (0.1, 3.0), (2.0, 1.5)]:
         s = maps._wrap(c + a * np.sin(t) - np.pi)
         assert maps.fold_min_periodic(s) == pytest.approx(k.fold_min_periodic(s), abs=1e-15)
+    assert maps.FOLD_STEPS == k.FOLD_STEPS == k.STEP_LADDER[k.FOLD_RUNG]
     np.testing.assert_allclose(maps.fold_distance([np.pi, -np.pi, 0.0, 3.0, -7.0]),
                                [0.0, 0.0, np.pi, np.pi - 3.0, np.pi - abs(wrap(-7.0))], atol=1e-15)
 

@@ -887,8 +887,16 @@ def test_link_width_axis_sets_the_fold_margin_and_nothing_else(tmp_path):
     a width beyond the link length is an invalid row that names the key."""
     from trident_cli.geometry import collision_angle
 
+    from trident_cli.record import write_atlas_recording
+
     spec = sweep.load_sweep(write(tmp_path, FOLD))
-    t = sweep.evaluate_chunk(spec.points(0, spec.n_points)).to_pydict()
+    table = sweep.evaluate_chunk(spec.points(0, spec.n_points))
+    t = table.to_pydict()
+    info = sweep.spec_info(spec)
+    info["summary"] = sweep.atlas_summary(table, info)
+    assert [g["fold_margin"] for g in info["summary"]["groups"] if g["ok"]] == [[0.0, 0.0], [np.arcsin(0.2)] * 2]
+    ents = _entities(write_atlas_recording(tmp_path / "fold.rrd", table, info))
+    assert {"/atlas/robot.link_width_0.2/fold/folded", "/atlas/robot.link_width_0.2/fold/points"} <= ents
     w = np.array(t["robot.link_width"])
     st = np.array(t["status"])
     assert set(st[w == 2.5]) == {"invalid"} and all("link_width" in m for m in np.array(t["message"])[w == 2.5])

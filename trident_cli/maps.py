@@ -70,6 +70,10 @@ Public API (results are dataclasses with ``as_dict()``):
 * :func:`analyze_batch` (body_radius, link_length, wheel_offset, xi0, K1, K2, epsilon, omega, *, case=2,
   threshold=1e-3, chunks=None) -> :class:`BatchAnalysis` (numba ``prange`` over chunks of points)
 * :class:`MapsUnavailable` for N != 2.
+* the fold, pure functions of arrays (any route can call them): :func:`fold_distance` (phi) = pi - |phi|,
+  :func:`fold_distance_along` (Ys, phi) its least value along a cycle from the step-end matrices,
+  :func:`fold_min_periodic` (s) the least |s| of periodic samples; "folded" compares that least value
+  with the robot's fold margin (:func:`trident_cli.geometry.collision_angle`, from ``robot.link_width``).
 
 Beyond the three classes, a map equal to +-I within :data:`PARABOLIC_TOL` is "identity" (every point
 fixed), and a status "unresolved" (code 3) marks a loop so close to a singular posture that the maps
@@ -161,12 +165,17 @@ def fold_min_periodic(s) -> float:
     return float(min(np.min(np.abs(s)), np.min(np.abs(sv))))
 
 
+#: Least steps per cycle to sample the fold at (the kernels' FOLD_STEPS): the parabolic refinement's error
+#: is O(h^3), about 1e-3 rad at 12 steps and below 1e-5 at 96 (tests/test_maps.py, against a dense run).
+FOLD_STEPS = 96
+
+
 def fold_distance_along(Ys, phi) -> float:
     """The least fold distance along one cycle of the hinge orbit through ``phi`` at t = 0: the
     step propagators' products ``Ys`` (n+1, 2, 2) (Ys[0] = I, Ys[k] = the fundamental matrix of (M1)'s
     linearisation at the k-th of n equal steps, Ys[n] the one-cycle Mobius matrix) applied to the
     vector (sin phi/2, cos phi/2), then :func:`fold_min_periodic`.  For a fixed point of the map the
-    samples are periodic (Ys[n] maps the vector to a multiple of itself)."""
+    samples are periodic (Ys[n] maps the vector to a multiple of itself).  Pass n >= :data:`FOLD_STEPS`."""
     Ys = np.asarray(Ys, dtype=float)
     return fold_min_periodic(_fold_offset(Ys[:-1], float(phi)))
 
