@@ -27,12 +27,12 @@ from .simulate import loop_min_margin
 from .stability import (
     Equilibrium,
     PeriodicOrbit,
-    exact_periodic_orbit,
     exact_unavailable_reason,
     MAX_N_EQUILIBRIA,
     first_order_equilibria,
     hinge_warnings,
     nearest_stable,
+    periodic_orbit,
 )
 
 
@@ -160,7 +160,7 @@ def analyze_gait(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, *, name
         if near is None:
             reason = "no stable first-order equilibrium to start Newton's method from"
         else:
-            orbit = exact_periodic_orbit(geom, start[:3], gait, near.hinge)
+            orbit = periodic_orbit(geom, start[:3], gait, near.hinge)
             if not orbit.converged:
                 reason, orbit = orbit.message, None
             else:

@@ -319,9 +319,24 @@ def _state(geom: Geometry, xi0) -> np.ndarray:
     return xi0
 
 
-def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float) -> np.ndarray:
-    """One compiled call (see :func:`trident_cli._maps_kernels.case2_flat` for the layout)."""
-    k = _k()
+def _layout():
+    """The output layout (the O_* offsets, equal in both routes: the tests check it), without numba."""
+    from . import _maps_numpy
+
+    return _maps_numpy
+
+
+#: The routes of one gait's analysis: "numpy" (no compilation: single runs) or "compiled" (the numba kernel
+#: that the batches use; the tests hold the two to each other).
+ROUTES = ("numpy", "compiled")
+
+
+def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float, route: str = "numpy") -> np.ndarray:
+    """One gait's analysis as one flat vector (see :func:`trident_cli._maps_kernels.case2_flat` for the
+    layout): by numpy (single runs: nothing to compile) or by the compiled kernel."""
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
+    k = _layout()
     par = np.empty(k.N_PAR)
     par[0:3] = xi0[0:3]
     par[3:6] = gait.K1
@@ -330,8 +345,10 @@ def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float) -
                  CYCLE_TOL, PARABOLIC_TOL)
     par[17:20] = xi0[3:6]
     par[k.P_TH0] = xi0[8]
+    if route == "numpy":
+        return k.case2_flat(par)
     out = np.empty(k.N_OUT)
-    k.case2_flat(par, out)
+    _k().case2_flat(par, out)
     return out
 
 
@@ -345,7 +362,7 @@ def _mobius(M: np.ndarray, cls: int, fp: np.ndarray, mult: np.ndarray, lam: np.n
 
 
 def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
-    k = _CACHE["k"]
+    k = _layout()
     M = out[k.O_M : k.O_M + 12].reshape(3, 2, 2)
     fp = out[k.O_FP : k.O_FP + 6].reshape(3, 2)
     mu = out[k.O_MULT : k.O_MULT + 6].reshape(3, 2)
@@ -363,7 +380,7 @@ def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
 
 
 def _first_order_summary(out: np.ndarray) -> FirstOrderSummary:
-    k = _CACHE["k"]
+    k = _layout()
     fo_r = out[k.O_FOR : k.O_FOR + 6].reshape(3, 2)
     fo_s = out[k.O_FOS : k.O_FOS + 6].reshape(3, 2)
     pick = out[k.O_FOP : k.O_FOP + 3]
@@ -393,7 +410,7 @@ def pose_step(geom: Geometry, phi1, gait: Gait, *, threshold: float = 1e-3) -> n
     out = _case2_flat(geom, xi0, gait, threshold)
     if out[0] != 0.0:
         raise ValueError(f"no pose step: the gait's root loop is {STATUS_NAMES[int(out[0])]} (margin {out[1]:.3e})")
-    k = _CACHE["k"]
+    k = _layout()
     return out[k.O_SE2 : k.O_SE2 + 9].reshape(3, 3).copy()
 
 
@@ -402,11 +419,13 @@ def exact_cycles(geom: Geometry, xi0, gait: Gait, *, threshold: float = 1e-3) ->
     return analyze_gait(geom, xi0, gait, 2, threshold=threshold).exact_cycles
 
 
-def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3) -> GaitAnalysis:
+def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3,
+                 route: str = "numpy") -> GaitAnalysis:
     """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitAnalysis`).
 
     Raises :class:`MapsUnavailable` for N != 2.  A Case-2 root loop whose singularity margin falls to
-    ``threshold`` gives status "singular" (with the margin and when), and no maps.
+    ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``route`` (Case 2):
+    "numpy" (the default: nothing to compile) or "compiled" (the batches' kernel; the same numbers).
     """
     _require_two_links(geom)
     xi0 = _state(geom, xi0)
@@ -414,7 +433,7 @@ def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: f
         return _analyze_case1(geom, xi0, gait)
     if case != 2:
         raise ValueError(f"case must be 1 or 2, got {case!r}")
-    out = _case2_flat(geom, xi0, gait, threshold)
+    out = _case2_flat(geom, xi0, gait, threshold, route)
     if out[0] != 0.0:
         status = STATUS_NAMES[int(out[0])]
         if status == "singular":

@@ -29,7 +29,7 @@ from .gait import Gait, area_rule, lead_in
 from .geometry import wrap
 from .kinematics import CASE_BASE, CASE_ROOT
 from .simulate import SimulationResult, concatenate, simulate
-from .stability import Equilibrium, PeriodicOrbit, exact_periodic_orbit, first_order_equilibria, hinge_warnings
+from .stability import Equilibrium, PeriodicOrbit, first_order_equilibria, hinge_warnings, periodic_orbit
 from .stability import nearest_stable
 
 Progress = Callable[..., None]
@@ -611,7 +611,7 @@ def _exact_orbit(geom, xi: np.ndarray, g: Gait, eqs: list[Equilibrium], warnings
     near = nearest_stable(eqs, xi[3 : geom.n_shape]) if geom.N >= 2 else None
     if near is None:
         return None
-    orbit = exact_periodic_orbit(geom, xi[:3], g, near.hinge)
+    orbit = periodic_orbit(geom, xi[:3], g, near.hinge)
     if not orbit.converged:
         warnings.append("the exact hinge periodic orbit was not found: " + orbit.message)
         return None

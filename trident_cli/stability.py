@@ -357,6 +357,43 @@ def exact_periodic_orbit(
     return PeriodicOrbit(converged, wrap(h), mult, J, res, it, x[geom.n_shape:], msg)
 
 
+def periodic_orbit(geom: Geometry, phi1: np.ndarray, gait: Gait, hinge_guess: np.ndarray, *,
+                   threshold: float = 0.0) -> PeriodicOrbit:
+    """The exact periodic orbit of the hinges (Case 2) nearest ``hinge_guess``.
+
+    Two links per branch: from the closed-form maps (:func:`maps_periodic_orbit`: every orbit is a
+    combination of the branches' fixed points, no Newton steps, nothing compiled); otherwise, or where the
+    maps are not resolved, by Newton shooting (:func:`exact_periodic_orbit`, which the tests hold the maps
+    to, to 1e-9)."""
+    orbit = maps_periodic_orbit(geom, phi1, gait, hinge_guess, threshold=threshold) if geom.N == 2 else None
+    return orbit if orbit is not None else exact_periodic_orbit(geom, phi1, gait, hinge_guess)
+
+
+def maps_periodic_orbit(geom: Geometry, phi1: np.ndarray, gait: Gait, hinge_guess: np.ndarray, *,
+                        threshold: float = 0.0) -> PeriodicOrbit | None:
+    """The exact orbit of the closed-form maps (:mod:`trident_cli.maps`) nearest ``hinge_guess`` (on the
+    torus; Newton from the guess converges to it), as a :class:`PeriodicOrbit`: the multipliers are the
+    maps' derivatives at their fixed points (real: the hinges decouple), the monodromy their diagonal, the
+    residual |P(h) - h| of the maps themselves, ``iterations`` 0.  None when there are no maps or no orbit."""
+    from . import maps
+
+    xi0 = np.concatenate([np.asarray(phi1, dtype=float), np.zeros(6)])
+    try:
+        a = maps.analyze_gait(geom, xi0, gait, CASE_ROOT, threshold=threshold)
+    except maps.MapsUnavailable:
+        return None
+    if a.status != "ok" or a.cycle_hinges.shape[0] == 0:
+        return None
+    guess = np.asarray(hinge_guess, dtype=float)
+    i = int(np.argmin([np.linalg.norm(wrap(h - guess)) for h in a.cycle_hinges]))
+    h, mu = a.cycle_hinges[i].copy(), a.cycle_multipliers[i].copy()
+    after = np.array([m.apply(h[b])[()] for b, m in enumerate(a.branch_maps)])
+    res = float(np.max(np.abs(wrap(after - h))))
+    # xi0's pose is 0: the displacement is the body-frame SE(2) step, as Newton's end state from pose 0
+    return PeriodicOrbit(True, wrap(h), mu.astype(complex), np.diag(mu), res, 0,
+                         np.array(a.displacement_per_cycle, dtype=float), f"from the closed-form maps (orbit {i + 1} of {a.cycle_hinges.shape[0]}), residual {res:.1e}")
+
+
 def exact_unavailable_reason(case: int) -> str | None:
     """Why the exact periodic orbit is not defined for a case, or None when it is."""
     if case == CASE_BASE:

@@ -87,10 +87,23 @@ class CycleStart:
 
 def start_of_cycles(geom: Geometry, xi: np.ndarray, gait: Gait, centered: bool, threshold: float,
                     t0: float = 0.0) -> CycleStart:
-    """Run the lead-in of a centred gait (see :func:`trident_cli.gait.lead_in`), or nothing."""
+    """Run the lead-in of a centred gait (see :func:`trident_cli.gait.lead_in`), or nothing.
+
+    The lead-in is the gait (K1' = -K1/2, K2' = 0) for half a cycle, a Case-2 problem with known coefficients:
+    two links per branch, it comes from the same fundamental solutions as the cycles
+    (:func:`trident_cli.closed_form.simulate_span`, nothing to compile); otherwise, or where those are not
+    resolved, from adaptive DOP853 (:func:`trident_cli.simulate.simulate_input`)."""
     if not centered:
         return CycleStart(np.asarray(xi, dtype=float), None)
     g, duration = lead_in(gait)
+    if geom.N == 2:
+        from .. import closed_form, maps
+
+        try:
+            res = closed_form.simulate_span(geom, xi, g, duration, threshold=threshold, t0=t0)
+            return CycleStart(res.xi_end, res)
+        except maps.MapsUnavailable:
+            pass
     res = simulate_input(geom, xi, lambda t: g.input(t - t0), (t0, t0 + duration), CASE_ROOT, threshold=threshold,
                          rtol=1e-12, atol=1e-13)
     return CycleStart(res.xi_end, res)
