@@ -831,7 +831,10 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
 
 def main() -> None:
     """The console script: handlers for SIGINT and SIGTERM, then the commands."""
+    from . import compile_notice
+
     _signals.install()
+    compile_notice.set_hook(lambda line: typer.echo(line, err=True))  # once, before a first compilation
     app()
 
 

@@ -110,6 +110,9 @@ def _k():
     """The compiled kernels (imported on first use: numba is heavy to import)."""
     k = _CACHE.get("k")
     if k is None:
+        from . import compile_notice
+
+        compile_notice.before_loading("_maps_kernels")
         from . import _maps_kernels as k
 
         _CACHE["k"] = k

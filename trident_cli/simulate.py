@@ -23,6 +23,7 @@ chunks with status ``"interrupted"`` (the library installs no signal handler: th
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -92,6 +93,10 @@ _TABLEAU: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 def _kernels():
     global _TABLEAU
+    if "trident_cli._kernels" not in sys.modules:
+        from . import compile_notice
+
+        compile_notice.before_loading("_kernels")
     from . import _kernels as k  # numba is imported only when something is simulated
 
     if _TABLEAU is None:
@@ -571,6 +576,7 @@ def simulate_input(
         events.extend([singular, crossing])
     if t_eval is None and period is not None:
         t_eval = t0 + period * np.arange(0, int(np.floor((t1 - t0) / period + 1e-9)) + 1)
+    f(xi0, np.asarray(u(t0), dtype=float))  # load the compiled right-hand side outside the timed integration
     tic = time.perf_counter()
     sol = solve_ivp(lambda t, y: f(y, u(t)), (t0, t1), xi0, method="DOP853", rtol=rtol, atol=atol,
                     max_step=max_step, events=events or None, t_eval=t_eval, dense_output=period is not None)
