@@ -144,6 +144,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: rendering it with rich imports ~0.15 s of modules for a screen of text
 )
 
 ScenarioArg = Annotated[Path | None, typer.Argument(help="scenario file (.toml); default: the paper's scenario shipped with trident",
