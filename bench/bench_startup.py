@@ -91,7 +91,8 @@ def measure(trials: int) -> list[dict]:
             res = []
             for i in range(trials):
                 if cold:
-                    home, cache = os.path.join(root, f"home-{name[:9]}-{i}"), os.path.join(root, f"cache-{name[:9]}-{i}")
+                    tag = f"{name[:9]}-{i}"
+                    home, cache = os.path.join(root, f"home-{tag}"), os.path.join(root, f"cache-{tag}")
                     os.makedirs(home)
                 else:
                     home, cache = warm_home, warm_cache

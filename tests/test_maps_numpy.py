@@ -220,7 +220,8 @@ def test_translate_and_analyze_import_neither_numba_nor_scipy_integrate():
             "            cli.main()\n"
             "        except SystemExit as e:\n"
             "            assert e.code == 0, e.code\n"
-            "bad = [m for m in ('numba', 'scipy.integrate', 'rerun', 'matplotlib', 'dask', 'pyarrow') if m in sys.modules]\n"
+            "heavy = ('numba', 'scipy.integrate', 'rerun', 'matplotlib', 'dask', 'pyarrow')\n"
+            "bad = [m for m in heavy if m in sys.modules]\n"
             "print(bad)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"

@@ -376,7 +376,8 @@ def loop_margin(phi10, K1, K2, eps, om, rb, d, dets, margins, tn):
 def _change(Ya, pa, Yb, pb) -> float:
     """Largest change of the one-cycle matrices (relative to their size) and of the pose."""
     big = np.maximum(1.0, np.max(np.abs(Yb), axis=(1, 2)))
-    e = max(float(np.max(np.abs(Ya - Yb) / big[:, None, None])), float(np.max(np.abs(pa - pb) / np.maximum(1.0, np.abs(pb)))))
+    e = max(float(np.max(np.abs(Ya - Yb) / big[:, None, None])),
+            float(np.max(np.abs(pa - pb) / np.maximum(1.0, np.abs(pb)))))
     return e if np.isfinite(e) else np.inf
 
 

@@ -16,6 +16,9 @@ P: phi_.2[k] -> phi_.2[k+1] (section at the start of the cycle; the pose drifts,
 periodic in the shape only).  Its fixed point is found by Newton's method (shooting) from the
 stable first-order equilibrium, with the exact monodromy (the derivative of the discrete flow by
 complex-step forward differentiation); the Floquet multipliers are the eigenvalues of its hinge block.
+With two links per branch :func:`periodic_orbit` takes the orbit from the closed-form maps instead (every
+orbit is a combination of the branches' Mobius fixed points; nothing to integrate twice, nothing compiled),
+and Newton's method stays the route for N != 2 and the tests' oracle.
 """
 
 from __future__ import annotations
@@ -391,7 +394,8 @@ def maps_periodic_orbit(geom: Geometry, phi1: np.ndarray, gait: Gait, hinge_gues
     res = float(np.max(np.abs(wrap(after - h))))
     # xi0's pose is 0: the displacement is the body-frame SE(2) step, as Newton's end state from pose 0
     return PeriodicOrbit(True, wrap(h), mu.astype(complex), np.diag(mu), res, 0,
-                         np.array(a.displacement_per_cycle, dtype=float), f"from the closed-form maps (orbit {i + 1} of {a.cycle_hinges.shape[0]}), residual {res:.1e}")
+                         np.array(a.displacement_per_cycle, dtype=float),
+                         f"from the closed-form maps (orbit {i + 1} of {a.cycle_hinges.shape[0]}), residual {res:.1e}")
 
 
 def exact_unavailable_reason(case: int) -> str | None:
