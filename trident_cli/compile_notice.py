@@ -1,4 +1,5 @@
-"""One line, once, before trident's compiled (numba) kernels are compiled for this machine.
+"""One line, once, before trident's compiled (numba) kernels are compiled for this machine; and how long
+loading and compiling them took, so that reported times can leave it out (:func:`kernel_seconds`).
 
 The library talks to no terminal: the command line installs a hook (:func:`set_hook`) that prints the line
 on stderr.  The kernels are compiled only where no cached copy is valid: numba keeps one per source file
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import glob
 import os
+import time
 from collections.abc import Callable
 
 #: Roughly how long a first compilation takes on a 2-core machine (measured by hand; bench/bench_startup.py).
@@ -18,6 +20,48 @@ ESTIMATE = {"_kernels": "10-20 s", "_maps_kernels": "20-40 s"}
 
 _hook: Callable[[str], None] | None = None
 _said = False
+_spent = [0.0]  #: seconds spent importing kernel modules and inside numba's compiler lock (loads and compiles)
+
+
+def _lock_timer():
+    """A numba event listener: the time spent inside the (re-entrant) compiler lock, outermost holds only.
+    numba takes that lock to load a cached kernel and to compile one."""
+    import numba.core.event as ev
+
+    class LockTimer(ev.Listener):
+        depth, t0 = 0, 0.0
+
+        def on_start(self, event) -> None:
+            if self.depth == 0:
+                self.t0 = time.perf_counter()
+            self.depth += 1
+
+        def on_end(self, event) -> None:
+            self.depth -= 1
+            if self.depth == 0:
+                _spent[0] += time.perf_counter() - self.t0
+
+    return LockTimer()
+
+
+def kernel_seconds() -> float:
+    """Seconds this process has spent so far loading (from numba's cache) or compiling trident's kernels:
+    reported run times subtract the difference over the run."""
+    return _spent[0]
+
+
+def loaded(module: str, import_s: float) -> None:
+    """Called once ``trident_cli.<module>`` is imported (in ``import_s`` seconds): count that, and from now on
+    the time numba holds its compiler lock."""
+    _spent[0] += import_s
+    if not _installed:
+        import numba.core.event as ev
+
+        ev.register("numba:compiler_lock", _lock_timer())
+        _installed.append(True)
+
+
+_installed: list = []
 
 
 def set_hook(hook: Callable[[str], None] | None) -> None:

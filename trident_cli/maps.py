@@ -78,6 +78,7 @@ are not resolved (see :class:`BatchAnalysis`).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,7 +114,10 @@ def _k():
         from . import compile_notice
 
         compile_notice.before_loading("_maps_kernels")
+        tic = time.perf_counter()
         from . import _maps_kernels as k
+
+        compile_notice.loaded("_maps_kernels", time.perf_counter() - tic)
 
         _CACHE["k"] = k
     return k

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from . import errors
+from . import compile_notice, errors
 from .errors import Cancelled, DesignError, InvalidInput
 from .gait import Gait, area_rule, lead_in
 from .geometry import wrap
@@ -502,6 +502,11 @@ def _live_preview(sc, cycles: int):
 # translate
 
 
+def _clock() -> float:
+    """Seconds, less those spent loading or compiling kernels (reported times never include them)."""
+    return time.perf_counter() - compile_notice.kernel_seconds()
+
+
 def run_translate(sc, cycles: int | None = None, progress: Progress | None = None, cancel: Cancel | None = None,
                   samples_per_cycle: int = 32, live=None) -> TranslateRun:
     """Run a translate scenario: an explicit gait open loop, a direction by Procedure 1 (exact), or a goal
@@ -509,7 +514,7 @@ def run_translate(sc, cycles: int | None = None, progress: Progress | None = Non
     to stream the run to while it goes (the caller finishes it with :meth:`RunResult.recording_data`)."""
     check_cycles(cycles)
     ncyc = sc.gait.cycles if cycles is None else int(cycles)
-    t_start = time.perf_counter()
+    t_start = _clock()
     if live is not None:
         live.start(_live_preview(sc, ncyc))
     if sc.translate is not None and sc.translate.goal is not None:
@@ -520,7 +525,7 @@ def run_translate(sc, cycles: int | None = None, progress: Progress | None = Non
         run = _translate_goal(sc, ncyc, progress, cancel, samples_per_cycle, live)
     else:
         run = _translate_open_loop(sc, ncyc, progress, cancel, samples_per_cycle, live)
-    run.run_s = time.perf_counter() - t_start
+    run.run_s = _clock() - t_start
     _finish_warnings(run)
     return run
 
@@ -646,11 +651,11 @@ def run_reshape(sc, cycles: int | None = None, progress: Progress | None = None,
     if live is not None:
         live.start(_live_preview(sc, max_cycles))
         progress = _live_progress(progress, live, "designing the schedule: cycles")
-    t0 = time.perf_counter()
+    t0 = _clock()
     dsn = _design_reshape(sc, max_cycles, progress, cancel)
     if sc.gait.centered:
         dsn.warnings.insert(0, "gait.centered applies to translation (Case 2) only; it is ignored here")
-    design_s = time.perf_counter() - t0
+    design_s = _clock() - t0
     eps, om = sc.gait.epsilon, sc.gait.omega
     res = (simulate(geom, xi0, dsn.schedule, len(dsn.schedule), CASE_BASE, samples_per_cycle=samples_per_cycle,
                     cancel=cancel, **_live_chunks(live)) if dsn.schedule else

@@ -97,7 +97,11 @@ def _kernels():
         from . import compile_notice
 
         compile_notice.before_loading("_kernels")
-    from . import _kernels as k  # numba is imported only when something is simulated
+        tic = time.perf_counter()
+        from . import _kernels  # numba is imported only when something is simulated
+
+        compile_notice.loaded("_kernels", time.perf_counter() - tic)
+    from . import _kernels as k
 
     if _TABLEAU is None:
         _TABLEAU = _tableau()

@@ -1,0 +1,69 @@
+"""The compile notice (one line, once, only on a cold cache) and the kernel time that reported times leave out."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from trident_cli import compile_notice
+
+
+def _fake_cache(tmp_path, module: str, mtime: float) -> None:
+    d = tmp_path / "trident_cli_0123"
+    d.mkdir(exist_ok=True)
+    f = d / f"{module}.some_kernel-12.py311.nbi"
+    f.write_bytes(b"")
+    os.utime(f, (mtime, mtime))
+
+
+def test_a_cache_is_cold_until_it_holds_an_index_newer_than_the_source(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    src = os.path.join(os.path.dirname(compile_notice.__file__), "_kernels.py")
+    assert compile_notice.is_cold("_kernels")
+    _fake_cache(tmp_path, "_kernels", os.path.getmtime(src) - 10.0)  # stale: the source changed since
+    assert compile_notice.is_cold("_kernels")
+    _fake_cache(tmp_path, "_kernels", time.time() + 10.0)
+    assert not compile_notice.is_cold("_kernels")
+    assert compile_notice.is_cold("_maps_kernels")  # another module's index does not count
+
+
+def test_the_notice_is_one_line_once_and_only_with_a_hook(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(compile_notice, "_said", False)
+    lines: list[str] = []
+    compile_notice.set_hook(None)
+    compile_notice.before_loading("_kernels")  # no hook: nothing, and nothing used up
+    try:
+        compile_notice.set_hook(lines.append)
+        compile_notice.before_loading("_kernels")
+        compile_notice.before_loading("_maps_kernels")
+    finally:
+        compile_notice.set_hook(None)
+    assert len(lines) == 1 and "\n" not in lines[0] and "compiling" in lines[0] and str(tmp_path) in lines[0]
+
+
+def test_loading_a_kernel_is_counted_as_kernel_time_and_a_loaded_kernel_is_not():
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np
+from trident_cli import compile_notice, maps
+from trident_cli.gait import Gait
+from trident_cli.geometry import Geometry
+xi = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0.0])
+gait = Gait([0.3, -0.2, 0.1], [0.1, 0.25, -0.3], 0.17, 1.1)
+k0 = compile_notice.kernel_seconds()
+maps.analyze_gait(Geometry(), xi, gait)  # the numpy route: no kernel
+k1 = compile_notice.kernel_seconds()
+maps.analyze_gait(Geometry(), xi, gait, route="compiled")  # imports numba, loads (or compiles) the kernel
+k2 = compile_notice.kernel_seconds()
+maps.analyze_gait(Geometry(), xi, gait, route="compiled")  # loaded: nothing more
+k3 = compile_notice.kernel_seconds()
+print(k0, k1, k2, k3)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    k0, k1, k2, k3 = map(float, out.split())
+    assert k0 == k1 == 0.0 and k2 > 0.0 and k3 == k2
