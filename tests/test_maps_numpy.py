@@ -210,10 +210,13 @@ def test_the_loop_margin_equals_a_dense_scan_of_the_svd(rng):
 def test_translate_and_analyze_import_neither_numba_nor_scipy_integrate():
     import subprocess
     import sys
+    from pathlib import Path
 
+    fig5 = str(Path(__file__).resolve().parents[1] / "scenarios" / "paper_fig5_hinge_convergence.toml")
     code = ("import sys, io, contextlib\n"
             "from trident_cli import cli\n"
-            "for argv in (['trident', 'translate', '--no-record', '--json'], ['trident', 'analyze', '--json']):\n"
+            "for argv in (['trident', 'translate', '--no-record', '--json'], ['trident', 'analyze', '--json'],\n"
+            f"             ['trident', 'analyze', {fig5!r}, '--json']):\n"
             "    sys.argv = argv\n"
             "    with contextlib.redirect_stdout(io.StringIO()):\n"
             "        try:\n"
@@ -225,3 +228,24 @@ def test_translate_and_analyze_import_neither_numba_nor_scipy_integrate():
             "print(bad)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_case1_maps_equal_the_compiled_route_and_the_general_integrators_first_cycle(seed):
+    rng = np.random.default_rng(300 + seed)
+    for _ in range(3):
+        geom, xi, gait = _random_case(rng)
+        gait = Gait(0.7 * gait.K1, 0.7 * gait.K2, gait.epsilon, gait.omega)
+        a = maps.analyze_gait(geom, xi, gait, 1)
+        b = maps.analyze_gait(geom, xi, gait, 1, route="compiled")
+        assert a.status == b.status == "ok" and a.steps_per_cycle == b.steps_per_cycle
+        for x, y in zip(a.root_maps + a.branch_maps, b.root_maps + b.branch_maps, strict=True):
+            assert x.cls == y.cls
+            np.testing.assert_allclose(x.matrix, y.matrix, rtol=0, atol=1e-12 * max(1.0, np.abs(y.matrix).max()))
+            np.testing.assert_allclose(wrap(x.fixed_points - y.fixed_points), 0, atol=1e-10)
+            np.testing.assert_allclose(x.multipliers, y.multipliers, rtol=1e-10)
+            assert x.rotation_number == pytest.approx(y.rotation_number, abs=1e-12)
+        np.testing.assert_allclose(a.shape_change_per_cycle, b.shape_change_per_cycle, rtol=0, atol=1e-12)
+        # and the exact first cycle of the general integrator (the shape change is continuous: no wrapping)
+        g = simulate(geom, xi, gait, 1, 1, route="general")
+        np.testing.assert_allclose(a.shape_change_per_cycle, g.poincare[1, :6] - xi[:6], rtol=0, atol=1e-9)

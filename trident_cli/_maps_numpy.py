@@ -10,14 +10,18 @@ others: X is evaluated at all stage nodes at once, every step's 12x12 collocatio
 one batched ``np.linalg.solve``, and the one-cycle matrix is the ordered product of the steps'
 propagators (a short loop of batched 2x2 products).  The pose's collocation is explicit (a cumulative
 sum).  Classification, first order and the orbits follow the compiled kernels statement for statement
-(scalar code on a handful of numbers); ``tests/test_maps_numpy.py`` holds every output of this route to
-the compiled one to ~1e-12 and both to the general integrator.
+(scalar code on a handful of numbers).  Case 1 (:func:`case1_point`) couples each hinge to its root's
+trajectory nonlinearly, so it keeps the kernels' explicit DOP853 steps, a loop over the steps on arrays of
+the three branches.  ``tests/test_maps_numpy.py`` holds every output of this route to the compiled one to
+~1e-12 and both to the general integrator.
 
 The output of :func:`case2_flat` has the layout of :func:`trident_cli._maps_kernels.case2_flat` (the O_*
 offsets, checked equal by the tests), so :mod:`trident_cli.maps` unpacks either the same way.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -616,3 +620,103 @@ def _state_from(xi0, phi1, Ys, g) -> np.ndarray:
     c, s = np.cos(xi0[8]), np.sin(xi0[8])
     out[6:] = [xi0[6] + c * g[0] - s * g[1], xi0[7] + s * g[0] + c * g[1], xi0[8] + g[2]]
     return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# Case 1: the roots' and hinges' fundamental matrices with the explicit DOP853 weights (as the compiled
+# case1_point: each hinge depends on its root's trajectory nonlinearly, which rules out the linear solve)
+
+C1_LADDER = (16, 32, 64, 128, 256)
+
+
+def _case1_rhs(t, Y, K1, K2, eps, om, th0, rb, L, d, v0):
+    """d/dt of Y (8, 3): rows R00 R01 R10 R11 H00 H01 H10 H11, columns the branches; R' = X_root R,
+    H' = X_hinge(phi_1(t)) H with X = [[c/2, (a+b)/2], [-(a-b)/2, -c/2]] (see the kernel's _case1_rhs: the
+    body-frame base velocity v = R(theta0(t))^T u_xy, the root's angle that of R_b v0_b)."""
+    c, s = math.cos(om * t), math.sin(om * t)
+    a = eps * om
+    ux, uy, w = (a * (K2[q] * c - K1[q] * s) for q in range(3))
+    th = th0 + eps * (K1[2] * (c - 1.0) + K2[2] * s)
+    ct, st = math.cos(th), math.sin(th)
+    vx, vy = ct * ux + st * uy, -st * ux + ct * uy
+    cb, sb = BETA
+    br = -((-sb * vx + cb * vy) + w * rb) / d
+    cr = (cb * vx + sb * vy) / d
+    out = np.empty_like(Y)
+    x00, x01, x10 = 0.5 * cr, 0.5 * (br - w), 0.5 * (w + br)  # a = -w: (a+b)/2, -(a-b)/2
+    out[0:2] = x00 * Y[0:2] + x01 * Y[2:4]
+    out[2:4] = x10 * Y[0:2] - x00 * Y[2:4]
+    y1 = Y[0] * v0[0] + Y[1] * v0[1]
+    y2 = Y[2] * v0[0] + Y[3] * v0[1]
+    r2 = y1 * y1 + y2 * y2
+    cf, sf = (y2 * y2 - y1 * y1) / r2, 2.0 * y1 * y2 / r2
+    sh = -w + br * cf + cr * sf + w
+    chh = ((cb * cf - sb * sf) * vx + (sb * cf + cb * sf) * vy + w * rb * sf) / d
+    bh = -(L - d) * sh / d
+    h00, h01, h10 = 0.5 * chh, 0.5 * (bh - sh), -0.5 * (-sh - bh)
+    out[4:6] = h00 * Y[4:6] + h01 * Y[6:8]
+    out[6:8] = h10 * Y[4:6] - h00 * Y[6:8]
+    return out
+
+
+def case1_integrate(K1, K2, eps, om, th0, rb, L, d, v0, n, tab):
+    """One Case-1 cycle in n DOP853 steps: the root and hinge matrices at every step end (n+1, 3, 2, 2) each."""
+    tab_a, tab_b, tab_c = tab
+    h = _PI2 / om / n
+    K1, K2 = [float(x) for x in K1], [float(x) for x in K2]
+    v0 = np.ascontiguousarray(np.asarray(v0, dtype=float).T)  # (2, 3)
+    Y = np.zeros((8, 3))
+    Y[[0, 3, 4, 7]] = 1.0
+    out = np.empty((n + 1, 8, 3))
+    out[0] = Y
+    ns = tab_b.size
+    ks = np.empty((ns, 24))
+    ha, hb = h * tab_a, h * tab_b
+    for k in range(n):
+        t0 = k * h
+        for st in range(ns):
+            ys = (Y.ravel() + ha[st, :st] @ ks[:st]).reshape(8, 3) if st else Y
+            ks[st] = _case1_rhs(t0 + tab_c[st] * h, ys, K1, K2, eps, om, th0, rb, L, d, v0).ravel()
+        Y = Y + (hb @ ks).reshape(8, 3)
+        out[k + 1] = Y
+    M = out.reshape(n + 1, 2, 2, 2, 3).transpose(1, 0, 4, 2, 3)  # (root/hinge, k, branch, 2, 2)
+    return np.ascontiguousarray(M[0]), np.ascontiguousarray(M[1])
+
+
+def case1_point(xi0, K1, K2, eps, om, rb, L, d, tab, tol, ptol):
+    """Case-1 maps of one gait from ``xi0`` (the compiled case1_point's outputs): (M (6, 2, 2), cls (6,), fp,
+    mult, lam (6, 2), rot (6,), dphi (6,), scal (N_SCAL,)); rows 0-2 the roots, 3-5 the hinges."""
+    M, fp, mult, lam = np.full((6, 2, 2), np.nan), *(np.full((6, 2), np.nan) for _ in range(3))
+    cls, rot, dphi, scal = np.full(6, CLS_NONE), np.full(6, np.nan), np.full(6, np.nan), np.full(N_SCAL, np.nan)
+    xi0, K1, K2 = (np.asarray(x, dtype=float) for x in (xi0, K1, K2))
+    ok = np.isfinite(eps) and eps >= 0.0 and np.isfinite(om) and om > 0.0
+    ok = ok and all(np.isfinite(x) and x > 0.0 for x in (rb, L, d))
+    if not (ok and np.all(np.isfinite(xi0[:9])) and np.all(np.isfinite(K1)) and np.all(np.isfinite(K2))):
+        scal[SCAL_STATUS] = ST_INVALID
+        return M, cls, fp, mult, lam, rot, dphi, scal
+    v0 = np.stack([np.sin(0.5 * xi0[:3]), np.cos(0.5 * xi0[:3])], axis=1)
+    args = (K1, K2, eps, om, xi0[8], rb, L, d, v0)
+    na = C1_LADDER[0]
+    Yr, Yh = case1_integrate(*args, na, tab)
+    err, nb, pz = np.inf, na, np.zeros(3)
+    for nb in C1_LADDER[1:]:
+        Yr2, Yh2 = case1_integrate(*args, nb, tab)
+        ch = max(_change(Yr[na], pz, Yr2[nb], pz), _change(Yh[na], pz, Yh2[nb], pz))
+        err = ch / ((nb / na) ** 8 - 1.0)
+        if err <= tol and ch <= 1e-8:
+            break
+        Yr, Yh, na = Yr2, Yh2, nb
+    scal[SCAL_STEPS], scal[SCAL_ERR] = nb, err
+    det = [Y[-1, :, 0, 0] * Y[-1, :, 1, 1] - Y[-1, :, 0, 1] * Y[-1, :, 1, 0] for Y in (Yr2, Yh2)]
+    if not (err <= UNRESOLVED_ERR and np.all(np.abs(np.concatenate(det) - 1.0) <= UNRESOLVED_DET)):
+        scal[SCAL_STATUS] = ST_UNRESOLVED
+        return M, cls, fp, mult, lam, rot, dphi, scal
+    scal[SCAL_STATUS] = ST_OK
+    for q in range(3):
+        for j, Y in enumerate((Yr2, Yh2)):
+            row = q + 3 * j
+            M[row] = Y[-1, q]
+            cls[row], rot[row], fp[row], mult[row], lam[row] = classify(Y, q, ptol)
+        dphi[q] = -2.0 * lift(Yr2, q, v0[q, 0], v0[q, 1])
+        dphi[3 + q] = -2.0 * lift(Yh2, q, np.sin(0.5 * xi0[3 + q]), np.cos(0.5 * xi0[3 + q]))
+    return M, cls, fp, mult, lam, rot, dphi, scal

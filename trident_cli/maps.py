@@ -431,13 +431,13 @@ def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: f
     """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitAnalysis`).
 
     Raises :class:`MapsUnavailable` for N != 2.  A Case-2 root loop whose singularity margin falls to
-    ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``route`` (Case 2):
-    "numpy" (the default: nothing to compile) or "compiled" (the batches' kernel; the same numbers).
+    ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``route``: "numpy"
+    (the default: nothing to compile) or "compiled" (the batches' kernel; the same numbers).
     """
     _require_two_links(geom)
     xi0 = _state(geom, xi0)
     if case == 1:
-        return _analyze_case1(geom, xi0, gait)
+        return _analyze_case1(geom, xi0, gait, route)
     if case != 2:
         raise ValueError(f"case must be 1 or 2, got {case!r}")
     out = _case2_flat(geom, xi0, gait, threshold, route)
@@ -464,15 +464,21 @@ def _dop853() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _CACHE["dop"]
 
 
-def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait) -> GaitAnalysis:
+def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "numpy") -> GaitAnalysis:
     """Case 1: the roots' maps (state-independent; they depend on theta0, which returns every cycle)
     and the hinges' maps given the roots' start; the exact first-cycle shape change."""
-    k = _k()
-    M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
-    mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(k.N_SCAL)
-    k.case1_point(xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, float(geom.body_radius),
-                  float(geom.link_length), float(geom.wheel_offset), k.BETA, *_dop853(), CYCLE_TOL, PARABOLIC_TOL,
-                  M, cls, fp, mult, lam, rot, dphi, sc)
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
+    dims = (float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset))
+    if route == "numpy":
+        M, cls, fp, mult, lam, rot, dphi, sc = _layout().case1_point(
+            xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, _dop853(), CYCLE_TOL, PARABOLIC_TOL)
+    else:
+        k = _k()
+        M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
+        mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(k.N_SCAL)
+        k.case1_point(xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, k.BETA, *_dop853(), CYCLE_TOL,
+                      PARABOLIC_TOL, M, cls, fp, mult, lam, rot, dphi, sc)
     status = STATUS_NAMES[int(sc[0])]
     if status != "ok":
         return GaitAnalysis(1, status, f"{status} (see BatchAnalysis for the codes)", [], _NO_ORBITS, _NO_ORBITS,
