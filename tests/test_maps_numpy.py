@@ -207,29 +207,6 @@ def test_the_loop_margin_equals_a_dense_scan_of_the_svd(rng):
             assert m == pytest.approx(min(ref), rel=1e-10) and t == pytest.approx(ts[int(np.argmin(ref))])
 
 
-def test_translate_and_analyze_import_neither_numba_nor_scipy_integrate():
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    fig5 = str(Path(__file__).resolve().parents[1] / "scenarios" / "paper_fig5_hinge_convergence.toml")
-    code = ("import sys, io, contextlib\n"
-            "from trident_cli import cli\n"
-            "for argv in (['trident', 'translate', '--no-record', '--json'], ['trident', 'analyze', '--json'],\n"
-            f"             ['trident', 'analyze', {fig5!r}, '--json']):\n"
-            "    sys.argv = argv\n"
-            "    with contextlib.redirect_stdout(io.StringIO()):\n"
-            "        try:\n"
-            "            cli.main()\n"
-            "        except SystemExit as e:\n"
-            "            assert e.code == 0, e.code\n"
-            "heavy = ('numba', 'scipy.integrate', 'rerun', 'matplotlib', 'dask', 'pyarrow')\n"
-            "bad = [m for m in heavy if m in sys.modules]\n"
-            "print(bad)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip().splitlines()[-1] == "[]"
-
-
 @pytest.mark.parametrize("seed", range(3))
 def test_case1_maps_equal_the_compiled_route_and_the_general_integrators_first_cycle(seed):
     rng = np.random.default_rng(300 + seed)

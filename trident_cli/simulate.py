@@ -98,7 +98,7 @@ def _kernels():
 
         compile_notice.before_loading("_kernels")
         tic = time.perf_counter()
-        from . import _kernels  # numba is imported only when something is simulated
+        from . import _kernels  # noqa: F401 - numba is imported only when something is simulated
 
         compile_notice.loaded("_kernels", time.perf_counter() - tic)
     from . import _kernels as k
