@@ -59,7 +59,9 @@ the roots drift).  **N != 2**: a branch has more than one unknown joint coupled 
 Numerics: Case 2 integrates the three 2x2 systems and the pose together with 6-stage Gauss-Legendre
 collocation (order 12; det Y = 1 exactly, since sl(2) = sp(2) and the method is symplectic), the step
 count from a ladder, refined until the estimated error per cycle is below :data:`CYCLE_TOL`; everything
-runs in one compiled call (:mod:`trident_cli._maps_kernels`).
+runs in one compiled call (:mod:`trident_cli._maps_kernels`) for the batches, and in numpy for single analyses
+(:mod:`trident_cli._maps_numpy`, ``route="numpy"``, the default: nothing to compile; the tests hold the two
+routes to each other to ~1e-12).
 
 Public API (results are dataclasses with ``as_dict()``):
 
