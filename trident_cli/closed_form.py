@@ -197,8 +197,9 @@ def simulate_span(geom: Geometry, xi0, gait: Gait, duration: float, *, threshold
         status, msg = "singular", f"stopped at t = {t0 + t_end:.6g}: " + explain_singularity(geom, X[-1, :6]).message
     else:
         status, msg = "ok", "completed"
+    # steps_per_cycle 0, as simulate_input reports it: a span is not a cycle (its n steps are the samples)
     return SimulationResult(t0 + tk, X, gait.input(tk), xi0[None].copy(), 0, status, msg, X[-1].copy(),
-                            float(t0 + t_end), 2, n, m_end, t_int)
+                            float(t0 + t_end), 2, 0, m_end, t_int)
 
 
 def _span_ladder(geom: Geometry, xi0: np.ndarray, gait: Gait, t_end: float, tol: float):
