@@ -21,6 +21,7 @@ offsets, checked equal by the tests), so :mod:`trident_cli.maps` unpacks either 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -61,6 +62,17 @@ _PI2 = 2.0 * np.pi
 
 def wrap(a):
     return (a + np.pi) % _PI2 - np.pi
+
+
+def _quiet(f):
+    """Non-finite intermediate numbers are results here (a loop through a singular posture, a hostile
+    geometry: the statuses report them), as in the kernels' error_model="numpy": no RuntimeWarning."""
+    @functools.wraps(f)
+    def g(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            return f(*args, **kwargs)
+
+    return g
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -122,6 +134,7 @@ def sym3_max_eig(B: np.ndarray) -> np.ndarray:
     return np.where(p2 > 0.0, q + 2.0 * p * np.cos(np.arccos(r) / 3.0), q)
 
 
+@_quiet
 def prox_margin(phi1, rb, d):
     """(det, smallest singular value) of the proximal block at roots ``phi1`` (..., 3): sigma_min = |det| /
     sigma_max(adj A), well conditioned near a singular posture (as the compiled ``prox_margin``)."""
@@ -139,6 +152,7 @@ def prox_margin(phi1, rb, d):
 # Gauss-Legendre integration of the hinge fundamental matrices and the pose
 
 
+@_quiet
 def integrate(phi10, K1, K2, eps, om, rb, L, d, n: int, t_end: float | None = None, want_margin: bool = True):
     """Case 2 over [0, t_end] (default one period) in ``n`` 6-stage Gauss-Legendre steps.
 
@@ -337,6 +351,7 @@ def first_order_pick(abc, eps, K1, K2, near):
 # the loop's margin, the ladder, one gait's analysis
 
 
+@_quiet
 def loop_margin(phi10, K1, K2, eps, om, rb, d, dets, margins, tn):
     """Smallest margin over the root loop from the node values, refined by successive parabolic
     interpolation between the best node's neighbours (as the compiled ``loop_margin``): (margin, time)."""
@@ -418,6 +433,7 @@ def _valid(par) -> bool:
     return bool(ok and np.all(np.isfinite(par[0:9])))
 
 
+@_quiet
 def point(par):
     """One gait's analysis from ``par`` (the layout of the compiled ``case2_flat``): (out (N_OUT,), Ys, poses),
     Ys and poses those of the accepted integration (None unless the status is ok)."""
@@ -474,6 +490,7 @@ def _fill(out, par, Ys, pose, abc) -> None:
     out[O_SE2 : O_SE2 + 9] = cg, -sg, pose[0], sg, cg, pose[1], 0.0, 0.0, 1.0
 
 
+@_quiet
 def case2_flat(par) -> np.ndarray:
     """Everything :func:`trident_cli.maps.analyze_gait` reports for Case 2 (the compiled ``case2_flat``'s output)."""
     return point(np.asarray(par, dtype=float))[0]
@@ -526,6 +543,7 @@ def _cycle_vectors(M: np.ndarray, v0: np.ndarray, K: int) -> np.ndarray:
     return V[: K + 1]
 
 
+@_quiet
 def closed_run(par, S: int, K: int, t0: float, samples_steps: int | None = None):
     """K cycles from the maps, S samples per cycle (the compiled ``closed_run``'s outputs): (info, Tt (K S + 1,),
     X (K S + 1, 9), U, Pn (K + 1, 9)); a status other than ok returns only ``info``."""
@@ -598,6 +616,7 @@ def _hinge_samples(X, Ys, b, m, K, S) -> None:
     X[1:, 3 + b] = full.ravel()
 
 
+@_quiet
 def state_at(par, tau: float, steps: int = 64) -> np.ndarray:
     """xi(tau) within the first cycle, from the fundamental solution over [0, tau] (the start hinges at
     par[P_H0 :], the start pose at par[N_PAR :])."""
@@ -683,6 +702,7 @@ def case1_integrate(K1, K2, eps, om, th0, rb, L, d, v0, n, tab):
     return np.ascontiguousarray(M[0]), np.ascontiguousarray(M[1])
 
 
+@_quiet
 def case1_point(xi0, K1, K2, eps, om, rb, L, d, tab, tol, ptol):
     """Case-1 maps of one gait from ``xi0`` (the compiled case1_point's outputs): (M (6, 2, 2), cls (6,), fp,
     mult, lam (6, 2), rot (6,), dphi (6,), scal (N_SCAL,)); rows 0-2 the roots, 3-5 the hinges."""
