@@ -18,6 +18,11 @@ Singularity: the margin depends on phi_.1 alone, so it is settled once, over the
 ``threshold`` stops the run in its first cycle at the first time the margin falls to the threshold (or
 the proximal determinant changes sign), with status "singular", everything up to there kept, as
 ``simulate()`` does.
+
+Routes: by default everything here runs in numpy (:mod:`trident_cli._maps_numpy`: nothing to compile, the
+route of single runs); ``route="compiled"`` runs the numba kernel ``closed_run``, which the tests hold the numpy
+route to.  :func:`simulate_span` runs a part of a cycle (the lead-in of a centred gait) from the same
+fundamental solutions.
 """
 
 from __future__ import annotations
