@@ -479,7 +479,7 @@ def classify(Ys, b, parabolic_tol, fp, mult, fp_lam):
 
 # ---------------------------------------------------------------------------------------------
 # the fold: how close a hinge orbit comes to +-pi (the numba twins of maps.fold_distance and
-# maps.fold_distance_along; the formulas are documented there)
+# _maps_numpy.fold_distance_along, public through trident_cli.maps; the formulas are documented there)
 
 
 @njit(cache=True, error_model="numpy")

@@ -172,6 +172,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: rendering it with rich imports ~0.15 s of modules for a screen of text
 )
 
 ScenarioArg = Annotated[Path | None, typer.Argument(help="scenario file (.toml); default: the paper's scenario shipped with trident",
@@ -968,6 +969,8 @@ def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path
     atlas = outputs.Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
                            "Or pass --no-record.")
     return table, outputs.check_outputs([outputs.Output(table, "--out", "table"), atlas], inputs)[1]
+
+
 _SWEEP_KEPT = "the chunks finished so far are kept, run again with --resume to finish"
 
 
@@ -1002,14 +1005,17 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
 
 def main() -> None:
     """The console script: its standard streams (:mod:`trident_cli.streams`), the environment it runs in
-    (:mod:`trident_cli.environment`), handlers for SIGINT and SIGTERM, then the commands."""
-    from . import streams
+    (:mod:`trident_cli.environment`), handlers for SIGINT and SIGTERM, a line before a first compilation, then
+    the commands."""
+    from . import compile_notice, streams
 
     if streams.install():
         _err("stdout is closed, so the report has nowhere to go; nothing was run. Redirect it instead (e.g. "
              ">/dev/null to discard the report).")
         sys.exit(EXIT_BAD_INPUT)
+
     _signals.install()
+    compile_notice.set_hook(lambda line: typer.echo(line, err=True))  # once, before a first compilation
     app()
 
 

@@ -112,6 +112,10 @@ def _default_cache_dir() -> str:
             os.environ["NUMBA_CACHE_DIR"] = saved
 
 
+#: The NUMBA_* variables checked here by value; any other one is checked by numba's own parser (its import).
+_NUMBA_CHECKED = {"NUMBA_NUM_THREADS", "NUMBA_THREADING_LAYER", "NUMBA_CACHE_DIR"}
+
+
 def _check_numba() -> None:
     n = os.environ.get("NUMBA_NUM_THREADS")
     if n is not None:
@@ -132,6 +136,8 @@ def _check_numba() -> None:
             raise _bad("NUMBA_CACHE_DIR", f"{why}; numba would silently cache trident's code elsewhere (inside the "
                                           "installed package) or compile it again on every run (20-40 s)",
                        "Point it to a writable folder")
+    if not set(k for k in os.environ if k.startswith("NUMBA_")) - _NUMBA_CHECKED:
+        return  # nothing else for numba to parse: a run that compiles nothing need not import it
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

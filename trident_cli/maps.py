@@ -59,7 +59,9 @@ the roots drift).  **N != 2**: a branch has more than one unknown joint coupled 
 Numerics: Case 2 integrates the three 2x2 systems and the pose together with 6-stage Gauss-Legendre
 collocation (order 12; det Y = 1 exactly, since sl(2) = sp(2) and the method is symplectic), the step
 count from a ladder, refined until the estimated error per cycle is below :data:`CYCLE_TOL`; everything
-runs in one compiled call (:mod:`trident_cli._maps_kernels`).
+runs in one compiled call (:mod:`trident_cli._maps_kernels`) for the batches, and in numpy for single analyses
+(:mod:`trident_cli._maps_numpy`, ``route="numpy"``, the default: nothing to compile; the tests hold the two
+routes to each other to ~1e-12).
 
 Public API (results are dataclasses with ``as_dict()``):
 
@@ -82,11 +84,13 @@ are not resolved (see :class:`BatchAnalysis`).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from itertools import product
 
 import numpy as np
 
+from ._maps_numpy import FOLD_STEPS, fold_distance, fold_distance_along, fold_min_periodic
 from .gait import Gait
 from .geometry import Geometry
 
@@ -116,7 +120,13 @@ def _k():
     """The compiled kernels (imported on first use: numba is heavy to import)."""
     k = _CACHE.get("k")
     if k is None:
+        from . import compile_notice
+
+        compile_notice.before_loading("_maps_kernels")
+        tic = time.perf_counter()
         from . import _maps_kernels as k
+
+        compile_notice.loaded("_maps_kernels", time.perf_counter() - tic)
 
         _CACHE["k"] = k
     return k
@@ -124,60 +134,6 @@ def _k():
 
 def _wrap(a):
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-# ---------------------------------------------------------------------------------------------
-# the fold (pure functions of arrays; the compiled twins are _maps_kernels.fold_offset,
-# fold_min_periodic and fold_min_along, held to these by tests/test_maps.py)
-
-
-def fold_distance(phi) -> np.ndarray:
-    """pi - |phi| (phi wrapped): the angle between the distal link and the proximal link's backward
-    direction, 0 when the branch lies folded back on itself (phi_i2 = +-pi).  Vectorised."""
-    return np.pi - np.abs(_wrap(phi))
-
-
-def _fold_offset(Y: np.ndarray, phi) -> np.ndarray:
-    """Signed phi(t_k) - pi (wrapped) of the hinge orbit through ``phi``: Y (..., 2, 2) applied to
-    (sin phi/2, cos phi/2), formed as 2 atan2(-y1, y0) (accurate at the fold, where y1 -> 0)."""
-    y = Y @ np.array([np.sin(0.5 * phi), np.cos(0.5 * phi)])
-    return _wrap(2.0 * np.arctan2(-y[..., 1], y[..., 0]))
-
-
-def fold_min_periodic(s) -> float:
-    """The least |s(t)| over one period from signed fold offsets ``s`` (n,) at n equally spaced times
-    (s[n] = s[0]): 0 when s changes sign between two samples (the orbit passes through the fold), else
-    the smallest sample refined by the vertex of the parabola through a discrete minimum and its two
-    neighbours (error O(h^3) in the step h, against O(h^2) for the bare samples).  Steps of pi or more
-    are the wrap at phi = 0, the far side of the circle: neither a crossing nor smooth."""
-    s = np.asarray(s, dtype=float)
-    a, e = np.roll(s, 1), np.roll(s, -1)
-    if np.any((s * e <= 0.0) & (np.abs(s - e) < np.pi)):
-        return 0.0
-    smooth = (np.abs(a - s) < np.pi) & (np.abs(e - s) < np.pi)
-    at_min = smooth & (np.abs(s) <= np.abs(a)) & (np.abs(s) <= np.abs(e))
-    curv = a - 2.0 * s + e
-    ok = at_min & (curv * s > 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sv = np.where(ok, s - (e - a) ** 2 / (8.0 * np.where(ok, curv, 1.0)), s)
-    if np.any(ok & (sv * s <= 0.0)):
-        return 0.0
-    return float(min(np.min(np.abs(s)), np.min(np.abs(sv))))
-
-
-#: Least steps per cycle to sample the fold at (the kernels' FOLD_STEPS): the parabolic refinement's error
-#: is O(h^3), about 1e-3 rad at 12 steps and below 1e-5 at 96 (tests/test_maps.py, against a dense run).
-FOLD_STEPS = 96
-
-
-def fold_distance_along(Ys, phi) -> float:
-    """The least fold distance along one cycle of the hinge orbit through ``phi`` at t = 0: the
-    step propagators' products ``Ys`` (n+1, 2, 2) (Ys[0] = I, Ys[k] = the fundamental matrix of (M1)'s
-    linearisation at the k-th of n equal steps, Ys[n] the one-cycle Mobius matrix) applied to the
-    vector (sin phi/2, cos phi/2), then :func:`fold_min_periodic`.  For a fixed point of the map the
-    samples are periodic (Ys[n] maps the vector to a multiple of itself).  Pass n >= :data:`FOLD_STEPS`."""
-    Ys = np.asarray(Ys, dtype=float)
-    return fold_min_periodic(_fold_offset(Ys[:-1], float(phi)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -434,9 +390,24 @@ def _state(geom: Geometry, xi0) -> np.ndarray:
     return xi0
 
 
-def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float) -> np.ndarray:
-    """One compiled call (see :func:`trident_cli._maps_kernels.case2_flat` for the layout)."""
-    k = _k()
+def _layout():
+    """The output layout (the O_* offsets, equal in both routes: the tests check it), without numba."""
+    from . import _maps_numpy
+
+    return _maps_numpy
+
+
+#: The routes of one gait's analysis: "numpy" (no compilation: single runs) or "compiled" (the numba kernel
+#: that the batches use; the tests hold the two to each other).
+ROUTES = ("numpy", "compiled")
+
+
+def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float, route: str = "numpy") -> np.ndarray:
+    """One gait's analysis as one flat vector (see :func:`trident_cli._maps_kernels.case2_flat` for the
+    layout): by numpy (single runs: nothing to compile) or by the compiled kernel."""
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
+    k = _layout()
     par = np.empty(k.N_PAR)
     par[0:3] = xi0[0:3]
     par[3:6] = gait.K1
@@ -445,8 +416,10 @@ def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float) -
                  CYCLE_TOL, PARABOLIC_TOL)
     par[17:20] = xi0[3:6]
     par[k.P_TH0] = xi0[8]
+    if route == "numpy":
+        return k.case2_flat(par)
     out = np.empty(k.N_OUT)
-    k.case2_flat(par, out)
+    _k().case2_flat(par, out)
     return out
 
 
@@ -460,7 +433,7 @@ def _mobius(M: np.ndarray, cls: int, fp: np.ndarray, mult: np.ndarray, lam: np.n
 
 
 def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
-    k = _CACHE["k"]
+    k = _layout()
     M = out[k.O_M : k.O_M + 12].reshape(3, 2, 2)
     fp = out[k.O_FP : k.O_FP + 6].reshape(3, 2)
     mu = out[k.O_MULT : k.O_MULT + 6].reshape(3, 2)
@@ -482,7 +455,7 @@ def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
 
 
 def _first_order_summary(out: np.ndarray) -> FirstOrderSummary:
-    k = _CACHE["k"]
+    k = _layout()
     fo_r = out[k.O_FOR : k.O_FOR + 6].reshape(3, 2)
     fo_s = out[k.O_FOS : k.O_FOS + 6].reshape(3, 2)
     pick = out[k.O_FOP : k.O_FOP + 3]
@@ -512,7 +485,7 @@ def pose_step(geom: Geometry, phi1, gait: Gait, *, threshold: float = 1e-3) -> n
     out = _case2_flat(geom, xi0, gait, threshold)
     if out[0] != 0.0:
         raise ValueError(f"no pose step: the gait's root loop is {STATUS_NAMES[int(out[0])]} (margin {out[1]:.3e})")
-    k = _CACHE["k"]
+    k = _layout()
     return out[k.O_SE2 : k.O_SE2 + 9].reshape(3, 3).copy()
 
 
@@ -522,25 +495,26 @@ def exact_cycles(geom: Geometry, xi0, gait: Gait, *, threshold: float = 1e-3) ->
 
 
 def analyze_gait(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3,
-                 fold_margin: float | None = None) -> GaitAnalysis:
+                 fold_margin: float | None = None, route: str = "numpy") -> GaitAnalysis:
     """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitAnalysis`).
 
     Raises :class:`MapsUnavailable` for N != 2.  A Case-2 root loop whose singularity margin falls to
     ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``fold_margin``
     (rad): the collision angle "folded" is judged by (default ``geom.fold_margin``, from the link width).
+    ``route``: "numpy" (the default: nothing to compile) or "compiled" (the batches' kernel; the same numbers).
     """
     _require_two_links(geom)
     xi0 = _state(geom, xi0)
     margin = geom.fold_margin if fold_margin is None else float(fold_margin)
-    return replace(_analyze(geom, xi0, gait, case, threshold), fold_margin=margin)
+    return replace(_analyze(geom, xi0, gait, case, threshold, route), fold_margin=margin)
 
 
-def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: float) -> GaitAnalysis:
+def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: float, route: str) -> GaitAnalysis:
     if case == 1:
-        return _analyze_case1(geom, xi0, gait)
+        return _analyze_case1(geom, xi0, gait, route)
     if case != 2:
         raise ValueError(f"case must be 1 or 2, got {case!r}")
-    out = _case2_flat(geom, xi0, gait, threshold)
+    out = _case2_flat(geom, xi0, gait, threshold, route)
     if out[0] != 0.0:
         status = STATUS_NAMES[int(out[0])]
         if status == "singular":
@@ -564,15 +538,21 @@ def _dop853() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _CACHE["dop"]
 
 
-def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait) -> GaitAnalysis:
+def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "numpy") -> GaitAnalysis:
     """Case 1: the roots' maps (state-independent; they depend on theta0, which returns every cycle)
     and the hinges' maps given the roots' start; the exact first-cycle shape change."""
-    k = _k()
-    M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
-    mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(k.N_SCAL)
-    k.case1_point(xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, float(geom.body_radius),
-                  float(geom.link_length), float(geom.wheel_offset), k.BETA, *_dop853(), CYCLE_TOL, PARABOLIC_TOL,
-                  M, cls, fp, mult, lam, rot, dphi, sc)
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
+    dims = (float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset))
+    if route == "numpy":
+        M, cls, fp, mult, lam, rot, dphi, sc = _layout().case1_point(
+            xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, _dop853(), CYCLE_TOL, PARABOLIC_TOL)
+    else:
+        k = _k()
+        M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
+        mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(k.N_SCAL)
+        k.case1_point(xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, k.BETA, *_dop853(), CYCLE_TOL,
+                      PARABOLIC_TOL, M, cls, fp, mult, lam, rot, dphi, sc)
     status = STATUS_NAMES[int(sc[0])]
     if status != "ok":
         return GaitAnalysis(1, status, f"{status} (see BatchAnalysis for the codes)", [], _NO_ORBITS, _NO_ORBITS,

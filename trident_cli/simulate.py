@@ -23,6 +23,7 @@ chunks with status ``"interrupted"`` (the library installs no signal handler: th
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -92,7 +93,15 @@ _TABLEAU: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 def _kernels():
     global _TABLEAU
-    from . import _kernels as k  # numba is imported only when something is simulated
+    if "trident_cli._kernels" not in sys.modules:
+        from . import compile_notice
+
+        compile_notice.before_loading("_kernels")
+        tic = time.perf_counter()
+        from . import _kernels  # noqa: F401 - numba is imported only when something is simulated
+
+        compile_notice.loaded("_kernels", time.perf_counter() - tic)
+    from . import _kernels as k
 
     if _TABLEAU is None:
         _TABLEAU = _tableau()
@@ -571,6 +580,7 @@ def simulate_input(
         events.extend([singular, crossing])
     if t_eval is None and period is not None:
         t_eval = t0 + period * np.arange(0, int(np.floor((t1 - t0) / period + 1e-9)) + 1)
+    f(xi0, np.asarray(u(t0), dtype=float))  # load the compiled right-hand side outside the timed integration
     tic = time.perf_counter()
     sol = solve_ivp(lambda t, y: f(y, u(t)), (t0, t1), xi0, method="DOP853", rtol=rtol, atol=atol,
                     max_step=max_step, events=events or None, t_eval=t_eval, dense_output=period is not None)
@@ -622,25 +632,23 @@ def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait, samples: int = 7
     """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when.
 
     In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly, and the margin depends on
-    the roots alone, so this needs no simulation.  A change of sign of the proximal determinant between
-    two samples is a crossing of a singular posture (margin 0), located by bisection.
+    the roots alone, so this needs no simulation (and nothing compiled: all samples at once in numpy).
+    A change of sign of the proximal determinant between two samples is a crossing of a singular posture
+    (margin 0), located by bisection.
     """
-    k, _ = _kernels()
-    g_args = kernel_geometry(geom)
+    from . import _maps_numpy as mn
+
+    rb, d = geom.body_radius, geom.wheel_offset
     ts = np.linspace(0.0, gait.period, samples)
-    x = np.array(xi, dtype=float)
-
-    def at(t: float) -> tuple[float, float]:
-        x[:3] = xi[:3] + gait.integral(t)
-        return float(k.prox_det_bound(x, *g_args)[0]), float(k.margin(x, *g_args))
-
-    vals = [at(t) for t in ts]
-    for (a, (da, _)), (b, (db, _)) in zip(zip(ts[:-1], vals[:-1]), zip(ts[1:], vals[1:])):
-        if da * db <= 0:
-            for _ in range(60):
-                m = 0.5 * (a + b)
-                dm = at(m)[0]
-                a, b, da = (a, m, da) if da * dm <= 0 else (m, b, dm)
-            return 0.0, float(0.5 * (a + b))
-    i = int(np.argmin([v[1] for v in vals]))
-    return vals[i][1], float(ts[i])
+    phi10 = np.asarray(xi, dtype=float)[:3]
+    det, m = mn.prox_margin(phi10 + gait.integral(ts), rb, d)
+    cross = np.flatnonzero(det[:-1] * det[1:] <= 0)
+    if cross.size:
+        a, b, da = ts[cross[0]], ts[cross[0] + 1], det[cross[0]]
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            dm = float(mn.prox_margin(phi10 + gait.integral(mid), rb, d)[0])
+            a, b, da = (a, mid, da) if da * dm <= 0 else (mid, b, dm)
+        return 0.0, float(0.5 * (a + b))
+    i = int(np.argmin(m))
+    return float(m[i]), float(ts[i])
