@@ -118,6 +118,8 @@ def install() -> bool:
     stdout was closed when the program started (the caller refuses to run then)."""
     closed_out = _reopen_closed_fds()
     old = sys.stdout
+    if old is not None and old is not sys.__stdout__:
+        return closed_out  # the caller redirected stdout in-process (a test, an embedding program): keep theirs
     encoding = getattr(old, "encoding", None) or "utf-8"
     line = bool(getattr(old, "line_buffering", False))
     if old is not None:
