@@ -63,3 +63,31 @@ def headless_viewer_missing() -> str | None:
         raise AssertionError("the Rerun viewer executable `rerun` (part of rerun-sdk) is found neither next to this "
                              "Python nor on PATH: the install is broken, reinstall rerun-sdk")
     return vulkan_missing()
+
+
+class PatientViewer:
+    """A :class:`rerun.experimental.ViewerClient` whose read-only questions (state, schema, screenshot) are
+    asked again when the viewer does not answer within Rerun's own fixed deadline, as a software-rendered
+    viewer on a busy machine may not: a slow answer is no failure (only :data:`HANG_GUARD` is).  Everything
+    else goes to the client as it is."""
+
+    PATIENT = ("get_state", "get_recording_schema", "take_screenshot")
+
+    def __init__(self, client) -> None:
+        self._client = client
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._client, name)
+        if name not in self.PATIENT:
+            return attr
+
+        def patient(*args, **kw):
+            def once():
+                try:
+                    return (attr(*args, **kw),)
+                except TimeoutError:  # Rerun's deadline for a viewer-control answer passed: ask again
+                    return None
+
+            return wait_for(f"the viewer's answer to {name}", once)[0]
+
+        return patient

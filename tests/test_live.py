@@ -26,7 +26,7 @@ import pytest
 import rerun as rr
 
 from cli_helpers import Hold
-from env_helpers import HANG_GUARD, wait_for
+from env_helpers import HANG_GUARD, PatientViewer, wait_for
 from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing
 from trident_cli import record, runs
 
@@ -73,8 +73,8 @@ def viewer():
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the live viewer tests must run: {missing}")
         pytest.skip(missing)
-    v = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                           executable_path=record.viewer_executable())
+    v = PatientViewer(ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
+                                         executable_path=record.viewer_executable()))
     try:
         yield v
     finally:
@@ -246,7 +246,8 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
                              "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
     try:
         _held_with_data(proc, hold)
-        mid = wait_for("the run's beginning in the viewer", lambda: _sim_time_end(viewer.get_state(), "live-three-links"))
+        mid = wait_for("the run's beginning in the viewer",
+                       lambda: _sim_time_end(viewer.get_state(), "live-three-links"))
         assert proc.poll() is None
         mid_shot = viewer.take_screenshot()
         hold.release()

@@ -11,7 +11,8 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 
-from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing, wait_for
+from env_helpers import PatientViewer, wait_for
+from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing
 from trident_cli import record
 from trident_cli.gait import Gait
 from trident_cli.geometry import Geometry, world_points
@@ -274,8 +275,8 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the viewer test must run: {missing}")
         pytest.skip(missing)
-    viewer = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                                executable_path=record.viewer_executable())
+    viewer = PatientViewer(ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
+                                              executable_path=record.viewer_executable()))
     try:
         viewer.open(str(rrd))
         wait_for("the recording loaded in the viewer", lambda: not viewer.get_state().loading)
