@@ -162,6 +162,14 @@ def test_figure_onto_the_recording_is_refused(tmp_path, how):
     assert not out.exists() or out.read_bytes() == b"old"
 
 
+def test_a_refused_output_leaves_no_folder_made_for_another(tmp_path):
+    scen = _write(tmp_path / "scen.png", SCEN)
+    r = invoke(["translate", scen, "--out", tmp_path / "new" / "deeper" / "x.rrd", "--figure", scen, "--cycles", "1",
+                "--json"])
+    _refused_before_the_run(r, "--figure")
+    assert not (tmp_path / "new").exists()
+
+
 @pytest.mark.parametrize("which", ["table", "atlas", "atlas_symlink"])
 def test_sweep_outputs_onto_the_sweep_file_are_refused(tmp_path, which):
     if which == "table":

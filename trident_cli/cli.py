@@ -919,8 +919,8 @@ def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path
 
 
 def main() -> None:
-    """The console script: its standard streams (:mod:`trident_cli.streams`), the environment it runs in
-    (:mod:`trident_cli.environment`), handlers for SIGINT and SIGTERM, then the commands."""
+    """The console script: its standard streams (:mod:`trident_cli.streams`), handlers for SIGINT and SIGTERM,
+    then the commands (each checks the environment variables it uses first: :mod:`trident_cli.environment`)."""
     from . import streams
 
     if streams.install():

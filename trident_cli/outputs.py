@@ -17,7 +17,8 @@ one paragraph naming the option, the path and the fix):
 
 An output whose last component is a symlink is followed: the file it points to is what is checked and
 replaced (the link stays), so a link to an input is found, and the link is not turned into a file.
-Missing folders are made here (as the writers did before): the default ``recordings/`` and ``--out-dir``.
+Missing folders are made here (as the writers did before: the default ``recordings/``, ``--out-dir``), once
+every output passed the other checks, so that a refused command leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -58,6 +59,14 @@ def check_outputs(outputs: Iterable[Output], inputs: Sequence[tuple[str, os.Path
     resolved).  ``inputs``: (what, path) pairs, e.g. ``("the scenario file", path)``."""
     outs = list(outputs)
     paths = [_check_one(o) for o in outs]
+    _check_distinct(outs, paths, inputs)
+    for o, p in zip(outs, paths):  # only now is anything made: a refused command leaves nothing behind
+        _check_folder(o, p)
+    return paths
+
+
+def _check_distinct(outs: list[Output], paths: list[Path], inputs) -> None:
+    """No output is an input, and no two outputs are one file."""
     seen: list[tuple[Output, Path]] = []
     for o, p in zip(outs, paths):
         for what, q in inputs:
@@ -69,7 +78,6 @@ def check_outputs(outputs: Iterable[Output], inputs: Sequence[tuple[str, os.Path
                 raise InvalidInput(f"{o.option} {shown(o.path)}: is the same file as {o2.option} {shown(o2.path)}; "
                                    f"the {o.what} would overwrite the {o2.what}. Give the two different paths.")
         seen.append((o, p))
-    return paths
 
 
 def check_output(out: Output) -> Path:
@@ -107,7 +115,6 @@ def _check_one(o: Output) -> Path:
         pass
     _check_length(o, p)
     _check_kind(o, p)
-    _check_folder(o, p)
     return p
 
 
