@@ -384,6 +384,19 @@ def test_a_reader_that_left_ends_quietly_with_141(tmp_path, command, json_mode):
         assert rec.read_bytes()[:4] == b"RRF2", "the recording written before printing was lost"
 
 
+@pytest.mark.parametrize("command", ["translate", "sweep"])
+def test_an_output_that_is_stdout_is_refused(tmp_path, command):
+    """`trident translate --out x.rrd > x.rrd`: the recording would replace the report (or the report the
+    recording)."""
+    src = _write(tmp_path / "in.toml", SCEN if command == "translate" else SWEEP)
+    out = tmp_path / ("x.rrd" if command == "translate" else "t.parquet")
+    extra = ["--cycles", "1"] if command == "translate" else ["--workers", "1"]
+    with open(out, "w") as f:
+        p = _trident([command, src, "--out", out, *extra], tmp_path, stdout=f, stderr=subprocess.PIPE, text=True)
+    assert p.returncode == 2 and "stdout is sent to" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert out.read_bytes() == b"", "the file was written over"
+
+
 def test_a_closed_stdout_is_refused_before_the_run(tmp_path):
     scen = _write(tmp_path / "in.toml", SCEN)
     rec = tmp_path / "run.rrd"

@@ -119,6 +119,7 @@ class _Group(TyperGroup):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         global _emitted
         _emitted = False
+        _written.clear()
         argv = list(sys.argv[1:] if args is None else args)
         try:
             code = self._outcome(argv, prog_name, complete_var, **extra)

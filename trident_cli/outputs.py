@@ -13,7 +13,7 @@ one paragraph naming the option, the path and the fix):
 * a folder that is missing and cannot be made, or that takes no new file (read-only, ``/proc``, no
   permission);
 * an output that is the same file as an input or as another output, after resolving symlinks (and hard
-  links: the same device and inode).
+  links: the same device and inode), or the file stdout is sent to (``> out.rrd``).
 
 An output whose last component is a symlink is followed: the file it points to is what is checked and
 replaced (the link stays), so a link to an input is found, and the link is not turned into a file.
@@ -73,6 +73,10 @@ def _check_distinct(outs: list[Output], paths: list[Path], inputs) -> None:
             if q is not None and _same(p, Path(q)):
                 raise InvalidInput(f"{o.option} {shown(o.path)}: is the same file as {what} {shown(q)}; writing the "
                                    f"{o.what} there would destroy it. Give another path for {o.option}.")
+        if _is_stdout(p):
+            raise InvalidInput(f"{o.option} {shown(o.path)}: is the file stdout is sent to (the shell's > "
+                               f"{shown(o.path)}); the {o.what} would replace the report, or the report the "
+                               f"{o.what}. Send stdout elsewhere, or give another path for {o.option}.")
         for o2, p2 in seen:
             if _same(p, p2):
                 raise InvalidInput(f"{o.option} {shown(o.path)}: is the same file as {o2.option} {shown(o2.path)}; "
@@ -94,6 +98,15 @@ def _same(a: Path, b: Path) -> bool:
     except (OSError, ValueError):
         return False
     return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def _is_stdout(p: Path) -> bool:
+    """Whether ``p`` is the regular file that file descriptor 1 writes to."""
+    try:
+        out, st = os.fstat(1), os.stat(p)
+    except (OSError, ValueError):
+        return False
+    return stat.S_ISREG(out.st_mode) and (out.st_dev, out.st_ino) == (st.st_dev, st.st_ino)
 
 
 def _fail(o: Output, p: Path, why: str, fix: str) -> InvalidInput:
