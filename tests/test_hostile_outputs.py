@@ -35,6 +35,8 @@ import tempfile
 import textwrap
 from pathlib import Path
 
+import dask.config  # noqa: F401 - Dask reads DASK_* once, at its first import: here, before a test sets any
+import distributed  # noqa: F401
 import pytest
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
@@ -455,6 +457,7 @@ BAD_ENV = [
     ("DASK_TEMPORARY_DIRECTORY", "FILE", "sweep"), ("DASK_TEMPORARY_DIRECTORY", "/proc/nope", "sweep"),
     ("TMPDIR", "MISSING", "sweep"), ("TMPDIR", "FILE", "figures"),
     ("MPLBACKEND", "banana", "figures"), ("MPLBACKEND", "banana", "translate_figure"),
+    ("RERUN", "off", "translate_record"), ("RERUN", "FALSE", "translate_record"), ("RERUN", "0", "sweep_atlas"),
 ]
 
 
@@ -463,9 +466,11 @@ def _command(tmp_path: Path, command: str) -> list:
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
     return {"translate": ["translate", scen, "--no-record", "--cycles", "1"],
             "reshape": ["reshape", scen, "--no-record", "--cycles", "1"], "analyze": ["analyze", scen],
-            "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
+            "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record"],
             "figures": ["figures", "--out-dir", tmp_path / "figs", "--only", "fig5"],
             "translate_figure": ["translate", scen, "--no-record", "--cycles", "1", "--figure", tmp_path / "f.png"],
+            "translate_record": ["translate", scen, "--out", tmp_path / "r.rrd", "--cycles", "1"],
+            "sweep_atlas": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
             "version": ["version"]}[command]
 
 
@@ -492,7 +497,7 @@ def test_a_read_only_dask_temporary_directory_is_refused(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("name, value, command", [
     ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", "translate"), ("MPLBACKEND", "banana", "analyze"),
-    ("TMPDIR", "MISSING", "translate"), ("NUMBA_NUM_THREADS", "0", "version"),
+    ("TMPDIR", "MISSING", "translate"), ("NUMBA_NUM_THREADS", "0", "version"), ("RERUN", "off", "translate"),
 ])
 def test_variables_a_command_does_not_use_are_not_its_business(tmp_path, monkeypatch, name, value, command):
     monkeypatch.setenv(name, _env_value(tmp_path, value))
@@ -512,6 +517,20 @@ def test_good_values_pass_the_environment_check(tmp_path, monkeypatch, name, val
 
     monkeypatch.setenv(name, str(tmp_path) if value == "DIR" else value)
     environment.check(*environment.USES)
+
+
+def test_a_malformed_dask_config_file_is_refused(tmp_path):
+    """Dask reads its YAML files when first imported (a fresh process): a malformed one is exit 2, not 70."""
+    cfg = tmp_path / "cfg"
+    cfg.mkdir()
+    _write(cfg / "x.yaml", "distributed:\n  worker: [unclosed\n")
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--json"], tmp_path,
+                 env={"DASK_CONFIG": str(cfg)}, capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    d = json.loads(p.stdout)
+    assert "DASK_CONFIG" in d["message"] and "x.yaml" in d["message"]
+    assert not (tmp_path / "t.parquet.parts").exists()
 
 
 @pytest.mark.parametrize("name, value", [("NUMBA_NUM_THREADS", "0"), ("NUMBA_OPT", "banana"),
@@ -628,11 +647,14 @@ def hostile_runs(draw, tmp: Path):
 
 @contextlib.contextmanager
 def _environ(env: dict):
+    """``env`` set for a block (in process: the run sees it as a real process would see its environment)."""
     saved = {k: os.environ.get(k) for k in env}
+    saved_tmp = tempfile.tempdir  # Python caches TMPDIR's folder on first use: not this example's, which goes away
     os.environ.update(env)
     try:
         yield
     finally:
+        tempfile.tempdir = saved_tmp
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)

@@ -518,9 +518,10 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
     def body() -> None:
         from . import runs
 
-        environment.check("numba", *(["figures"] if figure is not None else []))
-        runs.check_cycles(cycles)
         want = _live_wanted(live)
+        environment.check("numba", *(["figures"] if figure is not None else []),
+                          *(["rerun"] if want or not no_record else []))
+        runs.check_cycles(cycles)
         sc = runs.load(scenario, mode)
         path, fig_path = _run_outputs(mode, scenario, sc.name, None if no_record else out, no_record, figure)
         stream = _open_live(live, sc.name, path) if want else None  # before the run: an unreachable viewer is exit 2
@@ -851,10 +852,10 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
     live = dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port)
 
     def body() -> None:
-        environment.check("numba", "dask", "tmp")
+        want = _live_wanted(live)
+        environment.check("numba", "dask", "tmp", *(["rerun"] if want or not no_record else []))
         from . import sweep as sw
 
-        want = _live_wanted(live)
         stream = None
         spec = sw.load_sweep(sweep_file)
         table_out, atlas_out = _sweep_outputs(sweep_file, sw.default_output(spec) if out is None else Path(out),

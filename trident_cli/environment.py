@@ -26,8 +26,12 @@ any other ``NUMBA_*`` numba reads       numba                       a value numb
 any other ``DASK_*`` of a known key     sweep                       of the kind of Dask's default: a number, a
                                                                     time ("30s"), a section (not one value);
                                                                     None and False pass (Dask's "off")
+``DASK_CONFIG`` (and Dask's YAML files)  sweep                       files Dask can read (a malformed one makes
+                                                                    Dask's import fail)
 ``MPLBACKEND``                          figures, ``--figure``       a matplotlib backend (matplotlib's import
                                                                     fails otherwise)
+``RERUN``                               a recording or a live       not off (``0``, ``false``, ``off``: Rerun
+                                        stream                      writes nothing, found only after the run)
 ======================================  ==========================  =========================================
 """
 
@@ -39,8 +43,11 @@ from pathlib import Path
 
 from .errors import InvalidInput
 
-#: What a command may use: "numba" (every command that computes), "dask" (sweep), "figures", "tmp".
-USES = ("numba", "dask", "figures", "tmp")
+#: What a command may use: "numba" (every command that computes), "dask" (sweep), "figures", "tmp", "rerun" (a
+#: recording or a live stream).
+USES = ("numba", "dask", "figures", "tmp", "rerun")
+#: Values of RERUN that turn Rerun off (re_sdk's own test: lower case, not trimmed).
+RERUN_OFF = ("0", "false", "off")
 #: numba's threading layers (numba.core.config; "default" lets numba choose).
 LAYERS = ("default", "safe", "forksafe", "threadsafe", "tbb", "omp", "workqueue")
 #: Dask settings that are fractions of a worker's memory limit (or False: off).
@@ -62,6 +69,9 @@ def check(*uses: str) -> None:
         _check_dask()
     if "figures" in uses:
         _check_mplbackend()
+    if "rerun" in uses and os.environ.get("RERUN", "").lower() in RERUN_OFF:
+        raise _bad("RERUN", "it turns Rerun off, so no recording could be written or streamed",
+                   "Pass --no-record to run without a recording (and without --spawn, --connect, --serve)")
 
 
 def _bad(name: str, why: str, fix: str = "", value: str | None = None) -> InvalidInput:
@@ -143,6 +153,7 @@ def _check_numba() -> None:
         if text.startswith("Environment variable '"):
             name = text.split("'")[1]
             raise _bad(name, "numba cannot parse this value, and would silently use its default")
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)  # the others, as numba gave them
 
 
 def _dask_settings() -> list[tuple[str, str, object]]:
@@ -179,8 +190,12 @@ _UNKNOWN = object()
 
 
 def _check_dask() -> None:
-    import dask.config as dc
-    import distributed  # noqa: F401 - registers distributed's defaults with dask.config
+    try:  # Dask reads its YAML files (~/.config/dask, $DASK_CONFIG) when it is first imported
+        import dask.config as dc
+        import distributed  # noqa: F401 - registers distributed's defaults with dask.config
+    except ValueError as e:
+        raise _bad("DASK_CONFIG", f"Dask cannot read its configuration ({e})", "Fix the file it names",
+                   value=os.environ.get("DASK_CONFIG", "(not set: ~/.config/dask)")) from None
     from dask.utils import parse_timedelta
 
     defaults = dc.merge(*dc.defaults)
