@@ -262,6 +262,15 @@ def test_names_that_are_not_utf8_are_refused(tmp_path, target):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scen.toml", "sweep.toml"], "nothing was made"
 
 
+def test_control_characters_in_a_refused_name_are_escaped(tmp_path):
+    """A name with a newline and an ESC sequence: the message stays one line and does not drive the terminal."""
+    scen = _write(tmp_path / "in.toml", SCEN)
+    node = tmp_path / "a\nb\x1b[31m.rrd"
+    node.mkdir()
+    d = _refused_before_the_run(invoke(["translate", scen, "--out", node, "--cycles", "1", "--json"]), "is a directory")
+    assert "\x1b" not in d["message"] and "\\x1b[31m" in d["message"] and "\\x0a" in d["message"]
+
+
 def _name_max(folder: Path) -> int:
     return os.pathconf(folder, "PC_NAME_MAX")
 

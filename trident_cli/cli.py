@@ -628,12 +628,13 @@ def _write_run_figure(run, fig_path: Path) -> None:
     """``--figure``: written under a temporary name and renamed (:func:`trident_cli.figures.save_figure`), so a
     full disk leaves nothing half-written; a failure is exit 2 and names what was kept."""
     from . import figures, runs
+    from .outputs import shown
 
     try:
         figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
     except OSError as e:
         kept = f" The recording {run.recording} was written and is kept." if run.recording is not None else ""
-        raise CliFailure(errors.INVALID_INPUT, f"--figure {fig_path}: could not write the figure "
+        raise CliFailure(errors.INVALID_INPUT, f"--figure {shown(fig_path)}: could not write the figure "
                                                f"({e.strerror or e}); nothing of it was left behind.{kept} Free some "
                                                "space or choose another path.", run.as_json()) from None
     _written.append(str(fig_path))
@@ -809,7 +810,8 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
         except F.FigureWriteError as e:
             kept = (f" The figure(s) written before it are complete and kept: {', '.join(map(str, e.written))}."
                     if e.written else " No figure was written.")
-            raise CliFailure(errors.INVALID_INPUT, f"--out-dir {out_dir}: could not write {e.path} ({e.strerror}); "
+            raise CliFailure(errors.INVALID_INPUT, f"--out-dir {outputs.shown(out_dir)}: could not write "
+                                                   f"{outputs.shown(e.path)} ({e.strerror}); "
                                                    f"nothing of it was left behind.{kept} Free some space or choose "
                                                    "another --out-dir.",
                              {"figures": [str(w) for w in e.written], "format": fmt}) from None

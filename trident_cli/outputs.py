@@ -49,8 +49,10 @@ class Output:
 
 
 def shown(p: os.PathLike | str) -> str:
-    """A path for a message: undecodable bytes as \\xNN escapes, long paths cut."""
+    """A path for a message: undecodable bytes and control characters (a newline, ESC) as \\xNN escapes, so
+    that the message stays one line and the terminal is not driven by a name; long paths cut."""
     s = os.fsencode(p).decode("utf-8", "backslashreplace")
+    s = "".join(c if c.isprintable() else f"\\x{ord(c):02x}" if ord(c) < 256 else f"\\u{ord(c):04x}" for c in s)
     return s if len(s) <= SHOWN else s[: SHOWN - 20] + "…" + s[-19:]
 
 
@@ -116,6 +118,8 @@ def _fail(o: Output, p: Path, why: str, fix: str) -> InvalidInput:
 
 def _check_one(o: Output) -> Path:
     p = Path(o.path)
+    if "\x00" in str(p):  # no file system takes it (a library caller's path: argv cannot hold one)
+        raise _fail(o, p, "the name holds a NUL byte", "Give a name without one.")
     try:
         str(p).encode("utf-8")
     except UnicodeEncodeError:
