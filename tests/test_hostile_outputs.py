@@ -241,6 +241,23 @@ def test_non_regular_outputs_are_refused_and_kept(tmp_path, target, kind):
         assert not (d / "fig3.png").exists(), "fig3 was written before fig4's path was checked"
 
 
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+@pytest.mark.parametrize("which", ["table", "atlas"])
+def test_the_library_sweep_takes_the_same_route(tmp_path, kind, which):
+    """trident_cli.sweep.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
+    from trident_cli.scenario import ScenarioError
+    from trident_cli.sweep import run_sweep
+
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    node = tmp_path / ("t.parquet" if which == "table" else "t.rrd")
+    _make_node(node, kind)
+    snap = _snapshot(node)
+    with pytest.raises(ScenarioError, match="t.parquet|t.rrd"):
+        run_sweep(sweep, out=tmp_path / "t.parquet", workers=1)
+    _unchanged(snap)
+    assert not (tmp_path / "t.parquet.parts").exists()
+
+
 # ---------------------------------------------------------------------------------------------
 # names and folders
 

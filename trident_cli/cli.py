@@ -906,20 +906,14 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
 
 
 def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path, Path | None]:
-    """The sweep's table and atlas recording (``<out>.rrd``), checked against the sweep file and each other before
-    anything is computed (:mod:`trident_cli.outputs`).  A table not ending in .parquet is left to
+    """The sweep's table and atlas recording, checked before anything is computed
+    (:func:`trident_cli.outputs.sweep_outputs`).  A table not ending in .parquet is left to
     :func:`trident_cli.sweep.run_sweep`, which refuses it at once."""
     from . import outputs
 
     if table.suffix != ".parquet":
         return table, None
-    inputs = [("the sweep file", sweep_file)]
-    table = outputs.check_outputs([outputs.Output(table, "--out", "table")], inputs)[0]  # a link followed first
-    if no_record:
-        return table, None
-    atlas = outputs.Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
-                           "Or pass --no-record.")
-    return table, outputs.check_outputs([outputs.Output(table, "--out", "table"), atlas], inputs)[1]
+    return outputs.sweep_outputs(table, sweep_file, not no_record)
 
 
 def main() -> None:

@@ -86,6 +86,19 @@ def _check_distinct(outs: list[Output], paths: list[Path], inputs) -> None:
         seen.append((o, p))
 
 
+def sweep_outputs(table: Path, source, record: bool) -> tuple[Path, Path | None]:
+    """A sweep's table and, with ``record``, its atlas recording (the table's name with .rrd), checked against the
+    sweep file ``source`` and each other; a symlinked table is followed first (its atlas goes next to the file
+    it points to).  Returns (table, atlas or None)."""
+    inputs = [("the sweep file", source)]
+    table = check_outputs([Output(table, "--out", "table")], inputs)[0]
+    if not record:
+        return table, None
+    atlas = Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
+                   "Or pass --no-record.")
+    return table, check_outputs([Output(table, "--out", "table"), atlas], inputs)[1]
+
+
 def check_output(out: Output) -> Path:
     """One output alone (no comparison with inputs or other outputs)."""
     return check_outputs([out])[0]
@@ -172,8 +185,8 @@ def _check_kind(o: Output, p: Path) -> None:
     except FileNotFoundError:
         return
     except NotADirectoryError:
-        raise _fail(o, p, "a part of the folder path is a file, not a folder", "Give a path in an existing folder "
-                    "(or one trident can make).") from None
+        raise _fail(o, p, "cannot write there: a part of its folder path is a file, not a folder",
+                    "Give a path in an existing folder (or one trident can make).") from None
     except OSError as e:
         raise _fail(o, p, f"cannot be used ({e.strerror or e})", "Choose another path.") from None
     if stat.S_ISDIR(st.st_mode):
@@ -190,9 +203,11 @@ def _check_folder(o: Output, p: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
-        raise _fail(o, p, f"the folder {shown(folder)} is a file, not a folder", "Give a path in a folder.") from None
+        raise _fail(o, p, f"cannot write there: the folder {shown(folder)} is a file, not a folder",
+                    "Give a path in a folder.") from None
     except OSError as e:
-        raise _fail(o, p, f"the folder {shown(folder)} does not exist and cannot be made ({e.strerror or e})",
+        raise _fail(o, p, f"cannot write there: the folder {shown(folder)} does not exist and cannot be made "
+                          f"({e.strerror or e})",
                     "Make it first, or choose another folder.") from None
     probe = folder / f".{p.name[:100]}.probe-{os.getpid()}"
     try:

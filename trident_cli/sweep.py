@@ -1508,6 +1508,13 @@ def run_sweep(
     out = Path(out) if out is not None else default_output(spec)
     if out.suffix != ".parquet":
         raise ScenarioError(f"{spec.source}: --out {out}: the table is a Parquet file; give a path ending in .parquet.")
+    from .errors import InvalidInput
+    from .outputs import sweep_outputs
+
+    try:  # the one check of every output (trident_cli.outputs), before anything is computed
+        out = sweep_outputs(out, spec.source, record)[0]
+    except InvalidInput as e:
+        raise ScenarioError(str(e)) from None
     parts = parts_dir(out)
     if resume and not parts.exists() and _finished(spec, out):
         # the table of this very file is already there (e.g. the run stopped while recording): nothing to compute
