@@ -576,8 +576,8 @@ def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
 #: How an output path is made; those in REFUSED must give exit 2.
 OUT_KINDS = ["new", "new_in_new_folder", "existing_file", "same_as_input", "symlink_to_input", "hardlink_to_input",
              "symlink_to_new", "fifo", "directory", "socket", "symlink_to_directory", "too_long", "just_fits",
-             "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output"]
-REFUSED = {"same_as_input", "symlink_to_input", "hardlink_to_input", "fifo", "directory", "socket",
+             "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output", "read_only"]
+REFUSED = {"read_only", "full_disk", "same_as_input", "symlink_to_input", "hardlink_to_input", "fifo", "directory", "socket",
            "symlink_to_directory", "too_long", "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output"}
 #: (variable, value, whether the value is bad); a bad one refuses every command that computes.
 ENV_CHOICES = [("NUMBA_NUM_THREADS", "1", False), ("NUMBA_NUM_THREADS", "0", True), ("NUMBA_NUM_THREADS", "x", True),
@@ -589,9 +589,22 @@ SWEEP_ENV = [("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.6", False),
              ("DASK_TEMPORARY_DIRECTORY", "FILE", True), ("TMPDIR", "MISSING", True), ("TMPDIR", "DIR", False)]
 
 
-def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None) -> Path:
+def _mount_tmpfs(path: Path, opts: str) -> bool:
+    """A small real file system at ``path`` (root only); False when it cannot be mounted."""
+    path.mkdir(exist_ok=True)
+    return subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True).returncode == 0
+
+
+def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None, mounts: list | None = None) -> Path:
     name_max = _name_max(tmp)
     p = tmp / f"out-{suffix.lstrip('.')}{suffix}"
+    if kind in ("read_only", "full_disk"):  # a real tmpfs: read-only, or 64 KiB (a figure does not fit)
+        where = tmp / kind
+        if _mount_tmpfs(where, "ro,size=64k" if kind == "read_only" else "size=64k"):
+            mounts.append(where)
+            return where / p.name
+        event("no tmpfs (needs root): a new file instead")
+        return p
     if kind == "new_in_new_folder":
         return tmp / "new" / "deeper" / p.name
     if kind == "existing_file":
@@ -623,40 +636,45 @@ def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None)
 
 
 @st.composite
-def hostile_runs(draw, tmp: Path):
-    """(args, env, expect_refusal, watched paths): a translate, reshape, analyze or sweep run with random outputs
-    and environment variables."""
+def hostile_runs(draw, tmp: Path, mounts: list[Path]):
+    """(args, env, expect_exit_2, watched paths, mounted tmpfs): a translate, reshape, analyze or sweep run with
+    random outputs and environment variables; every tmpfs mounted is added to ``mounts`` at once (the caller
+    unmounts them, whatever happens)."""
     command = draw(st.sampled_from(["translate", "translate", "reshape", "analyze", "sweep"]))
     scen = _write(tmp / "scen.toml", SWEEP if command == "sweep" else SCEN)
     args: list = [command, scen]
     refuse = False
     env = {}
     choices = ENV_CHOICES + (SWEEP_ENV if command == "sweep" else [])
-    for name, value, bad in draw(st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])):
+    # about half the runs in a clean environment, so that many really run
+    chosen = draw(st.one_of(st.just([]), st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])))
+    for name, value, bad in chosen:
         env[name] = {"FILE": str(_write(tmp / "a-file", "x")), "DIR": str(tmp), "MISSING": str(tmp / "missing")
                      }.get(value, value)
         refuse |= bad
     out = None
     if command == "sweep":
-        kind = draw(st.sampled_from(OUT_KINDS))
-        out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".parquet", scen, None)
+        kind = draw(st.sampled_from(OUT_KINDS + ["new"] * 8))
+        out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".parquet", scen, None, mounts)
         args += ["--out", out, "--workers", "1"] + (["--no-record"] if draw(st.booleans()) else [])
         refuse |= kind in REFUSED - {"same_as_other_output"}
     elif command != "analyze":
         args += ["--cycles", "1"]
-        kind = draw(st.sampled_from(OUT_KINDS + ["none"]))
+        kind = draw(st.sampled_from(OUT_KINDS + ["none"] * 4 + ["new"] * 4))
         if kind == "none":
             args.append("--no-record")
         else:
-            out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".rrd", scen, None)
+            out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".rrd", scen, None, mounts)
             args += ["--out", out]
             refuse |= kind in REFUSED - {"same_as_other_output"}
         fkind = draw(st.sampled_from(["none", "none", "new", "same_as_other_output", "fifo", "bad_bytes", "directory",
-                                      "same_as_input"]))
+                                      "same_as_input", "full_disk"]))
         if fkind != "none":
             if fkind == "same_as_other_output" and out is None:
                 fkind = "new"
-            fig = _make_out(tmp, fkind, ".png", scen, out)
+            fig = _make_out(tmp, fkind, ".png", scen, out, mounts)
+            if fkind == "full_disk" and not mounts:
+                fkind = "new"
             if fkind == "same_as_input":  # a figure needs a figure suffix: the input's hard link under one
                 fig = tmp / "scen-link.png"
                 os.link(scen, fig)
@@ -667,8 +685,8 @@ def hostile_runs(draw, tmp: Path):
             refuse |= bad
     if draw(st.booleans()):
         args.append("--json")
-    watched = [p for p in tmp.iterdir()]
-    return args, env, refuse, watched
+    watched = [p for p in tmp.iterdir() if p not in mounts]
+    return args, env, refuse, watched, mounts
 
 
 @contextlib.contextmanager
@@ -688,34 +706,46 @@ def _environ(env: dict):
                 os.environ[k] = v
 
 
-@settings(max_examples=80, deadline=None, derandomize=True, database=None, print_blob=True,
+@settings(max_examples=100, deadline=None, derandomize=True, database=None, print_blob=True,
           phases=[Phase.explicit, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 @given(data=st.data())
 def test_property_random_outputs_and_environments(data):
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        args, env, refuse, watched = data.draw(hostile_runs(tmp), label="run")
-        snap = _snapshot(*watched)
-        with _environ(env):
-            r = invoke(args)
-        event(f"{args[0]} exit {r.exit_code}")
-        where = f"{args} env {env}: exit {r.exit_code}; stderr {r.stderr[-500:]!r}"
-        assert r.exception is None or isinstance(r.exception, SystemExit), where
-        assert "Traceback" not in r.output, where
-        assert r.exit_code in ALLOWED_EXIT, where
-        if refuse:
-            assert r.exit_code == 2, where
-        if "--json" in args:
-            assert len(r.stdout.strip().splitlines()) == 1, where
-            obj = json.loads(r.stdout)
-            assert isinstance(obj, dict) and obj["status"] and obj["message"], where
-        # no input changed, no refused node replaced (an accepted existing output may be replaced)
-        outs = {Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in ("--out", "--figure")}
-        _unchanged({p: v for p, v in snap.items() if r.exit_code == 2 or p not in outs})
-        if r.exit_code == 0 and "--out" in args:  # an accepted output is written, where the path leads
-            written = Path(os.path.realpath(args[args.index("--out") + 1]))
-            magic = b"PAR1" if args[0] == "sweep" else b"RRF2"
-            assert written.is_file() and written.read_bytes()[:4] == magic, where
-        if refuse:
-            assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"
+        mounts: list[Path] = []
+        try:
+            args, env, refuse, watched, _ = data.draw(hostile_runs(tmp, mounts), label="run")
+            _property_holds(tmp, args, env, refuse, watched, mounts)
+        finally:
+            for m in mounts:
+                subprocess.run(["umount", "-l", str(m)], capture_output=True)
+
+
+def _property_holds(tmp: Path, args: list, env: dict, refuse: bool, watched: list[Path], mounts: list[Path]) -> None:
+    """The promises of the module docstring for one run."""
+    snap = _snapshot(*watched)
+    with _environ(env):
+        r = invoke(args)
+    event(f"{args[0]} exit {r.exit_code}")
+    where = f"{args} env {env}: exit {r.exit_code}; stderr {r.stderr[-500:]!r}"
+    assert r.exception is None or isinstance(r.exception, SystemExit), where
+    assert "Traceback" not in r.output, where
+    assert r.exit_code in ALLOWED_EXIT, where
+    if refuse:
+        assert r.exit_code == 2, where
+    if "--json" in args:
+        assert len(r.stdout.strip().splitlines()) == 1, where
+        obj = json.loads(r.stdout)
+        assert isinstance(obj, dict) and obj["status"] and obj["message"], where
+    # no input changed, no refused node replaced (an accepted existing output may be replaced)
+    outs = {Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in ("--out", "--figure")}
+    _unchanged({p: v for p, v in snap.items() if r.exit_code == 2 or p not in outs})
+    if r.exit_code == 0 and "--out" in args:  # an accepted output is written, where the path leads
+        written = Path(os.path.realpath(args[args.index("--out") + 1]))
+        magic = b"PAR1" if args[0] == "sweep" else b"RRF2"
+        assert written.is_file() and written.read_bytes()[:4] == magic, where
+    if refuse:
+        assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"
+    for m in mounts:  # a read-only one took nothing; a full one holds nothing half-written
+        assert os.listdir(m) == [], f"{os.listdir(m)} left in {m}; {where}"
