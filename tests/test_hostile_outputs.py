@@ -35,6 +35,8 @@ import tempfile
 import textwrap
 from pathlib import Path
 
+import dask.config  # noqa: F401 - Dask reads DASK_* once, at its first import: here, before a test sets any
+import distributed  # noqa: F401
 import pytest
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
@@ -162,6 +164,14 @@ def test_figure_onto_the_recording_is_refused(tmp_path, how):
     assert not out.exists() or out.read_bytes() == b"old"
 
 
+def test_a_refused_output_leaves_no_folder_made_for_another(tmp_path):
+    scen = _write(tmp_path / "scen.png", SCEN)
+    r = invoke(["translate", scen, "--out", tmp_path / "new" / "deeper" / "x.rrd", "--figure", scen, "--cycles", "1",
+                "--json"])
+    _refused_before_the_run(r, "--figure")
+    assert not (tmp_path / "new").exists()
+
+
 @pytest.mark.parametrize("which", ["table", "atlas", "atlas_symlink"])
 def test_sweep_outputs_onto_the_sweep_file_are_refused(tmp_path, which):
     if which == "table":
@@ -231,6 +241,23 @@ def test_non_regular_outputs_are_refused_and_kept(tmp_path, target, kind):
         assert not (d / "fig3.png").exists(), "fig3 was written before fig4's path was checked"
 
 
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+@pytest.mark.parametrize("which", ["table", "atlas"])
+def test_the_library_sweep_takes_the_same_route(tmp_path, kind, which):
+    """trident_cli.sweep.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
+    from trident_cli.scenario import ScenarioError
+    from trident_cli.sweep import run_sweep
+
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    node = tmp_path / ("t.parquet" if which == "table" else "t.rrd")
+    _make_node(node, kind)
+    snap = _snapshot(node)
+    with pytest.raises(ScenarioError, match="t.parquet|t.rrd"):
+        run_sweep(sweep, out=tmp_path / "t.parquet", workers=1)
+    _unchanged(snap)
+    assert not (tmp_path / "t.parquet.parts").exists()
+
+
 # ---------------------------------------------------------------------------------------------
 # names and folders
 
@@ -250,6 +277,15 @@ def test_names_that_are_not_utf8_are_refused(tmp_path, target):
     d = _refused_before_the_run(r, "UTF-8")
     assert "\\xff" in d["message"], "the bad bytes are shown, escaped"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scen.toml", "sweep.toml"], "nothing was made"
+
+
+def test_control_characters_in_a_refused_name_are_escaped(tmp_path):
+    """A name with a newline and an ESC sequence: the message stays one line and does not drive the terminal."""
+    scen = _write(tmp_path / "in.toml", SCEN)
+    node = tmp_path / "a\nb\x1b[31m.rrd"
+    node.mkdir()
+    d = _refused_before_the_run(invoke(["translate", scen, "--out", node, "--cycles", "1", "--json"]), "is a directory")
+    assert "\x1b" not in d["message"] and "\\x1b[31m" in d["message"] and "\\x0a" in d["message"]
 
 
 def _name_max(folder: Path) -> int:
@@ -376,6 +412,19 @@ def test_a_reader_that_left_ends_quietly_with_141(tmp_path, command, json_mode):
         assert rec.read_bytes()[:4] == b"RRF2", "the recording written before printing was lost"
 
 
+@pytest.mark.parametrize("command", ["translate", "sweep"])
+def test_an_output_that_is_stdout_is_refused(tmp_path, command):
+    """`trident translate --out x.rrd > x.rrd`: the recording would replace the report (or the report the
+    recording)."""
+    src = _write(tmp_path / "in.toml", SCEN if command == "translate" else SWEEP)
+    out = tmp_path / ("x.rrd" if command == "translate" else "t.parquet")
+    extra = ["--cycles", "1"] if command == "translate" else ["--workers", "1"]
+    with open(out, "w") as f:
+        p = _trident([command, src, "--out", out, *extra], tmp_path, stdout=f, stderr=subprocess.PIPE, text=True)
+    assert p.returncode == 2 and "stdout is sent to" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert out.read_bytes() == b"", "the file was written over"
+
+
 def test_a_closed_stdout_is_refused_before_the_run(tmp_path):
     scen = _write(tmp_path / "in.toml", SCEN)
     rec = tmp_path / "run.rrd"
@@ -434,6 +483,7 @@ BAD_ENV = [
     ("DASK_TEMPORARY_DIRECTORY", "FILE", "sweep"), ("DASK_TEMPORARY_DIRECTORY", "/proc/nope", "sweep"),
     ("TMPDIR", "MISSING", "sweep"), ("TMPDIR", "FILE", "figures"),
     ("MPLBACKEND", "banana", "figures"), ("MPLBACKEND", "banana", "translate_figure"),
+    ("RERUN", "off", "translate_record"), ("RERUN", "FALSE", "translate_record"), ("RERUN", "0", "sweep_atlas"),
 ]
 
 
@@ -442,9 +492,11 @@ def _command(tmp_path: Path, command: str) -> list:
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
     return {"translate": ["translate", scen, "--no-record", "--cycles", "1"],
             "reshape": ["reshape", scen, "--no-record", "--cycles", "1"], "analyze": ["analyze", scen],
-            "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
+            "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record"],
             "figures": ["figures", "--out-dir", tmp_path / "figs", "--only", "fig5"],
             "translate_figure": ["translate", scen, "--no-record", "--cycles", "1", "--figure", tmp_path / "f.png"],
+            "translate_record": ["translate", scen, "--out", tmp_path / "r.rrd", "--cycles", "1"],
+            "sweep_atlas": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
             "version": ["version"]}[command]
 
 
@@ -471,7 +523,7 @@ def test_a_read_only_dask_temporary_directory_is_refused(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("name, value, command", [
     ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", "translate"), ("MPLBACKEND", "banana", "analyze"),
-    ("TMPDIR", "MISSING", "translate"), ("NUMBA_NUM_THREADS", "0", "version"),
+    ("TMPDIR", "MISSING", "translate"), ("NUMBA_NUM_THREADS", "0", "version"), ("RERUN", "off", "translate"),
 ])
 def test_variables_a_command_does_not_use_are_not_its_business(tmp_path, monkeypatch, name, value, command):
     monkeypatch.setenv(name, _env_value(tmp_path, value))
@@ -493,6 +545,20 @@ def test_good_values_pass_the_environment_check(tmp_path, monkeypatch, name, val
     environment.check(*environment.USES)
 
 
+def test_a_malformed_dask_config_file_is_refused(tmp_path):
+    """Dask reads its YAML files when first imported (a fresh process): a malformed one is exit 2, not 70."""
+    cfg = tmp_path / "cfg"
+    cfg.mkdir()
+    _write(cfg / "x.yaml", "distributed:\n  worker: [unclosed\n")
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--json"], tmp_path,
+                 env={"DASK_CONFIG": str(cfg)}, capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    d = json.loads(p.stdout)
+    assert "DASK_CONFIG" in d["message"] and "x.yaml" in d["message"]
+    assert not (tmp_path / "t.parquet.parts").exists()
+
+
 @pytest.mark.parametrize("name, value", [("NUMBA_NUM_THREADS", "0"), ("NUMBA_OPT", "banana"),
                                          ("NUMBA_DISABLE_JIT", "banana")])
 def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
@@ -510,8 +576,8 @@ def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
 #: How an output path is made; those in REFUSED must give exit 2.
 OUT_KINDS = ["new", "new_in_new_folder", "existing_file", "same_as_input", "symlink_to_input", "hardlink_to_input",
              "symlink_to_new", "fifo", "directory", "socket", "symlink_to_directory", "too_long", "just_fits",
-             "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output"]
-REFUSED = {"same_as_input", "symlink_to_input", "hardlink_to_input", "fifo", "directory", "socket",
+             "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output", "read_only"]
+REFUSED = {"read_only", "full_disk", "same_as_input", "symlink_to_input", "hardlink_to_input", "fifo", "directory", "socket",
            "symlink_to_directory", "too_long", "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output"}
 #: (variable, value, whether the value is bad); a bad one refuses every command that computes.
 ENV_CHOICES = [("NUMBA_NUM_THREADS", "1", False), ("NUMBA_NUM_THREADS", "0", True), ("NUMBA_NUM_THREADS", "x", True),
@@ -523,9 +589,22 @@ SWEEP_ENV = [("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.6", False),
              ("DASK_TEMPORARY_DIRECTORY", "FILE", True), ("TMPDIR", "MISSING", True), ("TMPDIR", "DIR", False)]
 
 
-def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None) -> Path:
+def _mount_tmpfs(path: Path, opts: str) -> bool:
+    """A small real file system at ``path`` (root only); False when it cannot be mounted."""
+    path.mkdir(exist_ok=True)
+    return subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True).returncode == 0
+
+
+def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None, mounts: list | None = None) -> Path:
     name_max = _name_max(tmp)
     p = tmp / f"out-{suffix.lstrip('.')}{suffix}"
+    if kind in ("read_only", "full_disk"):  # a real tmpfs: read-only, or 64 KiB (a figure does not fit)
+        where = tmp / kind
+        if _mount_tmpfs(where, "ro,size=64k" if kind == "read_only" else "size=64k"):
+            mounts.append(where)
+            return where / p.name
+        event("no tmpfs (needs root): a new file instead")
+        return p
     if kind == "new_in_new_folder":
         return tmp / "new" / "deeper" / p.name
     if kind == "existing_file":
@@ -557,40 +636,45 @@ def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None)
 
 
 @st.composite
-def hostile_runs(draw, tmp: Path):
-    """(args, env, expect_refusal, watched paths): a translate, reshape, analyze or sweep run with random outputs
-    and environment variables."""
+def hostile_runs(draw, tmp: Path, mounts: list[Path]):
+    """(args, env, expect_exit_2, watched paths, mounted tmpfs): a translate, reshape, analyze or sweep run with
+    random outputs and environment variables; every tmpfs mounted is added to ``mounts`` at once (the caller
+    unmounts them, whatever happens)."""
     command = draw(st.sampled_from(["translate", "translate", "reshape", "analyze", "sweep"]))
     scen = _write(tmp / "scen.toml", SWEEP if command == "sweep" else SCEN)
     args: list = [command, scen]
     refuse = False
     env = {}
     choices = ENV_CHOICES + (SWEEP_ENV if command == "sweep" else [])
-    for name, value, bad in draw(st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])):
+    # about half the runs in a clean environment, so that many really run
+    chosen = draw(st.one_of(st.just([]), st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])))
+    for name, value, bad in chosen:
         env[name] = {"FILE": str(_write(tmp / "a-file", "x")), "DIR": str(tmp), "MISSING": str(tmp / "missing")
                      }.get(value, value)
         refuse |= bad
     out = None
     if command == "sweep":
-        kind = draw(st.sampled_from(OUT_KINDS))
-        out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".parquet", scen, None)
+        kind = draw(st.sampled_from(OUT_KINDS + ["new"] * 8))
+        out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".parquet", scen, None, mounts)
         args += ["--out", out, "--workers", "1"] + (["--no-record"] if draw(st.booleans()) else [])
         refuse |= kind in REFUSED - {"same_as_other_output"}
     elif command != "analyze":
         args += ["--cycles", "1"]
-        kind = draw(st.sampled_from(OUT_KINDS + ["none"]))
+        kind = draw(st.sampled_from(OUT_KINDS + ["none"] * 4 + ["new"] * 4))
         if kind == "none":
             args.append("--no-record")
         else:
-            out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".rrd", scen, None)
+            out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".rrd", scen, None, mounts)
             args += ["--out", out]
             refuse |= kind in REFUSED - {"same_as_other_output"}
         fkind = draw(st.sampled_from(["none", "none", "new", "same_as_other_output", "fifo", "bad_bytes", "directory",
-                                      "same_as_input"]))
+                                      "same_as_input", "full_disk"]))
         if fkind != "none":
             if fkind == "same_as_other_output" and out is None:
                 fkind = "new"
-            fig = _make_out(tmp, fkind, ".png", scen, out)
+            fig = _make_out(tmp, fkind, ".png", scen, out, mounts)
+            if fkind == "full_disk" and not mounts:
+                fkind = "new"
             if fkind == "same_as_input":  # a figure needs a figure suffix: the input's hard link under one
                 fig = tmp / "scen-link.png"
                 os.link(scen, fig)
@@ -601,17 +685,20 @@ def hostile_runs(draw, tmp: Path):
             refuse |= bad
     if draw(st.booleans()):
         args.append("--json")
-    watched = [p for p in tmp.iterdir()]
-    return args, env, refuse, watched
+    watched = [p for p in tmp.iterdir() if p not in mounts]
+    return args, env, refuse, watched, mounts
 
 
 @contextlib.contextmanager
 def _environ(env: dict):
+    """``env`` set for a block (in process: the run sees it as a real process would see its environment)."""
     saved = {k: os.environ.get(k) for k in env}
+    saved_tmp = tempfile.tempdir  # Python caches TMPDIR's folder on first use: not this example's, which goes away
     os.environ.update(env)
     try:
         yield
     finally:
+        tempfile.tempdir = saved_tmp
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -619,34 +706,46 @@ def _environ(env: dict):
                 os.environ[k] = v
 
 
-@settings(max_examples=80, deadline=None, derandomize=True, database=None, print_blob=True,
+@settings(max_examples=100, deadline=None, derandomize=True, database=None, print_blob=True,
           phases=[Phase.explicit, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 @given(data=st.data())
 def test_property_random_outputs_and_environments(data):
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        args, env, refuse, watched = data.draw(hostile_runs(tmp), label="run")
-        snap = _snapshot(*watched)
-        with _environ(env):
-            r = invoke(args)
-        event(f"{args[0]} exit {r.exit_code}")
-        where = f"{args} env {env}: exit {r.exit_code}; stderr {r.stderr[-500:]!r}"
-        assert r.exception is None or isinstance(r.exception, SystemExit), where
-        assert "Traceback" not in r.output, where
-        assert r.exit_code in ALLOWED_EXIT, where
-        if refuse:
-            assert r.exit_code == 2, where
-        if "--json" in args:
-            assert len(r.stdout.strip().splitlines()) == 1, where
-            obj = json.loads(r.stdout)
-            assert isinstance(obj, dict) and obj["status"] and obj["message"], where
-        # no input changed, no refused node replaced (an accepted existing output may be replaced)
-        outs = {Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in ("--out", "--figure")}
-        _unchanged({p: v for p, v in snap.items() if r.exit_code == 2 or p not in outs})
-        if r.exit_code == 0 and "--out" in args:  # an accepted output is written, where the path leads
-            written = Path(os.path.realpath(args[args.index("--out") + 1]))
-            magic = b"PAR1" if args[0] == "sweep" else b"RRF2"
-            assert written.is_file() and written.read_bytes()[:4] == magic, where
-        if refuse:
-            assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"
+        mounts: list[Path] = []
+        try:
+            args, env, refuse, watched, _ = data.draw(hostile_runs(tmp, mounts), label="run")
+            _property_holds(tmp, args, env, refuse, watched, mounts)
+        finally:
+            for m in mounts:
+                subprocess.run(["umount", "-l", str(m)], capture_output=True)
+
+
+def _property_holds(tmp: Path, args: list, env: dict, refuse: bool, watched: list[Path], mounts: list[Path]) -> None:
+    """The promises of the module docstring for one run."""
+    snap = _snapshot(*watched)
+    with _environ(env):
+        r = invoke(args)
+    event(f"{args[0]} exit {r.exit_code}")
+    where = f"{args} env {env}: exit {r.exit_code}; stderr {r.stderr[-500:]!r}"
+    assert r.exception is None or isinstance(r.exception, SystemExit), where
+    assert "Traceback" not in r.output, where
+    assert r.exit_code in ALLOWED_EXIT, where
+    if refuse:
+        assert r.exit_code == 2, where
+    if "--json" in args:
+        assert len(r.stdout.strip().splitlines()) == 1, where
+        obj = json.loads(r.stdout)
+        assert isinstance(obj, dict) and obj["status"] and obj["message"], where
+    # no input changed, no refused node replaced (an accepted existing output may be replaced)
+    outs = {Path(args[i + 1]) for i, a in enumerate(args[:-1]) if a in ("--out", "--figure")}
+    _unchanged({p: v for p, v in snap.items() if r.exit_code == 2 or p not in outs})
+    if r.exit_code == 0 and "--out" in args:  # an accepted output is written, where the path leads
+        written = Path(os.path.realpath(args[args.index("--out") + 1]))
+        magic = b"PAR1" if args[0] == "sweep" else b"RRF2"
+        assert written.is_file() and written.read_bytes()[:4] == magic, where
+    if refuse:
+        assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"
+    for m in mounts:  # a read-only one took nothing; a full one holds nothing half-written
+        assert os.listdir(m) == [], f"{os.listdir(m)} left in {m}; {where}"

@@ -125,6 +125,7 @@ class _Group(TyperGroup):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         global _emitted
         _emitted = False
+        _written.clear()
         argv = list(sys.argv[1:] if args is None else args)
         try:
             code = self._outcome(argv, prog_name, complete_var, **extra)
@@ -563,9 +564,10 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
     def body() -> None:
         from . import runs
 
-        environment.check("numba", *(["figures"] if figure is not None else []))
-        runs.check_cycles(cycles)
         want = _live_wanted(live)
+        environment.check("numba", *(["figures"] if figure is not None else []),
+                          *(["rerun"] if want or not no_record else []))
+        runs.check_cycles(cycles)
         sc = runs.load(scenario, mode)
         path, fig_path = _run_outputs(mode, scenario, sc.name, None if no_record else out, no_record, figure)
         stream = _open_live(live, sc.name, path) if want else None  # before the run: an unreachable viewer is exit 2
@@ -672,12 +674,13 @@ def _write_run_figure(run, fig_path: Path) -> None:
     """``--figure``: written under a temporary name and renamed (:func:`trident_cli.figures.save_figure`), so a
     full disk leaves nothing half-written; a failure is exit 2 and names what was kept."""
     from . import figures, runs
+    from .outputs import shown
 
     try:
         figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
     except OSError as e:
         kept = f" The recording {run.recording} was written and is kept." if run.recording is not None else ""
-        raise CliFailure(errors.INVALID_INPUT, f"--figure {fig_path}: could not write the figure "
+        raise CliFailure(errors.INVALID_INPUT, f"--figure {shown(fig_path)}: could not write the figure "
                                                f"({e.strerror or e}); nothing of it was left behind.{kept} Free some "
                                                "space or choose another path.", run.as_json()) from None
     _written.append(str(fig_path))
@@ -853,7 +856,8 @@ def figures(out_dir: Annotated[Path, typer.Option("--out-dir", help="folder for 
         except F.FigureWriteError as e:
             kept = (f" The figure(s) written before it are complete and kept: {', '.join(map(str, e.written))}."
                     if e.written else " No figure was written.")
-            raise CliFailure(errors.INVALID_INPUT, f"--out-dir {out_dir}: could not write {e.path} ({e.strerror}); "
+            raise CliFailure(errors.INVALID_INPUT, f"--out-dir {outputs.shown(out_dir)}: could not write "
+                                                   f"{outputs.shown(e.path)} ({e.strerror}); "
                                                    f"nothing of it was left behind.{kept} Free some space or choose "
                                                    "another --out-dir.",
                              {"figures": [str(w) for w in e.written], "format": fmt}) from None
@@ -896,10 +900,10 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
     live = dict(spawn=spawn, connect=connect, url=url, serve=serve, grpc_port=grpc_port, web_port=web_port)
 
     def body() -> None:
-        environment.check("numba", "dask", "tmp")
+        want = _live_wanted(live)
+        environment.check("numba", "dask", "tmp", *(["rerun"] if want or not no_record else []))
         from . import sweep as sw
 
-        want = _live_wanted(live)
         stream = None
         spec = sw.load_sweep(sweep_file)
         table_out, atlas_out = _sweep_outputs(sweep_file, sw.default_output(spec) if out is None else Path(out),
@@ -955,20 +959,14 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
 
 
 def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path, Path | None]:
-    """The sweep's table and atlas recording (``<out>.rrd``), checked against the sweep file and each other before
-    anything is computed (:mod:`trident_cli.outputs`).  A table not ending in .parquet is left to
+    """The sweep's table and atlas recording, checked before anything is computed
+    (:func:`trident_cli.outputs.sweep_outputs`).  A table not ending in .parquet is left to
     :func:`trident_cli.sweep.run_sweep`, which refuses it at once."""
     from . import outputs
 
     if table.suffix != ".parquet":
         return table, None
-    inputs = [("the sweep file", sweep_file)]
-    table = outputs.check_outputs([outputs.Output(table, "--out", "table")], inputs)[0]  # a link followed first
-    if no_record:
-        return table, None
-    atlas = outputs.Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
-                           "Or pass --no-record.")
-    return table, outputs.check_outputs([outputs.Output(table, "--out", "table"), atlas], inputs)[1]
+    return outputs.sweep_outputs(table, sweep_file, not no_record)
 
 
 _SWEEP_KEPT = "the chunks finished so far are kept, run again with --resume to finish"
@@ -1004,9 +1002,9 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
 
 
 def main() -> None:
-    """The console script: its standard streams (:mod:`trident_cli.streams`), the environment it runs in
-    (:mod:`trident_cli.environment`), handlers for SIGINT and SIGTERM, a line before a first compilation, then
-    the commands."""
+    """The console script: its standard streams (:mod:`trident_cli.streams`), handlers for SIGINT and SIGTERM,
+    a line before a first compilation, then the commands (each checks the environment variables it uses first:
+    :mod:`trident_cli.environment`)."""
     from . import compile_notice, streams
 
     if streams.install():

@@ -13,11 +13,12 @@ one paragraph naming the option, the path and the fix):
 * a folder that is missing and cannot be made, or that takes no new file (read-only, ``/proc``, no
   permission);
 * an output that is the same file as an input or as another output, after resolving symlinks (and hard
-  links: the same device and inode).
+  links: the same device and inode), or the file stdout is sent to (``> out.rrd``).
 
 An output whose last component is a symlink is followed: the file it points to is what is checked and
 replaced (the link stays), so a link to an input is found, and the link is not turned into a file.
-Missing folders are made here (as the writers did before): the default ``recordings/`` and ``--out-dir``.
+Missing folders are made here (as the writers did before: the default ``recordings/``, ``--out-dir``), once
+every output passed the other checks, so that a refused command leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -48,8 +49,10 @@ class Output:
 
 
 def shown(p: os.PathLike | str) -> str:
-    """A path for a message: undecodable bytes as \\xNN escapes, long paths cut."""
+    """A path for a message: undecodable bytes and control characters (a newline, ESC) as \\xNN escapes, so
+    that the message stays one line and the terminal is not driven by a name; long paths cut."""
     s = os.fsencode(p).decode("utf-8", "backslashreplace")
+    s = "".join(c if c.isprintable() else f"\\x{ord(c):02x}" if ord(c) < 256 else f"\\u{ord(c):04x}" for c in s)
     return s if len(s) <= SHOWN else s[: SHOWN - 20] + "…" + s[-19:]
 
 
@@ -58,18 +61,42 @@ def check_outputs(outputs: Iterable[Output], inputs: Sequence[tuple[str, os.Path
     resolved).  ``inputs``: (what, path) pairs, e.g. ``("the scenario file", path)``."""
     outs = list(outputs)
     paths = [_check_one(o) for o in outs]
+    _check_distinct(outs, paths, inputs)
+    for o, p in zip(outs, paths):  # only now is anything made: a refused command leaves nothing behind
+        _check_folder(o, p)
+    return paths
+
+
+def _check_distinct(outs: list[Output], paths: list[Path], inputs) -> None:
+    """No output is an input, and no two outputs are one file."""
     seen: list[tuple[Output, Path]] = []
     for o, p in zip(outs, paths):
         for what, q in inputs:
             if q is not None and _same(p, Path(q)):
                 raise InvalidInput(f"{o.option} {shown(o.path)}: is the same file as {what} {shown(q)}; writing the "
                                    f"{o.what} there would destroy it. Give another path for {o.option}.")
+        if _is_stdout(p):
+            raise InvalidInput(f"{o.option} {shown(o.path)}: is the file stdout is sent to (the shell's > "
+                               f"{shown(o.path)}); the {o.what} would replace the report, or the report the "
+                               f"{o.what}. Send stdout elsewhere, or give another path for {o.option}.")
         for o2, p2 in seen:
             if _same(p, p2):
                 raise InvalidInput(f"{o.option} {shown(o.path)}: is the same file as {o2.option} {shown(o2.path)}; "
                                    f"the {o.what} would overwrite the {o2.what}. Give the two different paths.")
         seen.append((o, p))
-    return paths
+
+
+def sweep_outputs(table: Path, source, record: bool) -> tuple[Path, Path | None]:
+    """A sweep's table and, with ``record``, its atlas recording (the table's name with .rrd), checked against the
+    sweep file ``source`` and each other; a symlinked table is followed first (its atlas goes next to the file
+    it points to).  Returns (table, atlas or None)."""
+    inputs = [("the sweep file", source)]
+    table = check_outputs([Output(table, "--out", "table")], inputs)[0]
+    if not record:
+        return table, None
+    atlas = Output(table.with_suffix(".rrd"), "--out", "atlas recording (the table's name with .rrd)",
+                   "Or pass --no-record.")
+    return table, check_outputs([Output(table, "--out", "table"), atlas], inputs)[1]
 
 
 def check_output(out: Output) -> Path:
@@ -88,6 +115,15 @@ def _same(a: Path, b: Path) -> bool:
     return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
 
 
+def _is_stdout(p: Path) -> bool:
+    """Whether ``p`` is the regular file that file descriptor 1 writes to."""
+    try:
+        out, st = os.fstat(1), os.stat(p)
+    except (OSError, ValueError):
+        return False
+    return stat.S_ISREG(out.st_mode) and (out.st_dev, out.st_ino) == (st.st_dev, st.st_ino)
+
+
 def _fail(o: Output, p: Path, why: str, fix: str) -> InvalidInput:
     link = f" (a link to {shown(p)})" if Path(o.path) != p else ""
     return InvalidInput(f"{o.option} {shown(o.path)}{link}: {why}. {fix}" + (f" {o.fix}" if o.fix else ""))
@@ -95,6 +131,8 @@ def _fail(o: Output, p: Path, why: str, fix: str) -> InvalidInput:
 
 def _check_one(o: Output) -> Path:
     p = Path(o.path)
+    if "\x00" in str(p):  # no file system takes it (a library caller's path: argv cannot hold one)
+        raise _fail(o, p, "the name holds a NUL byte", "Give a name without one.")
     try:
         str(p).encode("utf-8")
     except UnicodeEncodeError:
@@ -107,7 +145,6 @@ def _check_one(o: Output) -> Path:
         pass
     _check_length(o, p)
     _check_kind(o, p)
-    _check_folder(o, p)
     return p
 
 
@@ -148,8 +185,8 @@ def _check_kind(o: Output, p: Path) -> None:
     except FileNotFoundError:
         return
     except NotADirectoryError:
-        raise _fail(o, p, "a part of the folder path is a file, not a folder", "Give a path in an existing folder "
-                    "(or one trident can make).") from None
+        raise _fail(o, p, "cannot write there: a part of its folder path is a file, not a folder",
+                    "Give a path in an existing folder (or one trident can make).") from None
     except OSError as e:
         raise _fail(o, p, f"cannot be used ({e.strerror or e})", "Choose another path.") from None
     if stat.S_ISDIR(st.st_mode):
@@ -166,9 +203,11 @@ def _check_folder(o: Output, p: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
-        raise _fail(o, p, f"the folder {shown(folder)} is a file, not a folder", "Give a path in a folder.") from None
+        raise _fail(o, p, f"cannot write there: the folder {shown(folder)} is a file, not a folder",
+                    "Give a path in a folder.") from None
     except OSError as e:
-        raise _fail(o, p, f"the folder {shown(folder)} does not exist and cannot be made ({e.strerror or e})",
+        raise _fail(o, p, f"cannot write there: the folder {shown(folder)} does not exist and cannot be made "
+                          f"({e.strerror or e})",
                     "Make it first, or choose another folder.") from None
     probe = folder / f".{p.name[:100]}.probe-{os.getpid()}"
     try:
