@@ -862,9 +862,13 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
     its event loop).  Nothing is lost: every finished part is already on disk (written under a temporary
     name and renamed), the kernel releases the parts folder's lock, and the local workers exit when this
     process does.  Raw writes: the handler may run while the main thread is inside a write to stderr."""
+    global _emitted
+    for sig in _SIGNAL_EXIT:  # a third signal must not start a second report (signals are process-wide)
+        signal.signal(sig, signal.SIG_IGN)
     message = _short(f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}")
+    emitted, _emitted = _emitted, True
     with contextlib.suppress(OSError):
-        if json_mode and not _emitted:
+        if json_mode and not emitted:
             os.write(1, (json.dumps({"status": errors.INTERRUPTED, "message": message}) + "\n").encode())
         os.write(2, f"trident: {message}\n".encode(errors="replace"))
     with contextlib.suppress(Exception):  # what a normal exit runs first: the semaphores of the local cluster's

@@ -1546,8 +1546,12 @@ class PartsLock:
             if not same:
                 os.close(fd)
                 continue
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            except OSError:  # a full disk: the lock is not kept (an open descriptor would keep holding it)
+                os.close(fd)
+                raise
             self.fd = fd
             return
         raise ScenarioError(f"{self.source}: cannot lock {self.path}: it keeps changing; is another sweep starting "
@@ -1707,9 +1711,12 @@ class _Cluster:
             if self.scheduler is None:
                 n = self.workers or _cpu_count()
                 with dask.config.set(LOCAL_DASK_CONFIG):  # read when the servers start; passed on to the workers
+                    # the scheduler's HTTP server (health checks, no dashboard) on a free local port: on its
+                    # default, 8787, taken by any other Dask on the machine, it warns on stderr
                     self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                 dashboard_address=None, silence_logs=logging.ERROR,
-                                                env=dict(WORKER_ENV))
+                                                env=dict(WORKER_ENV),
+                                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                     self.client = Client(self.cluster)
                 self.n_workers = n
                 self.address = "local"
@@ -1883,7 +1890,8 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
     elif todo:
         run.status = "interrupted"
     computed = run.done - reused
-    redo = (f"; {len(rejected)} part(s) failed a check and were computed again: " + ", ".join(rejected[:5])
+    redo = (f"; {len(rejected)} part file(s) failed a check, so they were discarded and their chunks computed "
+            "again: " + ", ".join(rejected[:5])
             + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")) if rejected else ""
     try:
         if run.status == "interrupted":
