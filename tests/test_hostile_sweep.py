@@ -816,3 +816,25 @@ def test_an_index_out_of_range_still_says_so(tmp_path):
     text = SMALL.replace('"robot.link_length" = [0.9, 2.0]', '"initial.shape.6" = [0.1]')
     with pytest.raises(ScenarioError, match="index 6 is out of range"):
         sweep.load_sweep(write(tmp_path, text))
+
+
+@pytest.mark.parametrize("kind", ["file", "fifo", "dangling_symlink"])
+def test_a_parts_folder_that_is_not_a_folder_is_bad_input_and_left_alone(tmp_path, kind):
+    p, out = write(tmp_path, SMALL), tmp_path / "t.parquet"
+    parts = sweep.parts_dir(out)
+    if kind == "file":
+        parts.write_text("mine")
+    elif kind == "fifo":
+        os.mkfifo(parts)
+    else:
+        parts.symlink_to(tmp_path / "nowhere")
+    for options in ([], ["--force"], ["--resume"]):
+        d = assert_failure(invoke(["sweep", p, "--out", out, "--json", "--no-record", *options]), 2, "invalid_input")
+        assert str(parts) in d["message"]
+    assert os.path.lexists(parts) and (kind != "file" or parts.read_text() == "mine")
+
+
+def test_the_readmes_bounds_are_the_codes():
+    text = " ".join((REPO / "README.md").read_text(encoding="utf-8").split())
+    assert sweep.MAX_AXIS_VALUES == 10**7 and sweep.MAX_ANY_POINTS == 2**62 and sweep.MAX_CHUNKS == 10**7
+    assert "at most 10⁷ values per axis, 2⁶² points, 10⁷ chunks" in text

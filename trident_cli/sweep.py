@@ -26,13 +26,18 @@ one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.analyze_batch`
 guided self-scheduling, so that Dask's cost per task stays small and the workers finish together), at
 most a few tasks per worker in flight; it consumes them with ``as_completed``, and each finished chunk is
 written at once to ``<out>.parts/`` (temporary file + rename) by the worker or, when the worker does not
-share this file system, here.  The parts carry the SHA-256 of the sweep file's text; ``resume=True``
-reuses them and refuses a changed file.  When every chunk is done the final Parquet file is assembled from the parts in chunk
-order (one row group per chunk) under a temporary name and renamed; the parts are then removed.  The
-table is therefore the same, row for row, however many workers ran it and in whatever order.
+share this file system, here.  The parts carry the SHA-256 of the sweep file's text, their chunk's point range
+and page checksums; ``resume=True`` refuses a changed file and reuses only the parts that prove to be their
+chunk (:func:`_check_part`: read whole, metadata, columns, point indices and swept values), computing the others
+again.  Only regular files are opened there (never a FIFO or a device), only the sweep's own names are removed,
+and the folder is locked (:class:`PartsLock`) while a sweep writes into it.  When every chunk is done the final
+Parquet file is assembled from the parts in chunk order (one row group per chunk) under a temporary name and
+renamed; the parts are then removed.  The table is therefore the same, row for row, however many workers ran
+it and in whatever order.
 
-This module installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C); a
-``KeyboardInterrupt`` keeps the finished parts and propagates.
+This module installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C), and
+``stage`` tells the caller when an exception raised into the main thread is safe; a ``KeyboardInterrupt``
+keeps the finished parts and propagates.
 """
 
 from __future__ import annotations
