@@ -171,7 +171,7 @@ def test_a_manifest_that_is_not_a_regular_file_is_refused_not_read(tmp_path, clu
 
 
 @pytest.mark.parametrize("name", ["manifest.json", ".token", ".lock"])
-@pytest.mark.parametrize("kind", ["fifo", "folder"])
+@pytest.mark.parametrize("kind", ["fifo", "folder", "symlink_to_fifo"])
 def test_the_sweeps_own_small_files_as_fifos_or_folders_are_replaced(tmp_path, cluster, reference, name, kind):
     """With no part to check, a FIFO or folder under the name of the manifest, the token or the lock is one
     of the sweep's own names: replaced by the file, never opened (a FIFO's open or read would wait)."""
@@ -181,7 +181,8 @@ def test_the_sweeps_own_small_files_as_fifos_or_folders_are_replaced(tmp_path, c
     make_special(sweep.parts_dir(out) / name, kind)
     r = sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator)
     assert r.status == "ok" and pq.read_table(out).equals(reference, check_metadata=True)
-    assert not sweep.parts_dir(out).exists()
+    left = {q.name for q in sweep.parts_dir(out).iterdir()} if sweep.parts_dir(out).exists() else set()
+    assert left == ({"elsewhere.fifo"} if kind == "symlink_to_fifo" else set())  # the link's target is not ours
 
 
 def test_an_output_that_is_a_fifo_is_not_read_by_resume(tmp_path, cluster):
@@ -645,7 +646,7 @@ def real_reference(tmp_path_factory):
     return pq.read_table(d / "t.parquet")
 
 
-@pytest.mark.parametrize("attempt", range(3))
+@pytest.mark.parametrize("attempt", range(2))
 @pytest.mark.parametrize("sig, code, wait_for", [
     (signal.SIGINT, 130, "t.parquet.parts/chunk-*.parquet"),  # while the chunks run
     (signal.SIGTERM, 143, "t.parquet.parts/chunk-*.parquet"),

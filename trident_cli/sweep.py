@@ -45,6 +45,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import difflib
+import errno
 import hashlib
 import json
 import logging
@@ -1320,13 +1321,13 @@ def _open_regular(path: Path):
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError as e:
-        if e.errno == 40:  # ELOOP: O_NOFOLLOW met a symlink
+        if e.errno == errno.ELOOP:  # O_NOFOLLOW met a symlink
             raise NotRegular(e.errno, "a symbolic link", str(path)) from None
         raise
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise NotRegular(21, _kind(st), str(path))
+        raise NotRegular(errno.EINVAL, _kind(st), str(path))
     os.set_blocking(fd, True)
     return os.fdopen(fd, "rb")
 
@@ -1530,6 +1531,11 @@ class PartsLock:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
             except FileNotFoundError:  # the sweep that held it finished and removed the folder: make it again
                 self.path.parent.mkdir(exist_ok=True)
+                continue
+            except OSError as e:
+                if e.errno != errno.ELOOP:
+                    raise
+                self.path.unlink()  # a symlink put under the lock's name: never followed
                 continue
             if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or device put under the lock's name
                 os.close(fd)
