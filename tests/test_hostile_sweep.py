@@ -446,10 +446,12 @@ def test_huge_axes_are_refused_from_their_sizes_before_any_is_built(tmp_path, na
     axes, sizes = HUGE_AXES[name]
     out = _capped_load(_axes_file(tmp_path, axes))
     assert out.startswith("refused"), out
-    if max(sizes) > sweep.MAX_AXIS_VALUES:  # the axis' size and the bound
-        assert f"{max(sizes):,}" in out and f"{sweep.MAX_AXIS_VALUES:,}" in out
-    else:  # the count of points and the bound
-        assert f"{int(np.prod(sizes, dtype=object)):,}" in out and f"{sweep.MAX_ANY_POINTS:,}" in out
+    total = int(np.prod(sizes, dtype=object))  # the count of points, as Python ints
+    assert f"{total:,} points" in out
+    if max(sizes) > sweep.MAX_AXIS_VALUES:  # the axis' size and its bound
+        assert f"{max(sizes):,} values on one axis" in out and f"{sweep.MAX_AXIS_VALUES:,}" in out
+    else:  # the sweep's bound
+        assert f"{sweep.MAX_ANY_POINTS:,}" in out
 
 
 def test_an_axis_at_the_bound_is_built_under_the_same_cap(tmp_path):

@@ -354,9 +354,10 @@ def _count(src: str, where: str, n: Any) -> int:
     return n
 
 
-def _check_axis_size(src: str, where: str, n: int) -> None:
+def _check_axis_size(src: str, where: str, n: int, total: int | None = None) -> None:
     if n > MAX_AXIS_VALUES:
-        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n:,} values on one axis is more than the "
+        of = f" (of the sweep's {total:,} points)" if total is not None else ""
+        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n:,} values on one axis{of} is more than the "
                             f"{MAX_AXIS_VALUES:,} an axis may hold (its values are kept in memory); use fewer values.")
 
 
@@ -381,10 +382,10 @@ def _check_sizes(src: str, axes: dict[str, Any]) -> None:
     """Refuse an axis or a product too large to build, counting the points from the axes' sizes (Python ints)
     before any axis is built: a sweep of 10^27 points is refused at once, not after filling the memory."""
     sizes = {k: _axis_size(v) for k, v in axes.items()}
+    total = math.prod(n for n in sizes.values() if n is not None)
     for k, n in sizes.items():
         if n is not None:
-            _check_axis_size(src, f"sweep.axes.{_q(k)}", n)
-    total = math.prod(n for n in sizes.values() if n is not None)
+            _check_axis_size(src, f"sweep.axes.{_q(k)}", n, total)
     if total > MAX_ANY_POINTS:
         raise ScenarioError(f"{src}: invalid sweep: the axes make {total:,} points ("
                             + " x ".join(f"{n:,}" for n in sizes.values() if n is not None)
