@@ -860,22 +860,41 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
 
     Raising there would interrupt Dask mid-call (distributed then prints an UnboundLocalError traceback from
     its event loop).  Nothing is lost: every finished part is already on disk (written under a temporary
-    name and renamed), the kernel releases the parts folder's lock, and the local workers exit when this
-    process does.  Raw writes: the handler may run while the main thread is inside a write to stderr."""
+    name and renamed), and the kernel releases the parts folder's lock.  Raw writes: the handler may run
+    while the main thread is inside a write to stderr."""
     global _emitted
     for sig in _SIGNAL_EXIT:  # a third signal must not start a second report (signals are process-wide)
         signal.signal(sig, signal.SIG_IGN)
+    with contextlib.suppress(Exception):
+        _kill_local_workers()
     message = _short(f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}")
     emitted, _emitted = _emitted, True
     with contextlib.suppress(OSError):
         if json_mode and not emitted:
             os.write(1, (json.dumps({"status": errors.INTERRUPTED, "message": message}) + "\n").encode())
         os.write(2, f"trident: {message}\n".encode(errors="replace"))
-    with contextlib.suppress(Exception):  # what a normal exit runs first: the semaphores of the local cluster's
-        from multiprocessing import util  # processes unlinked (else multiprocessing's tracker warns on stderr)
-
-        util._run_finalizers(0)
+    with contextlib.suppress(Exception):
+        _unlink_semaphores()
     os._exit(_signals.exit_code())
+
+
+def _kill_local_workers() -> None:
+    """SIGKILL the local cluster's worker processes.  Left to die with this process, they would first see the
+    scheduler go and log a traceback on the stderr they share; a part one was writing is a temporary file,
+    which the next run removes."""
+    import multiprocessing
+
+    for child in multiprocessing.active_children():
+        with contextlib.suppress(OSError):
+            os.kill(child.pid, signal.SIGKILL)
+
+
+def _unlink_semaphores() -> None:
+    """What a normal exit runs first (multiprocessing's finalizers of priority >= 0): the semaphores of the local
+    cluster's process handles unlinked, or multiprocessing's resource tracker warns about them on stderr."""
+    from multiprocessing import util
+
+    util._run_finalizers(0)
 
 
 def main() -> None:
