@@ -1393,24 +1393,23 @@ def _part_metadata(spec: SweepSpec, i: int) -> dict[bytes, bytes]:
 
 
 def _check_part(spec: SweepSpec, i: int, path: Path) -> str | None:
-    """Why the file at ``path`` is not chunk ``i`` of this sweep, or None: it is read whole (page checksums
-    verified) and its metadata, columns, point indices and swept values are compared with the chunk's."""
+    """Why the file at ``path`` is not chunk ``i`` of this sweep, or None: its footer's metadata and row count
+    are compared with the chunk's first (a foreign file is not read further), then it is read whole (page
+    checksums verified) and its columns, point indices and swept values are compared."""
     import pyarrow as pa
+    import pyarrow.parquet as pq
 
     start, stop = spec.chunk_range(i)
     try:
-        t = _read_part(path)
+        with _open_regular(path) as fh, pq.ParquetFile(fh, page_checksum_verification=True) as f:
+            why = _check_part_footer(spec, start, stop, f.metadata)
+            if why is not None:
+                return why
+            t = f.read()
     except NotRegular as e:
         return f"it is {e.strerror}"
     except (OSError, ValueError, EOFError, pa.ArrowException) as e:
         return f"it cannot be read ({' '.join(str(e).split())[:160]})"
-    meta = t.schema.metadata or {}
-    if meta.get(b"trident.sweep_sha256") != spec.hash.encode():
-        return "it belongs to another sweep file (its SHA-256 differs)"
-    if meta.get(b"trident.version") != _version().encode():
-        return "it was computed by another trident version"
-    if meta.get(b"trident.points") != f"{start}:{stop}".encode():
-        return f"it holds points {meta.get(b'trident.points', b'?').decode(errors='replace')}, not {start}:{stop}"
     if not t.schema.equals(spec.schema(), check_metadata=False):
         return "its columns are not the sweep's"
     if t.num_rows != stop - start or not np.array_equal(t.column("point").to_numpy(), np.arange(start, stop)):
@@ -1419,6 +1418,20 @@ def _check_part(spec: SweepSpec, i: int, path: Path) -> str | None:
     for j, c in enumerate(spec.swept_columns):
         if not np.array_equal(t.column(c).to_numpy(zero_copy_only=False), values[:, j]):
             return f"its {c} values are not the chunk's"
+    return None
+
+
+def _check_part_footer(spec: SweepSpec, start: int, stop: int, md) -> str | None:
+    """Why a part's footer (:class:`pyarrow.parquet.FileMetaData`) is not that of points start..stop-1 of this sweep."""
+    meta = md.metadata or {}
+    if meta.get(b"trident.sweep_sha256") != spec.hash.encode():
+        return "it belongs to another sweep file (its SHA-256 differs)"
+    if meta.get(b"trident.version") != _version().encode():
+        return "it was computed by another trident version"
+    if meta.get(b"trident.points") != f"{start}:{stop}".encode():
+        return f"it holds points {meta.get(b'trident.points', b'?').decode(errors='replace')}, not {start}:{stop}"
+    if md.num_rows != stop - start:
+        return f"it has {md.num_rows} rows, not {stop - start}"
     return None
 
 
