@@ -817,7 +817,6 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 _signals.hard_stop = None
                 prog.close()
             _signals.mode = "defer"
-            late = _signals.received is not None and res.status == errors.OK
             if stream is not None and res.status == errors.OK:
                 table, info = sw.atlas_inputs(spec, Path(res.output))
                 try:
@@ -826,7 +825,7 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                     raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
-            if late:  # the sweep was past its last chunk: nothing was left to stop
+            if _signals.received is not None and res.status == errors.OK:  # past the last chunk: nothing to stop
                 res.message += (f"; {_signals.what()} came too late to stop the sweep: every chunk was done, so the "
                                 "table was finished and the exit code is 0")
             payload = res.as_json()
