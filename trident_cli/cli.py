@@ -932,7 +932,6 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 _signals.hard_stop = None
                 prog.close()
             _signals.mode = "defer"
-            late = _signals.received is not None and res.status == errors.OK
             if stream is not None and res.status == errors.OK:
                 table, info = sw.atlas_inputs(spec, Path(res.output))
                 try:
@@ -942,7 +941,7 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
             _written.extend(p for p in (res.output, res.recording) if p is not None and res.status == errors.OK)
-            if late:  # the sweep was past its last chunk: nothing was left to stop
+            if _signals.received is not None and res.status == errors.OK:  # past the last chunk: nothing to stop
                 res.message += (f"; {_signals.what()} came too late to stop the sweep: every chunk was done, so the "
                                 "table was finished and the exit code is 0")
             payload = res.as_json()
@@ -987,18 +986,41 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
 
     Raising there would interrupt Dask mid-call (distributed then prints an UnboundLocalError traceback from
     its event loop).  Nothing is lost: every finished part is already on disk (written under a temporary
-    name and renamed), the kernel releases the parts folder's lock, and the local workers exit when this
-    process does.  Raw writes: the handler may run while the main thread is inside a write to stderr."""
+    name and renamed), and the kernel releases the parts folder's lock.  Raw writes: the handler may run
+    while the main thread is inside a write to stderr."""
+    global _emitted
+    for sig in _SIGNAL_EXIT:  # a third signal must not start a second report (signals are process-wide)
+        signal.signal(sig, signal.SIG_IGN)
+    with contextlib.suppress(Exception):
+        _kill_local_workers()
     message = _short(f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}")
+    emitted, _emitted = _emitted, True
     with contextlib.suppress(OSError):
-        if json_mode and not _emitted:
+        if json_mode and not emitted:
             os.write(1, (json.dumps({"status": errors.INTERRUPTED, "message": message}) + "\n").encode())
         os.write(2, f"trident: {message}\n".encode(errors="replace"))
-    with contextlib.suppress(Exception):  # what a normal exit runs first: the semaphores of the local cluster's
-        from multiprocessing import util  # processes unlinked (else multiprocessing's tracker warns on stderr)
-
-        util._run_finalizers(0)
+    with contextlib.suppress(Exception):
+        _unlink_semaphores()
     os._exit(_signals.exit_code())
+
+
+def _kill_local_workers() -> None:
+    """SIGKILL the local cluster's worker processes.  Left to die with this process, they would first see the
+    scheduler go and log a traceback on the stderr they share; a part one was writing is a temporary file,
+    which the next run removes."""
+    import multiprocessing
+
+    for child in multiprocessing.active_children():
+        with contextlib.suppress(OSError):
+            os.kill(child.pid, signal.SIGKILL)
+
+
+def _unlink_semaphores() -> None:
+    """What a normal exit runs first (multiprocessing's finalizers of priority >= 0): the semaphores of the local
+    cluster's process handles unlinked, or multiprocessing's resource tracker warns about them on stderr."""
+    from multiprocessing import util
+
+    util._run_finalizers(0)
 
 
 def main() -> None:

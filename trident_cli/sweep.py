@@ -26,13 +26,18 @@ one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.analyze_batch`
 guided self-scheduling, so that Dask's cost per task stays small and the workers finish together), at
 most a few tasks per worker in flight; it consumes them with ``as_completed``, and each finished chunk is
 written at once to ``<out>.parts/`` (temporary file + rename) by the worker or, when the worker does not
-share this file system, here.  The parts carry the SHA-256 of the sweep file's text; ``resume=True``
-reuses them and refuses a changed file.  When every chunk is done the final Parquet file is assembled from the parts in chunk
-order (one row group per chunk) under a temporary name and renamed; the parts are then removed.  The
-table is therefore the same, row for row, however many workers ran it and in whatever order.
+share this file system, here.  The parts carry the SHA-256 of the sweep file's text, their chunk's point range
+and page checksums; ``resume=True`` refuses a changed file and reuses only the parts that prove to be their
+chunk (:func:`_check_part`: read whole, metadata, columns, point indices and swept values), computing the others
+again.  Only regular files are opened there (never a FIFO or a device), only the sweep's own names are removed,
+and the folder is locked (:class:`PartsLock`) while a sweep writes into it.  When every chunk is done the final
+Parquet file is assembled from the parts in chunk order (one row group per chunk) under a temporary name and
+renamed; the parts are then removed.  The table is therefore the same, row for row, however many workers ran
+it and in whatever order.
 
-This module installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C); a
-``KeyboardInterrupt`` keeps the finished parts and propagates.
+This module installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C), and
+``stage`` tells the caller when an exception raised into the main thread is safe; a ``KeyboardInterrupt``
+keeps the finished parts and propagates.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import difflib
+import errno
 import hashlib
 import json
 import logging
@@ -349,9 +355,10 @@ def _count(src: str, where: str, n: Any) -> int:
     return n
 
 
-def _check_axis_size(src: str, where: str, n: int) -> None:
+def _check_axis_size(src: str, where: str, n: int, total: int | None = None) -> None:
     if n > MAX_AXIS_VALUES:
-        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n:,} values on one axis is more than the "
+        of = f" (of the sweep's {total:,} points)" if total is not None else ""
+        raise ScenarioError(f"{src}: invalid sweep: `{where}`: {n:,} values on one axis{of} is more than the "
                             f"{MAX_AXIS_VALUES:,} an axis may hold (its values are kept in memory); use fewer values.")
 
 
@@ -376,10 +383,10 @@ def _check_sizes(src: str, axes: dict[str, Any]) -> None:
     """Refuse an axis or a product too large to build, counting the points from the axes' sizes (Python ints)
     before any axis is built: a sweep of 10^27 points is refused at once, not after filling the memory."""
     sizes = {k: _axis_size(v) for k, v in axes.items()}
+    total = math.prod(n for n in sizes.values() if n is not None)
     for k, n in sizes.items():
         if n is not None:
-            _check_axis_size(src, f"sweep.axes.{_q(k)}", n)
-    total = math.prod(n for n in sizes.values() if n is not None)
+            _check_axis_size(src, f"sweep.axes.{_q(k)}", n, total)
     if total > MAX_ANY_POINTS:
         raise ScenarioError(f"{src}: invalid sweep: the axes make {total:,} points ("
                             + " x ".join(f"{n:,}" for n in sizes.values() if n is not None)
@@ -1346,13 +1353,13 @@ def _open_regular(path: Path):
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError as e:
-        if e.errno == 40:  # ELOOP: O_NOFOLLOW met a symlink
+        if e.errno == errno.ELOOP:  # O_NOFOLLOW met a symlink
             raise NotRegular(e.errno, "a symbolic link", str(path)) from None
         raise
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise NotRegular(21, _kind(st), str(path))
+        raise NotRegular(errno.EINVAL, _kind(st), str(path))
     os.set_blocking(fd, True)
     return os.fdopen(fd, "rb")
 
@@ -1417,24 +1424,23 @@ def _part_metadata(spec: SweepSpec, i: int) -> dict[bytes, bytes]:
 
 
 def _check_part(spec: SweepSpec, i: int, path: Path) -> str | None:
-    """Why the file at ``path`` is not chunk ``i`` of this sweep, or None: it is read whole (page checksums
-    verified) and its metadata, columns, point indices and swept values are compared with the chunk's."""
+    """Why the file at ``path`` is not chunk ``i`` of this sweep, or None: its footer's metadata and row count
+    are compared with the chunk's first (a foreign file is not read further), then it is read whole (page
+    checksums verified) and its columns, point indices and swept values are compared."""
     import pyarrow as pa
+    import pyarrow.parquet as pq
 
     start, stop = spec.chunk_range(i)
     try:
-        t = _read_part(path)
+        with _open_regular(path) as fh, pq.ParquetFile(fh, page_checksum_verification=True) as f:
+            why = _check_part_footer(spec, start, stop, f.metadata)
+            if why is not None:
+                return why
+            t = f.read()
     except NotRegular as e:
         return f"it is {e.strerror}"
     except (OSError, ValueError, EOFError, pa.ArrowException) as e:
         return f"it cannot be read ({' '.join(str(e).split())[:160]})"
-    meta = t.schema.metadata or {}
-    if meta.get(b"trident.sweep_sha256") != spec.hash.encode():
-        return "it belongs to another sweep file (its SHA-256 differs)"
-    if meta.get(b"trident.version") != _version().encode():
-        return "it was computed by another trident version"
-    if meta.get(b"trident.points") != f"{start}:{stop}".encode():
-        return f"it holds points {meta.get(b'trident.points', b'?').decode(errors='replace')}, not {start}:{stop}"
     if not t.schema.equals(spec.schema(), check_metadata=False):
         return "its columns are not the sweep's"
     if t.num_rows != stop - start or not np.array_equal(t.column("point").to_numpy(), np.arange(start, stop)):
@@ -1443,6 +1449,20 @@ def _check_part(spec: SweepSpec, i: int, path: Path) -> str | None:
     for j, c in enumerate(spec.swept_columns):
         if not np.array_equal(t.column(c).to_numpy(zero_copy_only=False), values[:, j]):
             return f"its {c} values are not the chunk's"
+    return None
+
+
+def _check_part_footer(spec: SweepSpec, start: int, stop: int, md) -> str | None:
+    """Why a part's footer (:class:`pyarrow.parquet.FileMetaData`) is not that of points start..stop-1 of this sweep."""
+    meta = md.metadata or {}
+    if meta.get(b"trident.sweep_sha256") != spec.hash.encode():
+        return "it belongs to another sweep file (its SHA-256 differs)"
+    if meta.get(b"trident.version") != _version().encode():
+        return "it was computed by another trident version"
+    if meta.get(b"trident.points") != f"{start}:{stop}".encode():
+        return f"it holds points {meta.get(b'trident.points', b'?').decode(errors='replace')}, not {start}:{stop}"
+    if md.num_rows != stop - start:
+        return f"it has {md.num_rows} rows, not {stop - start}"
     return None
 
 
@@ -1557,6 +1577,11 @@ class PartsLock:
             except FileNotFoundError:  # the sweep that held it finished and removed the folder: make it again
                 self.path.parent.mkdir(exist_ok=True)
                 continue
+            except OSError as e:
+                if e.errno != errno.ELOOP:
+                    raise
+                self.path.unlink()  # a symlink put under the lock's name: never followed
+                continue
             if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or device put under the lock's name
                 os.close(fd)
                 self.path.unlink()
@@ -1577,8 +1602,12 @@ class PartsLock:
             if not same:
                 os.close(fd)
                 continue
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            except OSError:  # a full disk: the lock is not kept (an open descriptor would keep holding it)
+                os.close(fd)
+                raise
             self.fd = fd
             return
         raise ScenarioError(f"{self.source}: cannot lock {self.path}: it keeps changing; is another sweep starting "
@@ -1738,9 +1767,12 @@ class _Cluster:
             if self.scheduler is None:
                 n = self.workers or _cpu_count()
                 with dask.config.set(LOCAL_DASK_CONFIG):  # read when the servers start; passed on to the workers
+                    # the scheduler's HTTP server (health checks, no dashboard) on a free local port: on its
+                    # default, 8787, taken by any other Dask on the machine, it warns on stderr
                     self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                 dashboard_address=None, silence_logs=logging.ERROR,
-                                                env=dict(WORKER_ENV))
+                                                env=dict(WORKER_ENV),
+                                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                     self.client = Client(self.cluster)
                 self.n_workers = n
                 self.address = "local"
@@ -1921,7 +1953,8 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
     elif todo:
         run.status = "interrupted"
     computed = run.done - reused
-    redo = (f"; {len(rejected)} part(s) failed a check and were computed again: " + ", ".join(rejected[:5])
+    redo = (f"; {len(rejected)} part file(s) failed a check, so they were discarded and their chunks computed "
+            "again: " + ", ".join(rejected[:5])
             + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")) if rejected else ""
     try:
         if run.status == "interrupted":
