@@ -74,6 +74,7 @@ class _Signals:
     def __init__(self) -> None:
         self.received: int | None = None
         self.count = 0  #: signals received (a served viewer waits for the next one)
+        self.late = 0  #: signals received while results were written: they cut a blocked wait short
         self.mode = "raise"
         self.installed = False
 
@@ -90,6 +91,8 @@ class _Signals:
         first = self.received is None
         if first:
             self.received = signum
+        if self.mode == "defer":
+            self.late += 1
         if self.mode == "defer" or (self.mode == "flag" and first):
             return
         raise KeyboardInterrupt
@@ -319,13 +322,47 @@ class _PointsProgress(_Progress):
         self.bar.update(self.task, completed=done, total=total, rate=rate)
 
 
-def _open_viewer(path: Path) -> None:
+def _open_viewer(path: Path) -> str | None:
+    """Start the Rerun viewer on ``path``; why it cannot open (one line, a warning), or None."""
     import subprocess
 
+    why = _no_display()
+    if why is not None:
+        return f"--open: {why}, so the viewer was not started; open the recording where there is one: rerun {path}"
     try:
         subprocess.Popen([sys.executable, "-m", "rerun", str(path)], start_new_session=True)
     except OSError as e:
-        _err(f"could not start the Rerun viewer ({e}); open {path} with `rerun {path}`")
+        return f"--open: could not start the Rerun viewer ({e}); open the recording with: rerun {path}"
+    return None
+
+
+def _no_display() -> str | None:
+    """Why no window can open here (Linux and the BSDs: no X11 or Wayland display to reach), or None."""
+    import socket
+
+    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return None
+    wayland = os.environ.get("WAYLAND_DISPLAY")
+    if wayland:
+        sock = Path(wayland) if os.path.isabs(wayland) else Path(os.environ.get("XDG_RUNTIME_DIR", "/run/user")) / wayland
+        if sock.exists():
+            return None
+    x11 = os.environ.get("DISPLAY", "")
+    host, _, number = x11.rpartition(":")
+    number = number.split(".")[0]
+    if not x11 and not wayland:
+        return "there is no display (DISPLAY and WAYLAND_DISPLAY are unset)"
+    if number.isdigit():
+        if host in ("", "unix") and Path(f"/tmp/.X11-unix/X{number}").exists():
+            return None
+        if host not in ("", "unix"):
+            try:
+                with socket.create_connection((host, 6000 + int(number)), timeout=0.5):
+                    return None
+            except OSError:
+                pass
+    shown = "; ".join(f"{k}={_printable(os.environ[k])!r}" for k in ("DISPLAY", "WAYLAND_DISPLAY") if os.environ.get(k))
+    return f"no display answers ({shown})"
 
 
 @app.callback()
@@ -532,7 +569,7 @@ def _live_wanted(live: dict | None) -> bool:
     if len(chosen) > 1:
         raise errors.InvalidInput(f"{' and '.join(chosen)}: choose one of --spawn, --connect and --serve.")
     if live.get("url") is not None and not live.get("connect"):
-        raise errors.InvalidInput(f"--url {live['url']}: the address is for --connect; add --connect (or leave --url "
+        raise errors.InvalidInput(f"--url {_printable(live['url'])}: the address is for --connect; add --connect (or leave --url "
                                   "out).")
     return bool(chosen)
 
@@ -549,11 +586,26 @@ def _open_live(live: dict, name: str, path: Path | None, kind: str = "run"):
     stream = (record.LiveAtlas if kind == "atlas" else record.LiveRecording)(
         name, path, connect=(live.get("url") or record.DEFAULT_URL) if live.get("connect") else None,
         spawn=bool(live.get("spawn")), serve=bool(live.get("serve")), grpc_port=live.get("grpc_port", 9876),
-        web_port=live.get("web_port", 9090), on_warning=lambda m: _err(f"warning: {m}"))
+        web_port=live.get("web_port", 9090), on_warning=lambda m: _err(f"warning: {m}"),
+        stop=lambda: _signals.late > 0)
     if stream.web_url is not None:
         _err(f"web viewer: {stream.web_url} (the {'sweep' if kind == 'atlas' else 'run'} streams to it; it keeps "
              f"serving after the {'sweep' if kind == 'atlas' else 'run'} until Ctrl-C)")
     return stream
+
+
+def _printable(text: str) -> str:
+    from .record import printable
+
+    return printable(text)
+
+
+def _cut_short(stream) -> str | None:
+    """What to say when a signal cut the last wait on the viewer short (the run itself was complete), else None."""
+    if stream is None or not stream.stopped:
+        return None
+    return (f"{_signals.what()} while the last data went to the viewer at {stream.url}: streaming stopped there; "
+            "the run itself was complete")
 
 
 def _serve_until_signal(stream) -> None:
@@ -596,15 +648,15 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
         try:
             run.recording = live.finish(run.recording_data())
         except (OSError, ValueError, RuntimeError) as e:
-            raise CliFailure(errors.INVALID_INPUT, f"--out {path}: could not write the recording ({e}).",
-                             run.as_json()) from None
+            raise _write_failed(run, path, e) from None
         run.warnings.extend(w for w in live.warnings if w not in run.warnings)
+        if _cut_short(live) and run.status == errors.OK:
+            run.status, run.message = errors.INTERRUPTED, _cut_short(live)
     elif path is not None:
         try:
             run.recording = record.write_recording(path, run.recording_data())
         except (OSError, ValueError, RuntimeError) as e:
-            raise CliFailure(errors.INVALID_INPUT, f"--out {path}: could not write the recording ({e}).",
-                             run.as_json()) from None
+            raise _write_failed(run, path, e) from None
     payload = run.as_json()
     msg = run.message
     if run.recording is not None and run.status != errors.OK:
@@ -614,8 +666,20 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
     if not json_:
         (_print_translate if mode == "translate" else _print_reshape)(run.sc, run, payload)
     if open_ and run.recording is not None:
-        _open_viewer(run.recording)
+        why = _open_viewer(run.recording)
+        if why is not None:
+            _err(f"warning: {why}")
+            payload.setdefault("warnings", []).append(why)
     _finish(run.status, msg, json_, payload)
+
+
+def _write_failed(run, path: Path | None, e: Exception) -> CliFailure:
+    """The recording could not be written: bad output (exit 2); after a signal, still the signal's code."""
+    message = f"--out {path}: could not write the recording ({e})."
+    if run.status == errors.INTERRUPTED:  # the user's signal decides the exit code, the message says the rest
+        return CliFailure(errors.INTERRUPTED, f"{run.message.rstrip('. ')}. {message} Nothing was written.",
+                          run.as_json())
+    return CliFailure(errors.INVALID_INPUT, message, run.as_json())
 
 
 @app.command()
@@ -816,6 +880,8 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                     raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
+                if _cut_short(stream):
+                    res.status, res.message = errors.INTERRUPTED, _cut_short(stream)
             payload = res.as_json()
             if stream is not None:
                 payload["warnings"] = list(stream.warnings)
@@ -832,7 +898,20 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
 def main() -> None:
     """The console script: handlers for SIGINT and SIGTERM, then the commands."""
     _signals.install()
-    app()
+    try:
+        app()
+    except SystemExit as e:
+        record = sys.modules.get(f"{__package__}.record")
+        if record is not None and record.abandoned():
+            # a viewer stream is still blocked inside Rerun, whose exit handler would wait for it for ever:
+            # everything was said, so leave now, with the code
+            for stream in (sys.stdout, sys.stderr):
+                try:
+                    stream.flush()
+                except (OSError, ValueError):
+                    pass
+            os._exit(e.code if isinstance(e.code, int) else EXIT_INTERNAL if e.code else EXIT_OK)
+        raise
 
 
 if __name__ == "__main__":

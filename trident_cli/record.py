@@ -252,9 +252,9 @@ def write_recording(path: Path, data: RecordingData) -> Path:
 
     _check(data)
 
-    def log(rec, tmp: Path) -> None:
+    def log(rec) -> None:
         ctx = _Context(rr, rec, data)
-        rec.save(tmp, default_blueprint=ctx.blueprint())
+        rec.send_blueprint(ctx.blueprint(), make_active=False, make_default=True)  # what save(default_blueprint=) sends
         rec.send_recording_name(data.name)
         _log_static(ctx)
         _log_robot(ctx)
@@ -266,30 +266,75 @@ def write_recording(path: Path, data: RecordingData) -> Path:
 
 
 def _write_atomically(path: Path, name: str, context: str, log) -> Path:
-    """Run ``log(rec, tmp)`` on a new stream that saves to a temporary file next to ``path``, then rename it
-    onto ``path``; on any failure remove the temporary file and leave an existing ``path`` as it was."""
+    """Run ``log(rec)`` on a new stream that encodes into memory, then write the bytes (:func:`_save_rrd`);
+    on any failure remove the temporary file and leave an existing ``path`` as it was.
+
+    Why not Rerun's file sink (``save``): on a full disk its writer thread dies and ``save``/``flush`` can block
+    for ever in native code, where no signal reaches Python; its "No space left on device" goes to stderr only,
+    and a file cut short (no footer) is left to be renamed into place.  Here every write is Python's, so an
+    error is an ``OSError`` at once."""
     import rerun as rr
     from rerun.error_utils import catch_and_log_exceptions
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     rec = rr.RecordingStream(name, recording_id=uuid.uuid4())
+    encoded = rec.binary_stream()  # before anything is logged: the stream holds every message
     try:
         # strict: a Rerun usage error raises (and aborts the write) instead of becoming a warning
         with catch_and_log_exceptions(context=context, strict=True):
-            log(rec, tmp)
-            rec.flush()
-        rec.disconnect()
-        if not tmp.exists() or tmp.stat().st_size == 0:
-            raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)")
+            log(rec)
+        _save_rrd(encoded, path)
+    finally:
+        rec.disconnect()  # a memory sink: nothing to wait for
+    return path
+
+
+#: The longest wait for Rerun to encode what was logged into memory (seconds; no I/O is involved).
+ENCODE_TIMEOUT_S = 120.0
+#: How every complete .rrd stream ends: the footer's magic and its version (Rerun 0.41's RRD format).
+RRD_FOOTER_MAGIC = b"RRF2FOOT"
+_WRITE_BLOCK = 1 << 20
+
+
+def _tmp_name(path: Path) -> Path:
+    """A fresh temporary name next to ``path`` (the name is cut so that it stays as short as ``path``'s own)."""
+    return path.with_name(f".{path.name[:200]}.{uuid.uuid4().hex}.tmp")
+
+
+def _save_rrd(encoded, path: Path) -> None:
+    """The bytes of ``encoded`` (a :class:`rerun.BinaryStream`, read once: one footer) to a temporary file next
+    to ``path``, synced, checked (:func:`_check_rrd_file`) and renamed onto ``path``; on any failure the
+    temporary file is removed and an existing ``path`` is left as it was."""
+    data = encoded.read(flush=True, flush_timeout_sec=ENCODE_TIMEOUT_S)
+    if not data:
+        raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable RERUN=off?)")
+    if data[-12:-4] != RRD_FOOTER_MAGIC:
+        raise RuntimeError("Rerun's encoding ended without the RRD footer (the recording would be incomplete)")
+    tmp = _tmp_name(path)
+    try:
+        with open(tmp, "xb") as f:  # x: a fresh file of ours, never one placed there
+            view = memoryview(data)
+            for i in range(0, len(view), _WRITE_BLOCK):
+                f.write(view[i : i + _WRITE_BLOCK])
+            f.flush()
+            os.fsync(f.fileno())  # a full disk may only say so here (delayed allocation)
+        _check_rrd_file(tmp, data)
         os.replace(tmp, path)
     except BaseException:
-        try:
-            rec.disconnect()
-        finally:
-            tmp.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
-    return path
+
+
+def _check_rrd_file(tmp: Path, data: bytes) -> None:
+    """The file as written holds ``data``: its size, and its last block (the footer) read back."""
+    size = tmp.stat().st_size
+    if size != len(data):
+        raise OSError(f"the file holds {size:,} of {len(data):,} bytes (the disk is full?)")
+    tail = min(len(data), 1 << 16)
+    with open(tmp, "rb") as f:
+        f.seek(size - tail)
+        if f.read(tail) != data[-tail:]:
+            raise OSError("the file's end read back differs from what was written (the RRD footer is not intact)")
 
 
 _COMPUTE = object()
@@ -740,10 +785,21 @@ def viewer_executable() -> str | None:
     return shutil.which("rerun")
 
 
+def printable(text: str) -> str:
+    """``text`` with its control characters (newlines, tabs, escapes, ...) written as escapes: one line, always."""
+    import unicodedata
+
+    return "".join(c if unicodedata.category(c)[0] != "C" else c.encode("unicode_escape").decode("ascii")
+                   for c in str(text))
+
+
 def _grpc_address(url: str) -> tuple[str, int]:
     """(host, port) of a ``rerun://``, ``rerun+http://`` or ``rerun+https://`` URL ending in ``/proxy``."""
     from urllib.parse import urlsplit
 
+    if printable(url) != url:  # (urlsplit would drop a newline or a tab silently; Rerun would not)
+        raise LiveError(f"--url {printable(url)}: the address holds a control character (shown escaped); give "
+                        f"one like {DEFAULT_URL}.")
     try:
         u = urlsplit(url)
         port = u.port
@@ -764,6 +820,105 @@ def _reachable(host: str, port: int, timeout: float) -> str | None:
             return None
     except OSError as e:
         return e.strerror or str(e) or type(e).__name__
+
+
+#: HTTP/2's connection preface and an empty SETTINGS frame: how a gRPC client (Rerun's SDK) opens a connection.
+_H2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _handshake(host: str, port: int, timeout: float, tls: bool = False) -> str | None:
+    """None if a gRPC server (what a Rerun viewer is: gRPC over HTTP/2) answers at host:port, else the reason.
+
+    A server of HTTP/2 must answer the client's preface with its own SETTINGS frame first (RFC 9113,
+    Sec. 3.4); an HTTP/1 server, a socket that closes, sends anything else or stays silent for ``timeout``
+    seconds is not a viewer, whatever accepts the TCP connection."""
+    import socket
+
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as e:
+        return e.strerror or str(e) or type(e).__name__
+    try:
+        if tls:
+            import ssl
+
+            ctx = ssl.create_default_context()
+            ctx.set_alpn_protocols(["h2"])
+            sock = ctx.wrap_socket(sock, server_hostname=host)
+        sock.sendall(_H2_HELLO)
+        got = b""
+        while len(got) < 9:
+            sock.settimeout(max(deadline - time.monotonic(), 0.001))
+            part = sock.recv(9 - len(got))
+            if not part:
+                return ("something accepts connections there but closed this one without answering" if not got else
+                        f"something there answered {printable(got.decode('latin-1'))!r} and closed the connection")
+            got += part
+    except TimeoutError:
+        return f"something accepts connections there but sent nothing within {timeout:g} s"
+    except OSError as e:
+        return f"the connection failed: {e.strerror or e}"
+    finally:
+        sock.close()
+    if got[3] != 0x04 or got[4] & 0x1 or got[5:9] != bytes(4):  # type SETTINGS, not an ACK, on stream 0
+        hint = " (an HTTP/1 server?)" if got.startswith(b"HTTP/") else ""
+        return (f"what answers there does not speak gRPC (HTTP/2){hint}: its first bytes were "
+                f"{printable(got.decode('latin-1'))!r}")
+    return None
+
+
+#: Streams whose closing was given up (still blocked inside Rerun; see :func:`abandoned`).
+_ABANDONED: list = []
+#: The longest wait for a viewer to take the last data, and then to close its connection (seconds).
+LIVE_FLUSH_S = 5.0
+LIVE_CLOSE_S = 3.0
+
+
+def abandoned() -> int:
+    """How many viewer streams could not be closed within their bound (their Rerun threads still block).
+
+    A process with such a stream must end with ``os._exit`` once it has said what it has to say: Rerun's own
+    exit handler would wait on the stream for ever."""
+    return len(_ABANDONED)
+
+
+def _bounded(call, seconds: float, stop=None) -> str | None:
+    """Run ``call()`` in a daemon thread, waiting at most ``seconds`` (less if ``stop()`` becomes true): None
+    if it returned, else why not ("timeout", "stopped" or its error).  Rerun's blocking calls release the GIL,
+    so the main thread waits here in short steps and a signal's handler runs at once; a call given up keeps
+    its stream alive in :data:`_ABANDONED` and Rerun's exit handler is unregistered (it would wait for it)."""
+    import threading
+
+    box: dict = {}
+
+    def run() -> None:
+        try:
+            call()
+        except Exception as e:  # noqa: BLE001 - reported to the caller
+            box["error"] = e
+
+    th = threading.Thread(target=run, name="trident-rerun-wait", daemon=True)
+    th.start()
+    deadline = time.monotonic() + seconds
+    why = "timeout"
+    try:
+        while th.is_alive():
+            th.join(0.02)
+            if stop is not None and stop():
+                why = "stopped"
+                break
+            if time.monotonic() >= deadline:
+                break
+    finally:
+        if th.is_alive():
+            import rerun as rr
+
+            _ABANDONED.append(call)
+            rr.unregister_shutdown()
+    if th.is_alive():
+        return why
+    return None if "error" not in box else (str(box["error"]) or type(box["error"]).__name__)
 
 
 class _Tee:
@@ -813,11 +968,15 @@ class LiveRecording:
 
     A viewer that goes away mid-run is noticed (its address stops answering, or a flush fails): the stream
     to it stops, the run and the file go on, and a warning says so (:attr:`warnings`, and ``on_warning``).
+    ``connect`` must answer as a gRPC server before anything runs (:func:`_handshake`), so that a socket
+    which only accepts is not taken for a viewer.  Every wait on the viewer is bounded (:data:`LIVE_FLUSH_S`,
+    :data:`LIVE_CLOSE_S`) and ends early when ``stop()`` becomes true (e.g. a signal arrived); :attr:`stopped`
+    then says so.  The file's bytes are encoded in memory and written by :func:`_save_rrd` at :meth:`finish`.
     """
 
     def __init__(self, name: str, path: Path | None = None, *, connect: str | None = None, spawn: bool = False,
                  serve: bool = False, grpc_port: int = 9876, web_port: int = 9090, on_warning=None,
-                 probe_timeout: float = 2.0) -> None:
+                 probe_timeout: float = 2.0, stop=None) -> None:
         import rerun as rr
 
         if sum(map(bool, (connect, spawn, serve))) > 1:
@@ -833,13 +992,16 @@ class LiveRecording:
         self._finished = False
         self._viewer = None
         self._file = None
-        self._tmp: Path | None = None
+        self._encoded = None  # the file stream's bytes (a rerun.BinaryStream)
+        self.stop = stop
+        #: True when a wait on the viewer was cut short by ``stop()``
+        self.stopped = False
         rid = str(uuid.uuid4())
         cfg = rr.ChunkBatcherConfig(flush_tick=LIVE_EMIT_S)
         if connect:
             self.url = connect
             self._address = _grpc_address(connect)
-            why = _reachable(*self._address, probe_timeout)
+            why = _handshake(*self._address, probe_timeout, tls=connect.startswith("rerun+https:"))
             if why is not None:
                 raise LiveError(f"--connect: no Rerun viewer answers at {connect} ({why}). Start one first "
                                 f"(`rerun` listens on {DEFAULT_URL}), give its address with --url, or use --spawn "
@@ -852,14 +1014,19 @@ class LiveRecording:
                                 "and use --connect. Nothing was run.")
             self.url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
             self._address = ("127.0.0.1", grpc_port)
-            if _reachable(*self._address, 0.5) is not None:  # else: a viewer already listens there, use it
+            if _reachable(*self._address, 0.5) is None:  # something listens there: use it if it is a viewer
+                why = _handshake(*self._address, probe_timeout)
+                if why is not None:
+                    raise LiveError(f"--spawn: port {grpc_port} is taken, and not by a Rerun viewer ({why}); stop "
+                                    "what listens there or choose another --grpc-port. Nothing was run.")
+            else:
                 try:
                     # (spawn() reads whether logging is enabled from a recording: give it one, not the global)
                     rr.spawn(port=grpc_port, connect=False, executable_path=exe, detach_process=True,
                              recording=rr.RecordingStream(name, recording_id=rid))
                 except Exception as e:  # noqa: BLE001 - whatever the spawn says, one paragraph for the user
                     raise LiveError(f"--spawn: could not start the Rerun viewer {exe} ({e}). Nothing was run.") from None
-                why = _reachable(*self._address, probe_timeout)
+                why = _reachable(*self._address, probe_timeout) or _handshake(*self._address, probe_timeout)
                 if why is not None:
                     raise LiveError(f"--spawn: the Rerun viewer {exe} did not start listening on {self.url} ({why}): "
                                     "is there no display (DISPLAY, WAYLAND_DISPLAY) or no graphics driver? On a machine "
@@ -882,9 +1049,8 @@ class LiveRecording:
                     self._viewer.connect_grpc(self.url)
             if self.path is not None:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.tmp")
                 self._file = rr.RecordingStream(name, recording_id=rid, batcher_config=cfg)
-                self._file.save(self._tmp)
+                self._encoded = self._file.binary_stream()
         except LiveError:
             self.close()
             raise
@@ -926,10 +1092,7 @@ class LiveRecording:
             return
         viewer, self._viewer = self._viewer, None
         self.rec.streams = [s for s in self.rec.streams if s is not viewer]
-        try:
-            viewer.disconnect()
-        except Exception:  # noqa: BLE001, S110 - it is gone already
-            pass
+        self._wait(viewer.disconnect, LIVE_CLOSE_S)  # it is gone already: whatever it says
         where = self.url or "the viewer"
         self.warn(f"the Rerun viewer at {where} went away during the run ({why}) after {self._sent_note()}; "
                   "streaming stopped there, the run went on"
@@ -939,6 +1102,13 @@ class LiveRecording:
     def _sent_note(self) -> str:
         """What had been sent (for the warning of a viewer that went away)."""
         return f"{self._sent} samples and {max(self._k_sent - 1, 0)} cycles"
+
+    def _wait(self, call, seconds: float) -> str | None:
+        """:func:`_bounded` with this stream's ``stop``; notes in :attr:`stopped` a wait that it cut short."""
+        why = _bounded(call, seconds, self.stop)
+        if why == "stopped":
+            self.stopped = True
+        return why
 
     def _check_viewer(self) -> None:
         if self._viewer is None or self._address is None:
@@ -1104,39 +1274,34 @@ class LiveRecording:
         """Write the file (renamed onto ``path``) and send the viewer what is left; returns the file's path."""
         try:
             if self._file is not None:
-                self._file.flush()
-                self._file.disconnect()
-                self._file = None
+                _save_rrd(self._encoded, self.path)
+                self._file.disconnect()  # a memory sink: nothing to wait for
+                self._file = self._encoded = None
                 self.rec.streams = [s for s in self.rec.streams if s is self._viewer]
-                if not self._tmp.exists() or self._tmp.stat().st_size == 0:
-                    raise RuntimeError("Rerun wrote no data (is logging disabled, e.g. by the environment variable "
-                                       "RERUN=off?)")
-                os.replace(self._tmp, self.path)
-                self._tmp = None
         except BaseException:
             self.close()
             raise
         if self._viewer is not None:
             self._check_viewer()
         if self._viewer is not None:
-            try:
-                self._viewer.flush(timeout_sec=5.0)
-            except Exception as e:  # noqa: BLE001
-                self._viewer_gone(f"the last data could not be sent: {e}")
+            viewer = self._viewer
+            why = self._wait(lambda: viewer.flush(timeout_sec=LIVE_FLUSH_S), LIVE_FLUSH_S + 1.0)
+            if why is not None:
+                self._viewer_gone("the last data could not be sent: " + (
+                    "stopped by a signal" if why == "stopped" else
+                    f"it took none within {LIVE_FLUSH_S:g} s" if why == "timeout" else why))
         return self.path
 
     def close(self) -> None:
-        """End the stream (and a served viewer); without :meth:`finish`, remove the temporary file."""
-        for s in (self._file, self._viewer):
-            if s is not None:
-                try:
-                    s.disconnect()
-                except Exception:  # noqa: BLE001, S110 - closing anyway
-                    pass
-        self._file = self._viewer = None
-        if self._tmp is not None:
-            self._tmp.unlink(missing_ok=True)
-            self._tmp = None
+        """End the stream (and a served viewer), each wait bounded; without :meth:`finish` no file is written."""
+        if self._file is not None:
+            try:
+                self._file.disconnect()  # a memory sink: nothing to wait for
+            except Exception:  # noqa: BLE001, S110 - closing anyway
+                pass
+        if self._viewer is not None:
+            self._wait(self._viewer.disconnect, LIVE_CLOSE_S)
+        self._file = self._viewer = self._encoded = None
 
     def __enter__(self) -> LiveRecording:
         return self
@@ -1423,11 +1588,10 @@ def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
 
     info = spec_info
 
-    def log(rec, tmp: Path) -> None:
+    def log(rec) -> None:
         views = _atlas_log(rr, rec, table, info)
-        rec.save(tmp, default_blueprint=_atlas_blueprint(rr, views))
+        rec.send_blueprint(_atlas_blueprint(rr, views), make_active=False, make_default=True)
         rec.send_recording_name(f"{info['name']} atlas")
-        # the logging calls above were buffered in memory; save() writes them and what follows
         rec.log("atlas/summary", rr.TextDocument(_atlas_markdown(info), media_type=rr.MediaType.MARKDOWN),
                 static=True)
 
