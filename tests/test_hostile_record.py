@@ -408,14 +408,19 @@ def test_a_sweep_to_a_peer_that_takes_nothing_ends(server_of, tmp_path):
     assert _tmp_files(tmp_path) == []
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_while_waiting_on_the_peer_ends_the_process(sig, code, server_of, tmp_path):
+@pytest.mark.parametrize("command,sig,code", [("translate", signal.SIGINT, 130), ("translate", signal.SIGTERM, 143),
+                                              ("sweep", signal.SIGINT, 130)])
+def test_a_signal_while_waiting_on_the_peer_ends_the_process(command, sig, code, server_of, tmp_path):
     """The run is complete and its file written when the last wait on the stream begins: a signal then ends
     the process at once with the signal's code, one JSON object saying so, and the whole file."""
     s = server_of(_settings_then_silent)
-    rrd = tmp_path / "x.rrd"
+    if command == "sweep":
+        (tmp_path / "s.toml").write_text(SWEEP)
+        rrd, args = tmp_path / "t.rrd", ["sweep", "s.toml", "--out", "t.parquet", "--workers", "1"]
+    else:
+        rrd, args = tmp_path / "x.rrd", ["translate", "--out", "x.rrd"]
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-    proc = subprocess.Popen([TRIDENT, "translate", "--connect", "--url", s.url, "--out", str(rrd), "--json"],
+    proc = subprocess.Popen([TRIDENT, *args, "--connect", "--url", s.url, "--json"],
                             stdout=out.open("w"), stderr=err.open("w"), cwd=tmp_path, start_new_session=True)
     try:
         _wait_for(lambda: rrd.exists() or proc.poll() is not None)  # the file is written first, then the wait
@@ -427,8 +432,9 @@ def test_a_signal_while_waiting_on_the_peer_ends_the_process(sig, code, server_o
             proc.kill()
     assert proc.returncode == code, err.read_text()
     obj = _one_json(out.read_text())
-    assert obj["status"] == "interrupted" and "the run itself was complete" in obj["message"]
-    assert obj["recording"] == str(rrd) and _verify(rrd).returncode == 0
+    assert obj["status"] == "interrupted" and f"the {'sweep' if command == 'sweep' else 'run'} itself was complete" \
+        in obj["message"]
+    assert Path(tmp_path, obj["recording"]) == rrd and _verify(rrd).returncode == 0
     assert _tmp_files(tmp_path) == []
     assert "Traceback" not in err.read_text()
 

@@ -600,12 +600,12 @@ def _printable(text: str) -> str:
     return printable(text)
 
 
-def _cut_short(stream) -> str | None:
+def _cut_short(stream, what: str = "run") -> str | None:
     """What to say when a signal cut the last wait on the viewer short (the run itself was complete), else None."""
     if stream is None or not stream.stopped:
         return None
     return (f"{_signals.what()} while the last data went to the viewer at {stream.url}: streaming stopped there; "
-            "the run itself was complete")
+            f"the {what} itself was complete")
 
 
 def _serve_until_signal(stream) -> None:
@@ -880,8 +880,8 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                     raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
                                      res.as_json()) from None
                 res.recording = None if path is None else str(path)
-                if _cut_short(stream):
-                    res.status, res.message = errors.INTERRUPTED, _cut_short(stream)
+                if _cut_short(stream, "sweep"):
+                    res.status, res.message = errors.INTERRUPTED, _cut_short(stream, "sweep")
             payload = res.as_json()
             if stream is not None:
                 payload["warnings"] = list(stream.warnings)

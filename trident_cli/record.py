@@ -30,7 +30,10 @@ mirrored so that +y points up.  ``world/axes`` draws the +x and +y arrows (upper
 ``world/grid`` labels its lines with their true coordinates.
 
 The file is written to a temporary file next to ``path`` and renamed onto it only when complete, so a
-failure never leaves a half-written recording and never destroys an existing one.
+failure never leaves a half-written recording and never destroys an existing one: Rerun encodes the
+recording into memory, and this module writes the bytes, syncs them and checks the file (its size and its
+RRD footer) before the rename (:func:`_save_rrd`).  Live streams check that a viewer answers before a run,
+and every wait on one is bounded (:func:`_bounded`).
 """
 
 from __future__ import annotations
