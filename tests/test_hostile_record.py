@@ -213,6 +213,57 @@ def test_the_atlas_recording_does_not_fit(tmp_path):
         assert sorted(p.name for p in r.dir.iterdir()) == ["a.rrd"]
 
 
+@pytest.mark.parametrize("obstacle", ["a directory in the way", "a file for a folder", "a read-only filesystem"])
+def test_other_failures_to_write_are_one_error_and_leave_nothing(obstacle, tmp_path):
+    """Other members of the class: whatever stops the write, an OSError that is bad input (RecordingNotWritten,
+    exit 2 at the CLI), the obstacle left as it was and no temporary file."""
+    import numpy as np
+
+    from trident_cli import errors
+    from trident_cli.geometry import Geometry
+
+    n = Geometry().n_state
+    data = record.RecordingData(name="x", geometry=Geometry(), case=2, times=np.linspace(0, 1, 5),
+                                states=np.zeros((5, n)), inputs=np.zeros((5, 3)), poincare=np.zeros((1, n)))
+    with contextlib.ExitStack() as stack:
+        if obstacle == "a directory in the way":
+            target = tmp_path / "x.rrd"
+            target.mkdir()
+        elif obstacle == "a file for a folder":
+            (tmp_path / "f").write_text("a file")
+            target = tmp_path / "f" / "x.rrd"
+        else:
+            ro = tmp_path / "ro"
+            ro.mkdir()
+            if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)],
+                                                   capture_output=True, timeout=30).returncode != 0:
+                pytest.skip("a read-only filesystem needs root to mount a tmpfs")
+            stack.callback(subprocess.run, ["umount", "-l", str(ro)], capture_output=True, timeout=30)
+            target = ro / "x.rrd"
+        before = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
+        with pytest.raises(record.RecordingNotWritten) as info:
+            record.write_recording(target, data)
+        assert isinstance(info.value, OSError) and isinstance(info.value, errors.InvalidInput)
+        assert str(target) in str(info.value) and "\n" not in str(info.value)
+        assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == before
+
+
+def test_a_sweep_whose_atlas_does_not_fit_is_exit_2(tmp_path):
+    """The table (about 25 kB) fits, the atlas (about 120 kB) does not: exit 2, the old atlas kept, nothing left."""
+    (tmp_path / "s.toml").write_text(SWEEP)
+    with Room(tmp_path, 96 << 10) as r:
+        old = r.dir / "t.rrd"
+        old.write_bytes(b"old atlas")
+        proc = _run(["sweep", "s.toml", "--out", r.dir / "t.parquet", "--workers", 1, "--json"], tmp_path,
+                    preexec=r.preexec)
+        assert old.read_bytes() == b"old atlas"
+        assert _tmp_files(r.dir) == []
+        assert proc.returncode == 2, proc.stderr
+        obj = _one_json(proc.stdout)
+        assert obj["status"] == "invalid_input" and f"could not write the recording {old}" in obj["message"]
+        assert "--no-record" in obj["message"] and "Traceback" not in proc.stderr
+
+
 # --- fake servers ---------------------------------------------------------------------------------------------
 
 #: An empty HTTP/2 SETTINGS frame: what a gRPC server sends first.

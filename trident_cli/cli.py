@@ -675,7 +675,9 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
 
 def _write_failed(run, path: Path | None, e: Exception) -> CliFailure:
     """The recording could not be written: bad output (exit 2); after a signal, still the signal's code."""
-    message = f"--out {path}: could not write the recording ({e})."
+    # (a RecordingNotWritten names the file and the fix itself)
+    message = f"--out {path}: " + (str(e) if isinstance(e, errors.InvalidInput) else
+                                   f"could not write the recording ({e}).")
     if run.status == errors.INTERRUPTED:  # the user's signal decides the exit code, the message says the rest
         return CliFailure(errors.INTERRUPTED, f"{run.message.rstrip('. ')}. {message} Nothing was written.",
                           run.as_json())

@@ -52,7 +52,7 @@ from .geometry import VERTEX_ANGLES, Geometry, link_headings, wrap
 
 __all__ = ["RecordingData", "write_recording", "robot_frames", "cycle_start_times", "TIMELINE", "CYCLE_TIMELINE",
            "LiveRecording", "LiveAtlas", "LiveError", "DEFAULT_URL", "viewer_executable", "write_atlas_recording",
-           "ATLAS_TIMELINE"]
+           "ATLAS_TIMELINE", "RecordingNotWritten", "abandoned", "printable"]
 
 #: The simulation-time timeline (a duration timeline, seconds).
 TIMELINE = "sim_time"
@@ -279,7 +279,10 @@ def _write_atomically(path: Path, name: str, context: str, log) -> Path:
     import rerun as rr
     from rerun.error_utils import catch_and_log_exceptions
 
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _not_written(path, e) from None
     rec = rr.RecordingStream(name, recording_id=uuid.uuid4())
     encoded = rec.binary_stream()  # before anything is logged: the stream holds every message
     try:
@@ -290,6 +293,11 @@ def _write_atomically(path: Path, name: str, context: str, log) -> Path:
     finally:
         rec.disconnect()  # a memory sink: nothing to wait for
     return path
+
+
+class RecordingNotWritten(InvalidInput, OSError):
+    """The recording file could not be written (a full disk, a read-only folder, a directory in the way, ...):
+    a bad output for the user (exit 2 at the CLI) and an ``OSError`` for a caller; the old file is kept."""
 
 
 #: The longest wait for Rerun to encode what was logged into memory (seconds; no I/O is involved).
@@ -315,6 +323,7 @@ def _save_rrd(encoded, path: Path) -> None:
         raise RuntimeError("Rerun's encoding ended without the RRD footer (the recording would be incomplete)")
     tmp = _tmp_name(path)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "xb") as f:  # x: a fresh file of ours, never one placed there
             view = memoryview(data)
             for i in range(0, len(view), _WRITE_BLOCK):
@@ -323,9 +332,25 @@ def _save_rrd(encoded, path: Path) -> None:
             os.fsync(f.fileno())  # a full disk may only say so here (delayed allocation)
         _check_rrd_file(tmp, data)
         os.replace(tmp, path)
+    except OSError as e:
+        _remove(tmp)
+        raise _not_written(path, e) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         raise
+
+
+def _remove(tmp: Path) -> None:
+    """Remove a temporary file if it is there (on a read-only filesystem even unlink fails: it was never made)."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
+def _not_written(path: Path, e: OSError) -> RecordingNotWritten:
+    return RecordingNotWritten(f"could not write the recording {path} ({e.strerror or e}); an old file there is kept. "
+                               "Free some space or choose another --out, or pass --no-record.")
 
 
 def _check_rrd_file(tmp: Path, data: bytes) -> None:
