@@ -351,8 +351,9 @@ def _takes_everything_answers_nothing(server, conn):
     """A gRPC-looking server that lets the client send as much as it likes (the largest windows of HTTP/2) and
     reads it all, but never answers a call: the run streams to it, and the stream's end waits for ever."""
     big = (1 << 31) - 1
-    conn.sendall(b"\x00\x00\x06\x04\x00\x00\x00\x00\x00" + b"\x00\x04" + big.to_bytes(4, "big")  # INITIAL_WINDOW_SIZE
-                 + b"\x00\x00\x04\x08\x00\x00\x00\x00\x00" + (big - 65535).to_bytes(4, "big"))  # WINDOW_UPDATE, stream 0
+    settings = b"\x00\x00\x06\x04\x00\x00\x00\x00\x00" + b"\x00\x04" + big.to_bytes(4, "big")  # INITIAL_WINDOW_SIZE
+    window = b"\x00\x00\x04\x08\x00\x00\x00\x00\x00" + (big - 65535).to_bytes(4, "big")  # WINDOW_UPDATE on stream 0
+    conn.sendall(settings + window)
     server.drain(conn)
 
 

@@ -344,7 +344,8 @@ def _no_display() -> str | None:
         return None
     wayland = os.environ.get("WAYLAND_DISPLAY")
     if wayland:
-        sock = Path(wayland) if os.path.isabs(wayland) else Path(os.environ.get("XDG_RUNTIME_DIR", "/run/user")) / wayland
+        runtime = os.environ.get("XDG_RUNTIME_DIR") or f"/run/user/{os.getuid()}"
+        sock = Path(wayland) if os.path.isabs(wayland) else Path(runtime) / wayland
         if sock.exists():
             return None
     x11 = os.environ.get("DISPLAY", "")
@@ -569,8 +570,8 @@ def _live_wanted(live: dict | None) -> bool:
     if len(chosen) > 1:
         raise errors.InvalidInput(f"{' and '.join(chosen)}: choose one of --spawn, --connect and --serve.")
     if live.get("url") is not None and not live.get("connect"):
-        raise errors.InvalidInput(f"--url {_printable(live['url'])}: the address is for --connect; add --connect (or leave --url "
-                                  "out).")
+        raise errors.InvalidInput(f"--url {_printable(live['url'])}: the address is for --connect; add --connect (or "
+                                  "leave --url out).")
     return bool(chosen)
 
 
@@ -879,8 +880,8 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
                 try:
                     path = stream.finish(table, info)
                 except (OSError, ValueError, RuntimeError) as e:
-                    raise CliFailure(errors.INVALID_INPUT, f"could not write the atlas recording ({e}).",
-                                     res.as_json()) from None
+                    raise CliFailure(errors.INVALID_INPUT, str(e) if isinstance(e, errors.InvalidInput) else
+                                     f"could not write the atlas recording ({e}).", res.as_json()) from None
                 res.recording = None if path is None else str(path)
                 if _cut_short(stream, "sweep"):
                     res.status, res.message = errors.INTERRUPTED, _cut_short(stream, "sweep")
