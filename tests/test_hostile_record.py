@@ -556,3 +556,39 @@ def test_open_without_a_display_warns_in_one_line(display, tmp_path):
     assert len(warns) == 1 and "display" in warns[0] and str(tmp_path / "x.rrd") in warns[0]
     lines = proc.stderr.strip().splitlines()
     assert lines == [f"trident: warning: {warns[0]}"], proc.stderr
+
+
+def test_a_display_that_answers_is_one(tmp_path, monkeypatch):
+    """The other side of --open's check: a Wayland socket that exists, or an X server that accepts on 6000 + N."""
+    from trident_cli import cli
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    wl = socket.socket(socket.AF_UNIX)
+    wl.bind(str(tmp_path / "wl-0"))
+    monkeypatch.setenv("WAYLAND_DISPLAY", str(tmp_path / "wl-0"))
+    assert cli._no_display() is None
+    monkeypatch.setenv("WAYLAND_DISPLAY", str(tmp_path / "wl-1"))
+    assert "no display answers" in cli._no_display()
+    monkeypatch.delenv("WAYLAND_DISPLAY")
+    x = socket.socket()
+    x.bind(("127.0.0.1", 0))
+    port = x.getsockname()[1]
+    if port <= 6000:
+        pytest.skip("the free port is below 6000: no X display number maps to it")
+    x.listen(1)
+    monkeypatch.setenv("DISPLAY", f"127.0.0.1:{port - 6000}.0")
+    assert cli._no_display() is None
+    x.close()
+    wl.close()
+    assert "no display answers" in cli._no_display()
+
+
+def test_a_control_character_in_a_sweep_s_url(tmp_path):
+    (tmp_path / "s.toml").write_text(SWEEP)
+    proc = _run(["sweep", "s.toml", "--connect", "--url", f"rerun+http://127.0.0.1:{free_port()}/\nproxy", "--out",
+                 tmp_path / "t.parquet", "--json"], tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    obj = _one_json(proc.stdout)
+    assert obj["status"] == "invalid_input" and "/\\nproxy" in obj["message"] and "\n" not in obj["message"]
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
