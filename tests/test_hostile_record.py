@@ -83,9 +83,17 @@ def _run(args, cwd: Path, env: dict | None = None, preexec=None) -> subprocess.C
 
 
 def _verify(path: Path) -> subprocess.CompletedProcess:
-    """Rerun's own reader of .rrd files (an independent check of completeness)."""
-    return subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=HANG_GUARD,
-                          check=False)
+    """Rerun's own reader of .rrd files (an independent check of completeness).  In a session of its own, so that
+    the hang guard ends the verifier too, not only the ``rerun`` launcher that started it."""
+    proc = subprocess.Popen([RERUN, "rrd", "verify", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=HANG_GUARD)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def _tmp_files(d: Path) -> list[str]:
@@ -489,6 +497,46 @@ def test_a_signal_while_waiting_on_the_peer_ends_the_process(command, sig, code,
     assert Path(tmp_path, obj["recording"]) == rrd and _verify(rrd).returncode == 0
     assert _tmp_files(tmp_path) == []
     assert "Traceback" not in err.read_text()
+
+
+def test_a_peer_that_stops_taking_data_mid_run_is_dropped(server_of, tmp_path):
+    """A long run to a peer whose HTTP/2 window (64 KiB) fills: Rerun's queue to it fills and its flush blocks
+    mid-run; the bounded wait drops the stream with a warning and the run goes on to the end, file and all."""
+    (tmp_path / "n3.toml").write_text(N3)
+    s = server_of(_settings_then_silent)
+    proc = _run(["translate", "n3.toml", "--cycles", 3000, "--connect", "--url", s.url, "--out", "x.rrd", "--json"],
+                tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    obj = _one_json(proc.stdout)
+    assert obj["status"] == "ok" and obj["cycles"] == 3000 and len(obj["poincare"]) == 3001
+    assert len(obj["warnings"]) == 1 and s.url in obj["warnings"][0]
+    # (the file is ~100 MB, too long for `rerun rrd verify` here; the full-disk tests verify smaller ones)
+    with open(tmp_path / "x.rrd", "rb") as f:
+        f.seek(-12, os.SEEK_END)
+        assert f.read(8) == b"RRF2FOOT"
+
+
+def test_two_signals_while_the_stream_is_stuck_stop_at_once(server_of, tmp_path):
+    """Two SIGTERMs once the peer's window is nearly full (the stream is about to block): exit 143 and one
+    JSON object, wherever the run was, instead of a process that only SIGKILL ends."""
+    (tmp_path / "n3.toml").write_text(N3)
+    s = server_of(_settings_then_silent)
+    out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    proc = subprocess.Popen([TRIDENT, "translate", "n3.toml", "--cycles", "100000", "--connect", "--url", s.url,
+                             "--out", "x.rrd", "--json"], stdout=out.open("w"), stderr=err.open("w"), cwd=tmp_path,
+                            start_new_session=True)
+    try:
+        _wait_for(lambda: s.received > 60000 or proc.poll() is not None)
+        assert proc.poll() is None, err.read_text()
+        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=HANG_GUARD)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err.read_text()
+    assert _one_json(out.read_text())["status"] == "interrupted"
+    assert _tmp_files(tmp_path) == [] and "Traceback" not in err.read_text()
 
 
 def test_a_signal_mid_run_on_a_full_disk_is_the_signal_s_code(server_of, tmp_path):

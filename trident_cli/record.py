@@ -1146,14 +1146,16 @@ class LiveRecording:
             self._viewer_gone(f"its address stopped answering: {why}")
 
     def _flush(self) -> None:
-        for s in self.rec.streams:
-            try:
-                s.flush(timeout_sec=0.0)  # start sending now, do not wait
-            except Exception as e:  # noqa: BLE001
-                if s is self._viewer:
-                    self._viewer_gone(str(e))
-                else:
-                    raise
+        """Start sending now, do not wait; but a viewer that takes nothing makes even that block once Rerun's
+        queue to it is full (in native code, where no signal reaches Python): so that wait is bounded."""
+        for s in list(self.rec.streams):
+            if s is not self._viewer:
+                s.flush(timeout_sec=0.0)
+                continue
+            why = self._wait(lambda s=s: s.flush(timeout_sec=0.0), LIVE_FLUSH_S)
+            if why is not None:
+                self._viewer_gone("stopped by a signal" if why == "stopped" else
+                                  f"it took no data for {LIVE_FLUSH_S:g} s" if why == "timeout" else why)
 
     # ----------------------------------------------------------------------------------------------
     def start(self, preview: RecordingData) -> None:
