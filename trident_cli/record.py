@@ -977,8 +977,8 @@ class LiveRecording:
     """A recording streamed to a Rerun viewer while the run goes, and written to a file at the same time.
 
     One logging call goes to two :class:`rerun.RecordingStream` objects with the same application and
-    recording id: one saves to a temporary file next to ``path`` (renamed onto it by :meth:`finish`, as
-    :func:`write_recording` does), the other streams to the viewer (``connect``: a running viewer's gRPC
+    recording id: one encodes into memory (written to ``path`` by :meth:`finish`, as :func:`write_recording`
+    writes: a temporary file, checked, renamed), the other streams to the viewer (``connect``: a running viewer's gRPC
     address; ``spawn``: a viewer started here; ``serve``: a gRPC server and a web viewer hosted here).  So the
     file and the stream hold the same rows and the same blueprints.  What is sent when:
 
