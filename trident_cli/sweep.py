@@ -73,6 +73,7 @@ from pydantic import (
     WithJsonSchema,
 )
 
+from . import compile_notice
 from .geometry import DEFAULT_WIDTH_FRACTION
 from .scenario import (
     Angle,
@@ -1766,6 +1767,9 @@ class _Cluster:
         try:
             if self.scheduler is None:
                 n = self.workers or _cpu_count()
+                # the local workers share this process's numba cache: when it is cold they compile the batch
+                # kernels before the first chunk, and that is said once, here (a remote cluster has its own cache)
+                compile_notice.before_loading("_maps_kernels")
                 with dask.config.set(LOCAL_DASK_CONFIG):  # read when the servers start; passed on to the workers
                     # the scheduler's HTTP server (health checks, no dashboard) on a free local port: on its
                     # default, 8787, taken by any other Dask on the machine, it warns on stderr
