@@ -536,6 +536,7 @@ def test_variables_a_command_does_not_use_are_not_its_business(tmp_path, monkeyp
     ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.5"), ("DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL", "10 minutes"),
     ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "60"), ("DASK_SOMETHING_DASK_DOES_NOT_KNOW", "x"),
     ("NUMBA_NUM_THREADS", "2"), ("NUMBA_THREADING_LAYER", "workqueue"), ("TMPDIR", "DIR"), ("MPLBACKEND", "svg"),
+    ("TMPDIR", ""),  # empty is unset, to Python (tempfile) and POSIX alike
 ])
 def test_good_values_pass_the_environment_check(tmp_path, monkeypatch, name, value):
     """What Dask, numba and matplotlib accept (their own documented values) is accepted here too."""
@@ -749,3 +750,35 @@ def _property_holds(tmp: Path, args: list, env: dict, refuse: bool, watched: lis
         assert not list(tmp.glob("**/*.parts")), f"a refused sweep prepared its parts; {where}"
     for m in mounts:  # a read-only one took nothing; a full one holds nothing half-written
         assert os.listdir(m) == [], f"{os.listdir(m)} left in {m}; {where}"
+
+
+def test_a_threading_layer_numba_cannot_load_is_refused_before_the_sweep_not_mid_run(tmp_path):
+    """tbb is a library of its own: where numba cannot load it (here, whether it can is asked of numba itself,
+    in a fresh process), the parallel kernels would fail mid-sweep (exit 70 before); refused by name before the
+    run instead, and run where it loads."""
+    probe = subprocess.run([sys.executable, "-c", "import numba.np.ufunc.tbbpool"], capture_output=True)
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
+                 tmp_path, env={"NUMBA_THREADING_LAYER": "tbb"}, capture_output=True, text=True)
+    d = json.loads(p.stdout)
+    if probe.returncode == 0:
+        assert p.returncode == 0, d
+    else:
+        assert p.returncode == 2 and "NUMBA_THREADING_LAYER" in d["message"], d
+        assert not (tmp_path / "t.parquet.parts").exists()
+
+
+@pytest.mark.parametrize("link_to", ["plain", "x.svg"])
+def test_figure_through_a_symlink_is_drawn_in_the_format_typed_and_the_link_stays(tmp_path, link_to):
+    """--figure fig.png naming a symlink: the file it points to is replaced (the link stays), drawn as the .png the
+    user typed, whatever the target's own name says (before: exit 70 for a target without a suffix, after the
+    recording was written; an SVG for a target named .svg)."""
+    pytest.importorskip("matplotlib", reason='the figures extra: pip install ".[figures]"')
+    target = _write(tmp_path / link_to, "old")
+    (tmp_path / "fig.png").symlink_to(target.name)
+    scen = _write(tmp_path / "in.toml", SCEN)
+    r = invoke(["translate", scen, "--cycles", "1", "--out", tmp_path / "r.rrd", "--figure", tmp_path / "fig.png",
+                "--json"])
+    assert r.exit_code == 0, r.output
+    assert json_of(r)["status"] == "ok"
+    assert (tmp_path / "fig.png").is_symlink() and target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -618,7 +618,8 @@ def _drive(mode: str, scenario: Path | None, out: Path | None, cycles: int | Non
             finally:
                 prog.close()
             _signals.mode = "defer"  # from here on nothing is lost: write, print, exit
-            _then_serve(stream, lambda: _conclude(mode, run, path, json_, open_, fig_path, stream))
+            _then_serve(stream, lambda: _conclude(mode, run, path, json_, open_, fig_path, stream,
+                                                  None if figure is None else Path(figure).suffix))
         finally:
             if stream is not None:
                 stream.close()
@@ -723,14 +724,15 @@ def _run_outputs(mode: str, scenario: Path | None, name: str, out: Path | None, 
     return (None if no_record else next(paths)), (None if figure is None else next(paths))
 
 
-def _write_run_figure(run, fig_path: Path) -> None:
+def _write_run_figure(run, fig_path: Path, fmt: str | None = None) -> None:
     """``--figure``: written under a temporary name and renamed (:func:`trident_cli.figures.save_figure`), so a
-    full disk leaves nothing half-written; a failure is exit 2 and names what was kept."""
+    full disk leaves nothing half-written; a failure is exit 2 and names what was kept.  ``fmt``: the suffix
+    the user typed (checked before the run), which a symlinked target's own name must not override."""
     from . import figures, runs
     from .outputs import shown
 
     try:
-        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path)
+        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path, fmt)
     except OSError as e:
         kept = f" The recording {run.recording} was written and is kept." if run.recording is not None else ""
         raise CliFailure(errors.INVALID_INPUT, f"--figure {shown(fig_path)}: could not write the figure "
@@ -740,7 +742,7 @@ def _write_run_figure(run, fig_path: Path) -> None:
 
 
 def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_path: Path | None = None,
-              live=None) -> NoReturn:
+              live=None, fig_fmt: str | None = None) -> NoReturn:
     from . import record
 
     if run.status == errors.INTERRUPTED and _signals.received is not None:
@@ -763,7 +765,7 @@ def _conclude(mode: str, run, path: Path | None, json_: bool, open_: bool, fig_p
     if run.recording is not None:
         _written.append(str(run.recording))
     if fig_path is not None:  # after the recording: a figure that cannot be written loses no recording
-        _write_run_figure(run, fig_path)
+        _write_run_figure(run, fig_path, fig_fmt)
     payload = run.as_json()
     msg = run.message
     if run.recording is not None and run.status != errors.OK:

@@ -10,14 +10,16 @@ it uses, before it imports those libraries; a bad value is :class:`~trident_cli.
 variable                                checked for                 must be
 ======================================  ==========================  =========================================
 ``NUMBA_NUM_THREADS``                   numba (every run)           a whole number >= 1
-``NUMBA_THREADING_LAYER``               numba                       one of numba's layers (:data:`LAYERS`)
+``NUMBA_THREADING_LAYER``               numba                       one of numba's layers (:data:`LAYERS`) that
+                                                                    loads here (tbb, omp: their libraries)
 ``NUMBA_CACHE_DIR``, when set by you    numba                       a folder that exists or can be made, and
                                                                     takes files (else numba silently caches
                                                                     elsewhere, or compiles on every run)
 any other ``NUMBA_*`` numba reads       numba                       a value numba can parse (its "could not be
                                                                     parsed" warning becomes the error)
-``TMPDIR``                              sweep, figures              an existing folder that takes files (else
-                                                                    Python silently uses another)
+``TMPDIR``                              sweep, figures              empty (unset), or an existing folder that
+                                                                    takes files (else Python silently uses
+                                                                    another)
 ``DASK_TEMPORARY_DIRECTORY``            sweep                       a folder that exists or can be made, and
                                                                     takes files
 ``DASK_*`` of Dask's memory fractions   sweep                       a number from 0 to 1, or False
@@ -103,7 +105,7 @@ def _folder_problem(path: str, make: bool) -> str | None:
 
 
 def _check_tmpdir() -> None:
-    if "TMPDIR" in os.environ:
+    if os.environ.get("TMPDIR"):  # empty is unset, to Python and POSIX alike
         why = _folder_problem(os.environ["TMPDIR"], make=False)
         if why:
             raise _bad("TMPDIR", f"{why}; Python would silently use another folder for temporary files",
@@ -139,6 +141,8 @@ def _check_numba() -> None:
     layer = os.environ.get("NUMBA_THREADING_LAYER")
     if layer is not None and layer.strip().lower() not in LAYERS:
         raise _bad("NUMBA_THREADING_LAYER", f"numba knows the threading layers {', '.join(LAYERS)}")
+    if layer is not None and layer.strip().lower() in _LAYER_MODULES:
+        _check_layer_installed(layer.strip().lower())
     cache = os.environ.get("NUMBA_CACHE_DIR")
     if cache and os.path.abspath(cache) != os.path.abspath(_default_cache_dir()):  # set by the user
         why = _folder_problem(cache, make=True)
@@ -160,6 +164,22 @@ def _check_numba() -> None:
             name = text.split("'")[1]
             raise _bad(name, "numba cannot parse this value, and would silently use its default")
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)  # the others, as numba gave them
+
+
+#: The threading layers that are libraries of their own, and the numba module that loads each (it fails to import
+#: where the library is missing: then every parallel kernel, a sweep's among them, fails mid-run).
+_LAYER_MODULES = {"tbb": "numba.np.ufunc.tbbpool", "omp": "numba.np.ufunc.omppool",
+                  "workqueue": "numba.np.ufunc.workqueue"}
+
+
+def _check_layer_installed(layer: str) -> None:
+    import importlib
+
+    try:
+        importlib.import_module(_LAYER_MODULES[layer])
+    except (ImportError, OSError, ValueError) as e:
+        raise _bad("NUMBA_THREADING_LAYER", f"numba cannot load the {layer} threading layer here ({e})",
+                   "Install it (e.g. pip install tbb for tbb) or choose another layer") from None
 
 
 def _dask_settings() -> list[tuple[str, str, object]]:
