@@ -782,3 +782,21 @@ def test_figure_through_a_symlink_is_drawn_in_the_format_typed_and_the_link_stay
     assert r.exit_code == 0, r.output
     assert json_of(r)["status"] == "ok"
     assert (tmp_path / "fig.png").is_symlink() and target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("yaml_text, key", [
+    ("distributed:\n  comm:\n    timeouts:\n      connect: abc\n", "distributed.comm.timeouts.connect"),
+    ("distributed:\n  worker:\n    memory:\n      target: 5x\n", "distributed.worker.memory.target"),
+    ("distributed:\n  scheduler:\n    allowed-failures: many\n", "distributed.scheduler.allowed-failures"),
+])
+def test_a_dask_config_file_setting_dask_cannot_use_is_refused_naming_the_file(tmp_path, yaml_text, key):
+    """The DASK_* rules hold for the same keys set in Dask's YAML files ($DASK_CONFIG, ~/.config/dask): before, such
+    a file gave exit 70 (an invalid time unit) or worker tracebacks and exit 70 (a memory target of '5x')."""
+    cfg = _write(tmp_path / "bad.yaml", yaml_text)
+    sweep = _write(tmp_path / "sweep.toml", SWEEP)
+    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
+                 tmp_path, env={"DASK_CONFIG": str(cfg)}, capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    d = json.loads(p.stdout)
+    assert str(cfg) in d["message"] and key in d["message"], d
+    assert not (tmp_path / "t.parquet.parts").exists()

@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from .geometry import wrap
+
 # -- constants shared with trident_cli._maps_kernels (the tests check that they are equal) ----------------
 CLS_HYPERBOLIC, CLS_PARABOLIC, CLS_ELLIPTIC, CLS_IDENTITY, CLS_NONE = 0, 1, 2, 3, -1
 ST_OK, ST_SINGULAR, ST_INVALID, ST_UNRESOLVED = 0, 1, 2, 3
@@ -58,10 +60,6 @@ GL_C, GL_A, GL_B = gauss_legendre(GL_STAGES)
 _VERTEX = np.array([-2.0 * np.pi / 3.0, 0.0, 2.0 * np.pi / 3.0])
 BETA = np.ascontiguousarray(np.stack([np.cos(_VERTEX), np.sin(_VERTEX)]))
 _PI2 = 2.0 * np.pi
-
-
-def wrap(a):
-    return (a + np.pi) % _PI2 - np.pi
 
 
 def _quiet(f):

@@ -226,29 +226,60 @@ def _check_dask() -> None:
 
     defaults = dc.merge(*dc.defaults)
     for name, key, value in _dask_settings():
-        canon = key.replace("_", "-")
-        default = _dask_default(key, defaults)
-        if canon == "temporary-directory":
-            why = None if value is None else _folder_problem(str(value), make=True)
-            if why:
-                raise _bad(name, f"Dask's temporary-directory: {why}", "Point it to a writable folder")
-        elif canon in DASK_FRACTIONS:
-            num = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (value is False or (num and 0 <= value <= 1)):
-                raise _bad(name, f"Dask's {canon} is a fraction of a worker's memory limit: a number from 0 to 1, "
-                                 "or False (off)")
-        elif default is _UNKNOWN or default is None or isinstance(default, bool) or value in (None, False):
-            continue  # unknown to Dask, or a switch that may also take a value (max-spill: False or "8GB")
-        elif isinstance(default, dict):
-            if not isinstance(value, dict):
-                raise _bad(name, f"Dask's {canon} is a section of settings, not one value; set one of its keys "
-                                 f"(e.g. {name}__{next(iter(default), 'KEY').upper().replace('-', '_')})")
-        elif isinstance(default, int | float):
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise _bad(name, f"Dask's {canon} is a number (its default is {default})")
-        elif isinstance(default, str) and _is_timedelta(default, parse_timedelta):
-            if not _is_timedelta(value, parse_timedelta):
-                raise _bad(name, f"Dask's {canon} is a time, e.g. {default!r}")
+        why = _dask_problem(key, value, defaults, parse_timedelta)
+        if why:
+            raise _bad(name, why, "Point it to a writable folder" if "temporary-directory" in why else "")
+    for path, key, value in _dask_file_settings(dc):
+        why = _dask_problem(key, value, defaults, parse_timedelta)
+        if why:
+            raise InvalidInput(f"Dask's configuration file {path}: the setting {key}: {value!r}: {why}. Fix it in "
+                               "that file, or remove the setting.")
+
+
+def _dask_file_settings(dc) -> list[tuple[str, str, object]]:
+    """(file, dotted key, value) for every setting of Dask's YAML files ($DASK_CONFIG, ~/.config/dask, ...), which
+    Dask merges under the DASK_* variables: the same keys, the same rules."""
+    out = []
+    for path, cfg in dc.collect_yaml(dc.paths, return_paths=True):
+        stack = [((), cfg)]
+        while stack:
+            keys, node = stack.pop()
+            if isinstance(node, dict) and node:
+                stack.extend((keys + (str(k),), v) for k, v in node.items())
+            elif keys:
+                out.append((str(path), ".".join(keys), node))
+    return out
+
+
+def _dask_problem(key: str, value, defaults: dict, parse_timedelta) -> str | None:
+    """Why Dask cannot use ``value`` for ``key`` (None when it can): a folder, a memory fraction, or a value of
+    the kind of Dask's default (a number, a time, a section)."""
+    canon = key.replace("_", "-")
+    default = _dask_default(key, defaults)
+    if canon == "temporary-directory":
+        why = None if value is None else _folder_problem(str(value), make=True)
+        return f"Dask's temporary-directory: {why}" if why else None
+    if canon in DASK_FRACTIONS:
+        num = isinstance(value, int | float) and not isinstance(value, bool)
+        if not (value is False or (num and 0 <= value <= 1)):
+            return f"Dask's {canon} is a fraction of a worker's memory limit: a number from 0 to 1, or False (off)"
+        return None
+    if default is _UNKNOWN or default is None or isinstance(default, bool) or value in (None, False):
+        return None  # unknown to Dask, or a switch that may also take a value (max-spill: False or "8GB")
+    if isinstance(default, dict):
+        if not isinstance(value, dict):
+            first = next(iter(default), "KEY")
+            return (f"Dask's {canon} is a section of settings, not one value; set one of its keys "
+                    f"(e.g. {canon}.{first})")
+        return None
+    if isinstance(default, int | float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"Dask's {canon} is a number (its default is {default})"
+        return None
+    if isinstance(default, str) and _is_timedelta(default, parse_timedelta):
+        if not _is_timedelta(value, parse_timedelta):
+            return f"Dask's {canon} is a time, e.g. {default!r}"
+    return None
 
 
 def _is_timedelta(value, parse) -> bool:
