@@ -270,6 +270,11 @@ def test_a_sweep_whose_atlas_does_not_fit_is_exit_2(tmp_path):
         obj = _one_json(proc.stdout)
         assert obj["status"] == "invalid_input" and f"could not write the recording {old}" in obj["message"]
         assert "--no-record" in obj["message"] and "Traceback" not in proc.stderr
+        # the table was complete before the atlas was tried: it is kept, and the message says so
+        assert f"the table {r.dir / 't.parquet'} is complete and kept" in obj["message"]
+        import pyarrow.parquet as pq
+
+        assert pq.read_table(r.dir / "t.parquet").num_rows == 24
 
 
 # --- fake servers ---------------------------------------------------------------------------------------------

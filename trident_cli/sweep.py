@@ -1879,7 +1879,7 @@ def run_sweep(
                 on_chunk(f.read_row_group(g).replace_schema_metadata(None))
         if progress is not None:
             progress(spec.n_points, spec.n_points)
-        recording = str(write_atlas(spec, out)) if record else None
+        recording = _atlas_after_table(spec, out) if record else None
         return SweepResult("ok", f"{spec.n_points:,} points: the table {out} of this sweep file is complete; nothing to "
                            "compute", spec.n_points, 0, spec.n_points, counts["ok"], counts["singular"],
                            counts["invalid"], counts["stable"], counts["unfolded_stable"], str(out), recording, 0,
@@ -1976,7 +1976,7 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
             counts = _assemble(spec, parts, out)
         except OSError as e:
             raise _parts_failure(spec, parts, f"the output {out}", e.strerror or str(e)) from None
-        recording = str(write_atlas(spec, out)) if record else None
+        recording = _atlas_after_table(spec, out) if record else None
         if stage is not None:
             stage("close")
     finally:
@@ -2249,6 +2249,17 @@ def atlas_inputs(spec: SweepSpec, out: Path) -> tuple[Any, dict]:
     info = spec_info(spec)
     info["summary"] = atlas_summary(table, info)
     return table, info
+
+
+def _atlas_after_table(spec: SweepSpec, out: Path) -> str:
+    """The atlas recording of a table already in place: one that cannot be written (a full disk, a directory in
+    the way) is bad output (exit 2) whose message says that the complete table is kept."""
+    try:
+        return str(write_atlas(spec, out))
+    except (OSError, RuntimeError) as e:
+        raise ScenarioError(f"the table {out} is complete and kept, but its atlas recording could not be written "
+                            f"({e}). Free some space or remove what is in the way, then run again with --resume "
+                            "(it computes nothing and writes the atlas), or pass --no-record.") from None
 
 
 def write_atlas(spec: SweepSpec, out: Path) -> Path:
