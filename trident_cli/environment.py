@@ -30,6 +30,8 @@ any other ``DASK_*`` of a known key     sweep                       of the kind 
                                                                     None and False pass (Dask's "off")
 ``DASK_CONFIG`` (and Dask's YAML files)  sweep                       files Dask can read (a malformed one makes
                                                                     Dask's import fail)
+the same Dask keys in its YAML files     sweep                       the same rules (the file is named)
+(``$DASK_CONFIG``, ``~/.config/dask``)
 ``MPLBACKEND``                          figures, ``--figure``       a matplotlib backend (matplotlib's import
                                                                     fails otherwise)
 ``RERUN``                               a recording or a live       not off (``0``, ``false``, ``off``: Rerun
