@@ -802,6 +802,7 @@ def _worker_settings() -> dict:
 
 def test_the_local_cluster_runs_without_dask_diagnostics_and_leaves_the_settings_alone():
     import dask
+    import distributed  # noqa: F401 - registers distributed's defaults, read below before any cluster starts
 
     before = _worker_settings()
     with sweep._Cluster(None, 1, "s.toml") as cl:

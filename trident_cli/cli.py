@@ -1029,13 +1029,10 @@ def sweep(sweep_file: Annotated[Path, typer.Argument(help="sweep file (.toml): a
 
 
 def _sweep_outputs(sweep_file: Path, table: Path, no_record: bool) -> tuple[Path, Path | None]:
-    """The sweep's table and atlas recording, checked before anything is computed
-    (:func:`trident_cli.outputs.sweep_outputs`).  A table not ending in .parquet is left to
-    :func:`trident_cli.sweep.run_sweep`, which refuses it at once."""
+    """The sweep's table and atlas recording, checked before anything is computed or a viewer opened
+    (:func:`trident_cli.outputs.sweep_outputs`: a table not ending in .parquet included)."""
     from . import outputs
 
-    if table.suffix != ".parquet":
-        return table, None
     return outputs.sweep_outputs(table, sweep_file, not no_record)
 
 

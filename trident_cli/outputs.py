@@ -90,6 +90,8 @@ def sweep_outputs(table: Path, source, record: bool) -> tuple[Path, Path | None]
     """A sweep's table and, with ``record``, its atlas recording (the table's name with .rrd), checked against the
     sweep file ``source`` and each other; a symlinked table is followed first (its atlas goes next to the file
     it points to).  Returns (table, atlas or None)."""
+    if Path(table).suffix != ".parquet":
+        raise InvalidInput(f"--out {shown(table)}: the table is a Parquet file; give a path ending in .parquet.")
     inputs = [("the sweep file", source)]
     table = check_outputs([Output(table, "--out", "table")], inputs)[0]
     if not record:

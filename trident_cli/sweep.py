@@ -1857,8 +1857,6 @@ def run_sweep(
         raise ScenarioError(f"{spec.source}: the sweep has {spec.n_chunks:,} chunks of {spec.chunk:,} points, more "
                             f"than {MAX_CHUNKS:,} (each is a part file): raise [sweep] chunk.")
     out = Path(out) if out is not None else default_output(spec)
-    if out.suffix != ".parquet":
-        raise ScenarioError(f"{spec.source}: --out {out}: the table is a Parquet file; give a path ending in .parquet.")
     from .errors import InvalidInput
     from .outputs import sweep_outputs
 
