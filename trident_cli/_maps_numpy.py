@@ -132,6 +132,13 @@ def sym3_max_eig(B: np.ndarray) -> np.ndarray:
     return np.where(p2 > 0.0, q + 2.0 * p * np.cos(np.arccos(r) / 3.0), q)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3,), written out: the same products as np.cross, without its per-call overhead
+    (most of a single run's end-of-run margin)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 @_quiet
 def prox_margin(phi1, rb, d):
     """(det, smallest singular value) of the proximal block at roots ``phi1`` (..., 3): sigma_min = |det| /
@@ -139,8 +146,8 @@ def prox_margin(phi1, rb, d):
     (c0, c1, c2), *_ = _rows(np.asarray(phi1, dtype=float), rb, d)
     A = np.stack([c0, c1, c2], axis=-1)  # (..., 3 rows, 3 cols)
     det = np.linalg.det(A)
-    adj = np.stack([np.cross(A[..., 1, :], A[..., 2, :]), np.cross(A[..., 2, :], A[..., 0, :]),
-                    np.cross(A[..., 0, :], A[..., 1, :])], axis=-2)  # rows: cofactors
+    adj = np.stack([_cross(A[..., 1, :], A[..., 2, :]), _cross(A[..., 2, :], A[..., 0, :]),
+                    _cross(A[..., 0, :], A[..., 1, :])], axis=-2)  # rows: cofactors
     lam = sym3_max_eig(np.swapaxes(adj, -1, -2) @ adj)
     sig = np.where(lam > 0.0, np.abs(det) / np.sqrt(np.where(lam > 0.0, lam, 1.0)), 0.0)
     return det, sig
