@@ -276,6 +276,7 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
 
     global _emitted
     _emitted = False
+    _signals.mode = "raise"  # nothing of this command is kept yet: a signal stops it at once
     try:
         body()
     except (typer.Exit, StdoutLost):
@@ -299,7 +300,10 @@ def _guard(json_mode: bool, body: Callable[[], None], failure_payload: dict | No
         _finish(errors.ERROR, f"internal error, a bug in trident ({type(e).__name__}: {e}); please report it with "
                               "the scenario file", json_mode, failure_payload)
     finally:
-        _signals.mode = "raise"
+        # the command has ended (its report is out, or on its way in the exception): a later signal, e.g. the
+        # second of a double Ctrl-C arriving while the process exits, is only counted, never raised where no
+        # handler is left to turn it into the documented exit code
+        _signals.mode = "defer"
 
 
 class _TestHold:
