@@ -652,12 +652,9 @@ def real_reference(tmp_path_factory):
 @pytest.mark.parametrize("sig, code, wait_for", [
     (signal.SIGINT, 130, "t.parquet.parts/chunk-*.parquet"),  # while the chunks run
     (signal.SIGTERM, 143, "t.parquet.parts/chunk-*.parquet"),
-    # while the cluster starts: a known open race (issue 16 stays open for it): the hard stop's os._exit can land
-    # while multiprocessing is launching a worker, whose spawn then fails on stderr (EOFError), or the exit code is
-    # lost (-2); seen in about 1 of 4 runs of this test
-    pytest.param(signal.SIGINT, 130, "t.parquet.parts/.lock",
-                 marks=pytest.mark.xfail(strict=False, reason="open race: a double signal while the local cluster "
-                                                              "starts (issue 16)")),
+    # while the cluster starts (before: the hard stop's os._exit could land while multiprocessing launched a
+    # worker, whose spawn then failed on stderr with EOFError, or the exit code was lost; about 1 run in 4)
+    (signal.SIGINT, 130, "t.parquet.parts/.lock"),
 ], ids=["int_computing", "term_computing", "int_starting"])
 def test_a_double_signal_leaves_at_once_with_one_json_object_and_no_traceback(tmp_path, sig, code, wait_for,
                                                                              attempt):

@@ -103,7 +103,8 @@ class _Signals:
         if self.mode == "defer" or (self.mode == "flag" and first):
             return
         if self.mode == "flag" and self.hard_stop is not None:
-            self.hard_stop()
+            self.hard_stop()  # it leaves the process, or holds the stop for a moment when leaving is unsafe
+            return
         raise KeyboardInterrupt
 
     def cancel(self) -> bool:
@@ -1045,10 +1046,23 @@ _SWEEP_KEPT = "the chunks finished so far are kept, run again with --resume to f
 
 def _sweep_stages(json_mode: bool) -> Callable[[str], None]:
     """What a second signal does in each stage of a sweep: from "assemble" to "close" no Dask call runs in this
-    thread, so it may raise (the assembly then removes its temporary table); at any other time it leaves at once."""
+    thread, so it may raise (the assembly then removes its temporary table); while the cluster starts ("cluster")
+    it is held until the cluster runs ("compute"): leaving while multiprocessing launches a worker breaks the
+    launch on stderr; at any other time it leaves at once."""
+    held = []
+
+    def exit_now() -> None:
+        _sweep_exit_now(json_mode)
 
     def stage(name: str) -> None:
-        _signals.hard_stop = None if name == "assemble" else (lambda: _sweep_exit_now(json_mode))
+        if name == "cluster":
+            _signals.hard_stop = lambda: held.append(True)
+        elif name == "assemble":
+            _signals.hard_stop = None
+        else:
+            _signals.hard_stop = exit_now
+            if held:
+                exit_now()
 
     return stage
 
@@ -1063,16 +1077,18 @@ def _sweep_exit_now(json_mode: bool) -> NoReturn:
     global _emitted
     for sig in _SIGNAL_EXIT:  # a third signal must not start a second report (signals are process-wide)
         signal.signal(sig, signal.SIG_IGN)
-    with contextlib.suppress(Exception):
-        _kill_local_workers()
     message = _short(f"{_signals.what()} twice: stopped at once; {_SWEEP_KEPT}")
     emitted, _emitted = _emitted, True
     with contextlib.suppress(OSError):
         if json_mode and not emitted:
             os.write(1, (json.dumps({"status": errors.INTERRUPTED, "message": message}) + "\n").encode())
         os.write(2, f"trident: {message}\n".encode(errors="replace"))
+    # the workers are killed last, just before leaving: a nanny that saw its worker die would start another,
+    # with new semaphores that nothing unlinks (the resource tracker then warns about them on stderr)
     with contextlib.suppress(Exception):
         _unlink_semaphores()
+    with contextlib.suppress(Exception):
+        _kill_local_workers()
     os._exit(_signals.exit_code())
 
 
@@ -1111,6 +1127,10 @@ def main() -> None:
     try:
         app()
     except SystemExit as e:
+        # everything is said: a signal from here on must not change the exit code (at shutdown Python puts
+        # the default handlers back, and a late SIGINT would end the process as -2)
+        for sig in _SIGNAL_EXIT:
+            signal.signal(sig, signal.SIG_IGN)
         record = sys.modules.get(f"{__package__}.record")
         if record is not None and record.abandoned():
             # a viewer stream is still blocked inside Rerun, whose exit handler would wait for it for ever:

@@ -1951,7 +1951,7 @@ def _run_locked(spec: SweepSpec, out: Path, parts: Path, reuse: dict[int, Path],
     closer: threading.Thread | None = None
     if todo and not (cancel is not None and cancel()):
         closer = _compute(spec, parts, todo, run, scheduler=scheduler, workers=workers, progress=progress,
-                          cancel=cancel, evaluator=evaluator, on_chunk=on_chunk)
+                          cancel=cancel, evaluator=evaluator, on_chunk=on_chunk, stage=stage)
     elif todo:
         run.status = "interrupted"
     computed = run.done - reused
@@ -2003,11 +2003,20 @@ class _Run:
 
 
 def _compute(spec: SweepSpec, parts: Path, todo: list[int], run: _Run, *, scheduler, workers, progress, cancel,
-             evaluator, on_chunk) -> threading.Thread:
-    """The chunks ``todo`` computed on Dask and written as parts; returns the thread closing the cluster."""
+             evaluator, on_chunk, stage=None) -> threading.Thread:
+    """The chunks ``todo`` computed on Dask and written as parts; returns the thread closing the cluster.
+
+    ``stage("cluster")`` while the cluster starts (a local one launches its worker processes then: leaving the
+    process at that moment breaks a launch half-way), ``stage("compute")`` once it runs."""
     from distributed import as_completed
 
-    cl = _Cluster(scheduler, workers, spec.source).__enter__()
+    if stage is not None:
+        stage("cluster")
+    try:
+        cl = _Cluster(scheduler, workers, spec.source).__enter__()
+    finally:
+        if stage is not None:
+            stage("compute")
     try:
         run.n_workers, run.address = cl.n_workers, cl.address
         client = cl.client
