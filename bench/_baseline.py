@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from trident_cli.geometry import Geometry
-from trident_cli.kinematics import constraint_matrices
+from trident_cli.model.geometry import Geometry
+from trident_cli.model.kinematics import constraint_matrices
 
 GEOM = Geometry()
 K1 = np.array([0.0, -0.69, 0.0])

@@ -6,7 +6,7 @@ omega = 1, u(t) = K1 ubar1 + K2 ubar2 with ubar = eps omega [-sin omega t, cos o
 xi0 = [pi/2, 0, -pi/2, 0, 0, 0, 0, 0, 0].  The N = 3 variant adds a third link per branch (same L, d),
 starting straight (all hinges 0).
 
-The right-hand side in closed form (the same formulas as ``trident_cli._kernels.rhs``, written out for
+The right-hand side in closed form (the same formulas as ``trident_cli.dynamics._kernels.rhs``, written out for
 N = 2 and N = 3, no loop over links, no matrix solve):
 
 * psi_i1 = beta_i + phi_i1; the proximal wheel's rows a_i = [-sin psi_i1, cos psi_i1, e_i1 . W_i1] with
@@ -24,7 +24,7 @@ b. ``numbalsoda``: ``numbalsoda.dop853`` (Hairer's DOP853, compiled) on a numba 
 c. ``diffrax``: ``diffeqsolve(Dopri8, PIDController)``, ``jax.jit``, float64 (compile time apart).
 d. ``baseline``: ``bench/_baseline.py``'s matrix form (``constraint_matrices`` + ``np.linalg.solve``)
    in ``solve_ivp(DOP853)``.
-e. ``trident``: ``trident_cli.simulate.simulate`` (general fixed-step integrator), and the closed-form
+e. ``trident``: ``trident_cli.dynamics.simulate.simulate`` (general fixed-step integrator), and the closed-form
    route when it exists (``closed_route()``).
 
 Optional packages are imported lazily; ``available()`` says which peers can run and why not.
@@ -37,8 +37,7 @@ import math
 import time
 
 import numpy as np
-
-from _baseline import EPS, GEOM, K1, K2, OMEGA, T, XI0, rhs_matrix
+from _baseline import EPS, GEOM, K1, K2, OMEGA, XI0, T, rhs_matrix
 
 RB, LL, DD = float(GEOM.body_radius), float(GEOM.link_length), float(GEOM.wheel_offset)
 BETA = (-2.0 * math.pi / 3.0, 0.0, 2.0 * math.pi / 3.0)
@@ -53,13 +52,13 @@ XI0_N3 = np.array([np.pi / 2, 0.0, -np.pi / 2] + [0.0] * 6 + [0.0, 0.0, 0.0])
 
 
 def geometry(N: int):
-    from trident_cli.geometry import Geometry
+    from trident_cli.model.geometry import Geometry
 
     return Geometry(body_radius=RB, link_length=LL, wheel_offset=DD, links_per_branch=N)
 
 
 def gait():
-    from trident_cli.gait import Gait
+    from trident_cli.model.gait import Gait
 
     return Gait(K1, K2, EPS, OMEGA)
 
@@ -169,8 +168,9 @@ def _build_numbalsoda():
         c0, s0 = math.cos(cb_ang0 + y[0]), math.sin(cb_ang0 + y[0])
         c1, s1 = math.cos(y[1]), math.sin(y[1])
         c2, s2 = math.cos(cb_ang2 + y[2]), math.sin(cb_ang2 + y[2])
-        vx, vy, om = twist(c0, s0, c1, s1, c2, s2, rb * math.cos(y[0]) + d, rb * c1 + d,
-                           rb * math.cos(y[2]) + d, u0, u1, u2)
+        vx, vy, om = twist(
+            c0, s0, c1, s1, c2, s2, rb * math.cos(y[0]) + d, rb * c1 + d, rb * math.cos(y[2]) + d, u0, u1, u2
+        )
         cq0, sq0 = math.cos(y[3]), math.sin(y[3])
         cq1, sq1 = math.cos(y[4]), math.sin(y[4])
         cq2, sq2 = math.cos(y[5]), math.sin(y[5])
@@ -222,8 +222,9 @@ def _build_numbalsoda():
         c0, s0 = math.cos(cb_ang0 + y[0]), math.sin(cb_ang0 + y[0])
         c1, s1 = math.cos(y[1]), math.sin(y[1])
         c2, s2 = math.cos(cb_ang2 + y[2]), math.sin(cb_ang2 + y[2])
-        vx, vy, om = twist(c0, s0, c1, s1, c2, s2, rb * math.cos(y[0]) + d, rb * c1 + d,
-                           rb * math.cos(y[2]) + d, u0, u1, u2)
+        vx, vy, om = twist(
+            c0, s0, c1, s1, c2, s2, rb * math.cos(y[0]) + d, rb * c1 + d, rb * math.cos(y[2]) + d, u0, u1, u2
+        )
         g0, k0 = branch3(c0, s0, rb * cb[0], rb * sb[0], y[3], y[6], vx, vy, om, u0)
         g1, k1 = branch3(c1, s1, rb, 0.0, y[4], y[7], vx, vy, om, u1)
         g2, k2 = branch3(c2, s2, rb * cb[2], rb * sb[2], y[5], y[8], vx, vy, om, u2)
@@ -301,6 +302,7 @@ def _build_numbalsoda():
                         out[w] = y
                         w += 1
             return w
+
         return ref
 
     _NBL.update(dop853=dop853, ptr={2: rhs2.address, 3: rhs3.address}, ref={2: make_ref(f2), 3: make_ref(f3)})
@@ -316,9 +318,15 @@ def run_numbalsoda(y0, t_eval, rtol, atol, N: int = 2, counter: np.ndarray | Non
         _build_numbalsoda()
     mx = int(max(10_000, 400 * t_eval[-1] / T))  # total step cap of Hairer's code
     data = np.zeros(1) if counter is None else counter
-    usol, ok = _NBL["dop853"](_NBL["ptr"][N], np.ascontiguousarray(y0, dtype=float),
-                              np.ascontiguousarray(t_eval, dtype=float), data=data, rtol=rtol, atol=atol,
-                              mxstep=mx)
+    usol, ok = _NBL["dop853"](
+        _NBL["ptr"][N],
+        np.ascontiguousarray(y0, dtype=float),
+        np.ascontiguousarray(t_eval, dtype=float),
+        data=data,
+        rtol=rtol,
+        atol=atol,
+        mxstep=mx,
+    )
     if not ok:
         raise RuntimeError("numbalsoda dop853 failed")
     return usol
@@ -393,11 +401,20 @@ def _build_diffrax():
     def make(max_steps):
         @jax.jit
         def solve(y0, ts, rtol, atol):
-            sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=ts[-1], dt0=None, y0=y0,
-                                      saveat=diffrax.SaveAt(ts=ts),
-                                      stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-                                      max_steps=max_steps, throw=False)
+            sol = diffrax.diffeqsolve(
+                term,
+                solver,
+                t0=0.0,
+                t1=ts[-1],
+                dt0=None,
+                y0=y0,
+                saveat=diffrax.SaveAt(ts=ts),
+                stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+                max_steps=max_steps,
+                throw=False,
+            )
             return sol.ys, sol.result == diffrax.RESULTS.successful
+
         return solve
 
     _DFX.update(make=make, jnp=jnp, solvers={})
@@ -435,10 +452,11 @@ def diffrax_compile_s(t_eval: np.ndarray) -> float:
 
 def run_trident(N, cycles, samples_per_cycle, steps_per_cycle=None):
     """``simulate(...)`` as a user calls it; returns (Poincare samples, trajectory t, trajectory xi, steps)."""
-    from trident_cli.simulate import simulate
+    from trident_cli.dynamics.simulate import simulate
 
-    r = simulate(geometry(N), xi0(N), gait(), cycles, 2, steps_per_cycle=steps_per_cycle,
-                 samples_per_cycle=samples_per_cycle)
+    r = simulate(
+        geometry(N), xi0(N), gait(), cycles, 2, steps_per_cycle=steps_per_cycle, samples_per_cycle=samples_per_cycle
+    )
     if r.status != "ok":
         raise RuntimeError(f"trident: {r.status}: {r.message}")
     return r.poincare, r.t, r.xi, r.steps_per_cycle
@@ -447,20 +465,21 @@ def run_trident(N, cycles, samples_per_cycle, steps_per_cycle=None):
 def closed_route():
     """HOOK for the closed-form route (issue 9, another engineer's work): a callable
     ``f(cycles, samples_per_cycle) -> SimulationResult`` on the N = 2 model, and how it was found;
-    or (None, why not).  Looks for ``trident_cli.closed_form.simulate_closed(geom, xi0, gait, cycles,
+    or (None, why not).  Looks for ``trident_cli.dynamics.closed_form.simulate_closed(geom, xi0, gait, cycles,
     samples_per_cycle=...)``, then for ``simulate(..., route="closed")``."""
     try:
-        from trident_cli.closed_form import simulate_closed  # type: ignore[import-not-found]
+        from trident_cli.dynamics.closed_form import simulate_closed  # type: ignore[import-not-found]
 
         def f(cycles, spc):
             return simulate_closed(geometry(2), xi0(2), gait(), cycles, samples_per_cycle=spc)
 
-        return f, "trident_cli.closed_form.simulate_closed"
+        return f, "trident_cli.dynamics.closed_form.simulate_closed"
     except ImportError as exc:
-        why = f"trident_cli.closed_form.simulate_closed: {exc}"
-    from trident_cli.simulate import simulate
+        why = f"trident_cli.dynamics.closed_form.simulate_closed: {exc}"
+    from trident_cli.dynamics.simulate import simulate
 
     if "route" in inspect.signature(simulate).parameters:
+
         def g(cycles, spc):
             return simulate(geometry(2), xi0(2), gait(), cycles, 2, samples_per_cycle=spc, route="closed")
 
@@ -480,6 +499,7 @@ def available() -> dict[str, str | None]:
     try:
         t = time.perf_counter()
         import numbalsoda  # noqa: F401
+
         IMPORT_S["numbalsoda"] = time.perf_counter() - t
         out["numbalsoda"] = None
     except Exception as exc:  # an ImportError, or a failed load of its shared library
@@ -488,6 +508,7 @@ def available() -> dict[str, str | None]:
         t = time.perf_counter()
         import diffrax  # noqa: F401
         import jax  # noqa: F401
+
         IMPORT_S["diffrax"] = time.perf_counter() - t
         out["diffrax"] = None
     except Exception as exc:

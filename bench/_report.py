@@ -18,5 +18,6 @@ def table(title: str, header: list[str], rows: list[list[str]]) -> None:
     print("  " + line)
     print("  " + "-" * len(line))
     for r in rows:
-        print("  " + "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w)
-                               for i, (c, w) in enumerate(zip(r, widths))))
+        print(
+            "  " + "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+        )

@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from trident_cli import stability as sb
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry
+from trident_cli.analysis import stability as sb
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry
 
 PHI1 = np.array([np.pi / 2, 0.0, -np.pi / 2])
 GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
@@ -29,9 +29,9 @@ GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
 FRESH = """
 import time; t = time.perf_counter()
 import numpy as np
-from trident_cli import stability as sb
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry
+from trident_cli.analysis import stability as sb
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry
 g = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0); phi1 = np.array([np.pi / 2, 0.0, -np.pi / 2])
 eqs = sb.first_order_equilibria(Geometry(), phi1, g, 2)
 o = sb.exact_periodic_orbit(Geometry(), phi1, g, sb.nearest_stable(eqs, np.zeros(3)).hinge)
@@ -59,22 +59,32 @@ def main() -> None:
     runs = [analysis_once() for _ in range(args.repeats)]
     fo = statistics.median(r[0] for r in runs)
     ex = statistics.median(r[1] for r in runs)
-    fresh = statistics.median(float(subprocess.run([sys.executable, "-c", FRESH], capture_output=True, text=True,
-                                                   check=True).stdout) for _ in range(args.repeats))
+    fresh = statistics.median(
+        float(subprocess.run([sys.executable, "-c", FRESH], capture_output=True, text=True, check=True).stdout)
+        for _ in range(args.repeats)
+    )
     cmd = []
     for _ in range(args.repeats):
         t = time.perf_counter()
-        out = subprocess.run([sys.executable, "-m", "trident_cli.cli", "analyze", "--json"], capture_output=True,
-                             text=True, check=True).stdout
+        out = subprocess.run(
+            [sys.executable, "-m", "trident_cli.cli.commands", "analyze", "--json"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         cmd.append(time.perf_counter() - t)
         assert json.loads(out)["exact_cycle"] is not None
     print(f"paper translation gait, median of {args.repeats}")
     print(f"  first-order equilibria (8 roots combinations, exact linearisation), steady: {fo * 1e3:8.1f} ms")
     print(f"  exact periodic orbit (Newton, complex-step monodromy), steady:             {ex * 1e3:8.1f} ms")
     print(f"  both in a fresh process, imports and cached-kernel load included:          {fresh * 1e3:8.1f} ms")
-    print(f"  whole `trident analyze --json` in a fresh process (LARC of g and h too):   {statistics.median(cmd) * 1e3:8.1f} ms")
-    print(f"verdict: exact analysis under 1 s: {'met' if fo + ex < 1.0 else 'MISSED'} steady ({(fo + ex) * 1e3:.0f} ms), "
-          f"{'met' if fresh < 1.0 else 'MISSED'} from a cold process ({fresh * 1e3:.0f} ms)")
+    print(
+        f"  whole `trident analyze --json` in a fresh process (LARC of g and h too):   {statistics.median(cmd) * 1e3:8.1f} ms"
+    )
+    print(
+        f"verdict: exact analysis under 1 s: {'met' if fo + ex < 1.0 else 'MISSED'} steady ({(fo + ex) * 1e3:.0f} ms), "
+        f"{'met' if fresh < 1.0 else 'MISSED'} from a cold process ({fresh * 1e3:.0f} ms)"
+    )
 
 
 if __name__ == "__main__":

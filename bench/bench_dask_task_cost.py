@@ -5,7 +5,7 @@ Run by hand, not by pytest, from the repository root::
     python bench/bench_dask_task_cost.py          # about a minute
 
 A local cluster as ``trident sweep`` starts it (worker processes, one thread each, the scheduler and the nannies in
-this process), with Dask's default settings and with trident's (``trident_cli.sweep.LOCAL_DASK_CONFIG``).  At
+this process), with Dask's default settings and with trident's (``trident_cli.sweep.runner.LOCAL_DASK_CONFIG``).  At
 rest for 5 s: the CPU time of this process (``os.times``: all its threads, i.e. the scheduler, the nannies and the
 client) and of each worker.  Then 200 tasks that each spin for 30 ms, submitted as the sweep submits them (a few
 per worker in flight, the next one when one finishes; ``as_completed``), and again all at once with
@@ -74,14 +74,19 @@ def main() -> None:
     import dask
     from distributed import Client, LocalCluster
 
-    from trident_cli.sweep import LOCAL_DASK_CONFIG
+    from trident_cli.sweep.runner import LOCAL_DASK_CONFIG
 
     rows = []
     for label, cfg in (("Dask's defaults", {}), ("trident's", LOCAL_DASK_CONFIG)):
         for n in (1, 2):
             with dask.config.set(cfg):
-                cl = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=logging.ERROR)
+                cl = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
                 client = Client(cl)
             try:
                 client.run(lambda: 0)
@@ -94,15 +99,36 @@ def main() -> None:
                     c0, t0 = cpu(), time.perf_counter()
                     how(client, n)
                     wall, used = time.perf_counter() - t0, cpu() - c0
-                    rows.append([label, str(n), f"{100 * rest:.1f} %", workers, name, f"{1e3 * used / N_TASKS:.1f}",
-                                 f"{wall:.2f}", f"{N_TASKS * TASK_S / n:.2f}"])
+                    rows.append(
+                        [
+                            label,
+                            str(n),
+                            f"{100 * rest:.1f} %",
+                            workers,
+                            name,
+                            f"{1e3 * used / N_TASKS:.1f}",
+                            f"{wall:.2f}",
+                            f"{N_TASKS * TASK_S / n:.2f}",
+                        ]
+                    )
             finally:
                 client.close()
                 cl.close()
     la = os.getloadavg()
-    table(f"Dask, local cluster; {N_TASKS} tasks of {1e3 * TASK_S:.0f} ms each (load {la[0]:.2f})",
-          ["settings", "workers", "caller CPU at rest", "each worker at rest", "tasks submitted",
-           "caller CPU ms per task", "wall s", "ideal wall s"], rows)
+    table(
+        f"Dask, local cluster; {N_TASKS} tasks of {1e3 * TASK_S:.0f} ms each (load {la[0]:.2f})",
+        [
+            "settings",
+            "workers",
+            "caller CPU at rest",
+            "each worker at rest",
+            "tasks submitted",
+            "caller CPU ms per task",
+            "wall s",
+            "ideal wall s",
+        ],
+        rows,
+    )
 
 
 if __name__ == "__main__":

@@ -60,8 +60,10 @@ def machine() -> str:
     except Exception:
         model = platform.processor() or "?"
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    return (f"{model}, {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
-            f"Python {platform.python_version()}; {datetime.datetime.now():%Y-%m-%d %H:%M}")
+    return (
+        f"{model}, {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
+        f"Python {platform.python_version()}; {datetime.datetime.now():%Y-%m-%d %H:%M}"
+    )
 
 
 class Workload:
@@ -175,13 +177,19 @@ def run_workload(w: Workload, args, avail, compile_s: dict) -> list[list[str]]:
     for j, mm in enumerate(fixed):
         key = "trident_fixed" if j == 0 else "trident_fixed_spc"
         st = f"{mm} steps" + (f", {n_samples(mm):g} samples/cycle" if spc > 1 else "")
-        peers[key] = (f"trident simulate(steps_per_cycle={mm})", st,
-                      lambda mm=mm: P.run_trident(w.N, w.cycles, spc, mm)[0])
+        peers[key] = (
+            f"trident simulate(steps_per_cycle={mm})",
+            st,
+            lambda mm=mm: P.run_trident(w.N, w.cycles, spc, mm)[0],
+        )
     if avail["numbalsoda"] is None:
         tol = pick_tolerance(w, lambda r: P.run_numbalsoda(y0, w.t_poinc, r, r, N=w.N), "numbalsoda")
         if tol is not None:
-            peers["numbalsoda"] = ("numbalsoda dop853, numba cfunc", f"rtol=atol={tol:.3g}",
-                                   lambda tol=tol: poinc_of(P.run_numbalsoda(y0, w.t_eval, tol, tol, N=w.N)))
+            peers["numbalsoda"] = (
+                "numbalsoda dop853, numba cfunc",
+                f"rtol=atol={tol:.3g}",
+                lambda tol=tol: poinc_of(P.run_numbalsoda(y0, w.t_eval, tol, tol, N=w.N)),
+            )
     if w.N == 2 and avail["diffrax"] is None and not args.no_diffrax:
         c1 = P.diffrax_compile_s(w.t_poinc)
         compile_s.setdefault(f"diffrax ({w.cycles + 1} save times)", c1)
@@ -189,18 +197,27 @@ def run_workload(w: Workload, args, avail, compile_s: dict) -> list[list[str]]:
         if tol is not None:
             if spc != 1:
                 compile_s.setdefault(f"diffrax ({w.t_eval.size} save times)", P.diffrax_compile_s(w.t_eval))
-            peers["diffrax"] = ("diffrax Dopri8, jit, float64", f"rtol=atol={tol:.3g}",
-                                lambda tol=tol: poinc_of(P.run_diffrax(y0, w.t_eval, tol, tol)))
+            peers["diffrax"] = (
+                "diffrax Dopri8, jit, float64",
+                f"rtol=atol={tol:.3g}",
+                lambda tol=tol: poinc_of(P.run_diffrax(y0, w.t_eval, tol, tol)),
+            )
     if w.N == 2 and w.cycles <= args.scipy_max_cycles and not args.no_scipy:
         tol = pick_tolerance(w, lambda r: P.run_scipy(y0, w.t_poinc, r, r), "scipy")
         if tol is not None:
-            peers["scipy"] = ("scipy DOP853, pure-Python closed form", f"rtol=atol={tol:.3g}",
-                              lambda tol=tol: poinc_of(P.run_scipy(y0, w.t_eval, tol, tol)))
+            peers["scipy"] = (
+                "scipy DOP853, pure-Python closed form",
+                f"rtol=atol={tol:.3g}",
+                lambda tol=tol: poinc_of(P.run_scipy(y0, w.t_eval, tol, tol)),
+            )
             if not args.no_baseline:
                 bc = min(w.cycles, args.baseline_cycles)
                 tb = np.arange(bc * spc + 1) * (T / spc)
-                peers["baseline"] = (f"baseline: scipy DOP853, matrix form ({bc} cycles)",
-                                     f"rtol=atol={tol:.3g}", lambda tol=tol, tb=tb: poinc_of(P.run_baseline(y0, tb, tol, tol)))
+                peers["baseline"] = (
+                    f"baseline: scipy DOP853, matrix form ({bc} cycles)",
+                    f"rtol=atol={tol:.3g}",
+                    lambda tol=tol, tb=tb: poinc_of(P.run_baseline(y0, tb, tol, tol)),
+                )
     closed, why = P.closed_route()
     if w.N == 2 and closed is not None:
         peers["closed"] = (f"trident closed form ({why})", None, lambda: closed(w.cycles, spc).poincare)
@@ -227,7 +244,7 @@ def run_workload(w: Workload, args, avail, compile_s: dict) -> list[list[str]]:
     times: dict[str, list[float]] = {k: [] for k in names}
     cpu: dict[str, list[float]] = {k: [] for k in names}
     for r in range(args.repeats):
-        order = names[r % len(names):] + names[: r % len(names)]
+        order = names[r % len(names) :] + names[: r % len(names)]
         for k in order:
             if k in ("scipy", "baseline") and r >= max(3, args.repeats // 2):
                 continue  # the slow ones: at least 3 runs, half as many as the others
@@ -243,25 +260,46 @@ def run_workload(w: Workload, args, avail, compile_s: dict) -> list[list[str]]:
     for k in names:
         label, setting, *_ = peers[k]
         fin, mx, ok = acc[k]
-        rows.append([label, f"{med[k]:.1f}", f"{min(per[k]):.1f}-{max(per[k]):.1f}", f"{medc[k]:.1f}",
-                     f"{med[k] / med['trident']:.2f} / {medc[k] / medc['trident']:.2f}",
-                     f"{med[k] / med['numbalsoda']:.2f} / {medc[k] / medc['numbalsoda']:.2f}" if ref_n else "-",
-                     setting or "-", f"{fin:.1e}", f"{mx:.1e}", "" if ok else "MISSED", str(len(per[k]))])
+        rows.append(
+            [
+                label,
+                f"{med[k]:.1f}",
+                f"{min(per[k]):.1f}-{max(per[k]):.1f}",
+                f"{medc[k]:.1f}",
+                f"{med[k] / med['trident']:.2f} / {medc[k] / medc['trident']:.2f}",
+                f"{med[k] / med['numbalsoda']:.2f} / {medc[k] / medc['numbalsoda']:.2f}" if ref_n else "-",
+                setting or "-",
+                f"{fin:.1e}",
+                f"{mx:.1e}",
+                "" if ok else "MISSED",
+                str(len(per[k])),
+            ]
+        )
     if w.N == 2 and closed is None:
         rows.append(["trident closed form", "not available"] + [""] * (len(HEADER) - 2))
     w.info = dict(ref_chk=ref_chk, med=med, medc=medc, per=per, peers=peers, why=why)
     return rows
 
 
-HEADER = ["route", "us/cycle", "range", "cpu us/cycle", "x trident (wall/cpu)", "x numbalsoda (wall/cpu)", "setting",
-          "final err",
-          "max Poinc. err", "", "runs"]
+HEADER = [
+    "route",
+    "us/cycle",
+    "range",
+    "cpu us/cycle",
+    "x trident (wall/cpu)",
+    "x numbalsoda (wall/cpu)",
+    "setting",
+    "final err",
+    "max Poinc. err",
+    "",
+    "runs",
+]
 
 
 def profile(args, avail, repeats: int) -> None:
     """Where the time goes: steps, RHS evaluations and cost per evaluation, trident against numbalsoda
     (200 cycles, Poincare samples only; the runs interleaved as in the tables)."""
-    from trident_cli.simulate import choose_steps
+    from trident_cli.dynamics.simulate import choose_steps
 
     cyc = 200
     for N in (2, 3):
@@ -270,13 +308,15 @@ def profile(args, avail, repeats: int) -> None:
         runs = {}  # name -> (fn returning (wall, kernel seconds or None), RHS evals per cycle)
 
         def trident_auto():
-            from trident_cli.simulate import simulate
+            from trident_cli.dynamics.simulate import simulate
+
             t, c = time.perf_counter(), time.process_time()
             r = simulate(g, x0, P.gait(), cyc, 2, samples_per_cycle=1)
             return time.perf_counter() - t, r.integrate_s, time.process_time() - c
 
         def trident_fixed(m):
-            from trident_cli.simulate import simulate
+            from trident_cli.dynamics.simulate import simulate
+
             t, c = time.perf_counter(), time.process_time()
             r = simulate(g, x0, P.gait(), cyc, 2, samples_per_cycle=1, steps_per_cycle=m)
             return time.perf_counter() - t, r.integrate_s, time.process_time() - c
@@ -290,17 +330,20 @@ def profile(args, avail, repeats: int) -> None:
             runs[f"trident simulate(steps_per_cycle={m})"] = (lambda m=m: trident_fixed(m), 12 * m)
         runs["trident choose_steps() alone"] = (choose, None)
         if avail["numbalsoda"] is None:
-            tols = sorted({v for (peer, n, c, *_), v in _PICKED.items() if peer == "numbalsoda" and n == N and v},
-                          reverse=True) or [args.prof_tol_a, args.prof_tol_b]
+            tols = sorted(
+                {v for (peer, n, c, *_), v in _PICKED.items() if peer == "numbalsoda" and n == N and v}, reverse=True
+            ) or [args.prof_tol_a, args.prof_tol_b]
             ts = np.arange(cyc + 1) * T
             for tol in tols:
                 cnt = np.zeros(1)
                 P.run_numbalsoda(x0, ts, tol, tol, N=N, counter=cnt)
                 runs[f"numbalsoda rtol=atol={tol:.3g}"] = (
-                    lambda tol=tol: _wkc(timed2(lambda: P.run_numbalsoda(x0, ts, tol, tol, N=N))), cnt[0] / cyc)
+                    lambda tol=tol: _wkc(timed2(lambda: P.run_numbalsoda(x0, ts, tol, tol, N=N))),
+                    cnt[0] / cyc,
+                )
         res = {k: [] for k in runs}
         for r in range(repeats):
-            for k in list(runs)[r % len(runs):] + list(runs)[: r % len(runs)]:
+            for k in list(runs)[r % len(runs) :] + list(runs)[: r % len(runs)]:
                 res[k].append(runs[k][0]())
         rows = []
         for k, (fn, ev) in runs.items():
@@ -313,17 +356,37 @@ def profile(args, avail, repeats: int) -> None:
                 continue
             # CPU time per evaluation: the call's CPU time, times the kernel's share of the wall time
             inner = cpu * (kern / wall if kern is not None else 1.0)
-            rows.append([k, f"{ev:.0f}", f"{inner / cyc / ev * 1e9:.0f}", f"{wall / cyc * 1e6:.1f}",
-                         f"{cpu / cyc * 1e6:.1f}", f"{kern / cyc * 1e6:.1f}" if kern is not None else "-",
-                         f"{(wall - kern) * 1e3:.2f} ms" if kern is not None else "-"])
-        table(f"Where the time goes, N = {N} (200 cycles, Poincare samples only; medians of {repeats}, interleaved)",
-              ["run", "RHS evals/cycle", "cpu ns/eval", "us/cycle (call)", "cpu us/cycle", "us/cycle (kernel)",
-               "outside kernel per call"], rows)
-    print("  (trident: 12 stages per step; ns/eval = its kernel time, SimulationResult.integrate_s, per RHS "
-          "evaluation, the Runge-Kutta update and the per-step singularity check included.  numbalsoda: "
-          "its calls of the RHS counted by the cfunc; ns/eval = the whole call per evaluation, its "
-          "step-size control and dense output included.  'outside kernel': simulate()'s Python, the step "
-          "choice and array set-up.)")
+            rows.append(
+                [
+                    k,
+                    f"{ev:.0f}",
+                    f"{inner / cyc / ev * 1e9:.0f}",
+                    f"{wall / cyc * 1e6:.1f}",
+                    f"{cpu / cyc * 1e6:.1f}",
+                    f"{kern / cyc * 1e6:.1f}" if kern is not None else "-",
+                    f"{(wall - kern) * 1e3:.2f} ms" if kern is not None else "-",
+                ]
+            )
+        table(
+            f"Where the time goes, N = {N} (200 cycles, Poincare samples only; medians of {repeats}, interleaved)",
+            [
+                "run",
+                "RHS evals/cycle",
+                "cpu ns/eval",
+                "us/cycle (call)",
+                "cpu us/cycle",
+                "us/cycle (kernel)",
+                "outside kernel per call",
+            ],
+            rows,
+        )
+    print(
+        "  (trident: 12 stages per step; ns/eval = its kernel time, SimulationResult.integrate_s, per RHS "
+        "evaluation, the Runge-Kutta update and the per-step singularity check included.  numbalsoda: "
+        "its calls of the RHS counted by the cfunc; ns/eval = the whole call per evaluation, its "
+        "step-size control and dense output included.  'outside kernel': simulate()'s Python, the step "
+        "choice and array set-up.)"
+    )
 
 
 def main() -> None:
@@ -336,11 +399,13 @@ def main() -> None:
     ap.add_argument("--scipy-max-cycles", type=int, default=200, help="longer workloads skip the scipy rows")
     ap.add_argument("--no-diffrax", action="store_true")
     ap.add_argument("--no-baseline", action="store_true")
-    ap.add_argument("--no-scipy", action="store_true", help="no pure-Python scipy rows (their tolerance search is slow)")
+    ap.add_argument(
+        "--no-scipy", action="store_true", help="no pure-Python scipy rows (their tolerance search is slow)"
+    )
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--json", metavar="PATH", help="also write the tables' medians to PATH (JSON)")
-    ap.add_argument("--prof-tol-a", type=float, default=10 ** -8.5)
-    ap.add_argument("--prof-tol-b", type=float, default=10 ** -10.5)
+    ap.add_argument("--prof-tol-a", type=float, default=10**-8.5)
+    ap.add_argument("--prof-tol-b", type=float, default=10**-10.5)
     args = ap.parse_args()
     if args.quick:
         args.repeats, args.long_cycles = 3, 1000
@@ -355,32 +420,52 @@ def main() -> None:
             print(f"peer {k}: NOT AVAILABLE ({why})")
     compile_s = {f"import {k}": v for k, v in P.IMPORT_S.items()}
     if avail["numbalsoda"] is None:
-        compile_s["numbalsoda (numba cfuncs, its njit driver's first call, the reference's compile)"] = \
+        compile_s["numbalsoda (numba cfuncs, its njit driver's first call, the reference's compile)"] = (
             P.numbalsoda_compile_s()
+        )
     t = time.perf_counter()
     P.run_trident(2, 1, 1)
     P.run_trident(3, 1, 1)
     compile_s["trident (first simulate(): numba import, cache load)"] = time.perf_counter() - t
 
-    A = [Workload(f"paper gait, {args.cycles} cycles, Poincare samples only", 2, args.cycles, 1, "final", 1e-6),
-         Workload(f"paper gait, {args.cycles} cycles, 32 samples/cycle", 2, args.cycles, 32, "final", 1e-6),
-         Workload(f"paper gait, {args.long_cycles} cycles, Poincare samples only", 2, args.long_cycles, 1,
-                  "final", 1e-6)]
-    B = [Workload(f"paper gait, {args.cycles} cycles, Poincare samples only", 2, args.cycles, 1, "poinc", 1e-8),
-         Workload(f"paper gait, {args.cycles} cycles, 32 samples/cycle", 2, args.cycles, 32, "poinc", 1e-8),
-         Workload(f"N = 3 links per branch, {args.cycles} cycles, Poincare samples only", 3, args.cycles, 1,
-                  "poinc", 1e-8)]
+    A = [
+        Workload(f"paper gait, {args.cycles} cycles, Poincare samples only", 2, args.cycles, 1, "final", 1e-6),
+        Workload(f"paper gait, {args.cycles} cycles, 32 samples/cycle", 2, args.cycles, 32, "final", 1e-6),
+        Workload(
+            f"paper gait, {args.long_cycles} cycles, Poincare samples only", 2, args.long_cycles, 1, "final", 1e-6
+        ),
+    ]
+    B = [
+        Workload(f"paper gait, {args.cycles} cycles, Poincare samples only", 2, args.cycles, 1, "poinc", 1e-8),
+        Workload(f"paper gait, {args.cycles} cycles, 32 samples/cycle", 2, args.cycles, 32, "poinc", 1e-8),
+        Workload(
+            f"N = 3 links per branch, {args.cycles} cycles, Poincare samples only", 3, args.cycles, 1, "poinc", 1e-8
+        ),
+    ]
     dump = {"machine": machine(), "versions": P.versions(), "workloads": []}
     for title, ws in (("A: final state within 1e-6", A), ("B: every Poincare sample within 1e-8", B)):
         for w in ws:
             rows = run_workload(w, args, avail, compile_s)
-            dump["workloads"].append({"table": title, "workload": w.name, "ref_check": w.info["ref_chk"],
-                                      "rows": [dict(zip(HEADER, r)) for r in rows]})
+            dump["workloads"].append(
+                {
+                    "table": title,
+                    "workload": w.name,
+                    "ref_check": w.info["ref_chk"],
+                    "rows": [dict(zip(HEADER, r)) for r in rows],
+                }
+            )
             chk = ", ".join(f"{k} {v:.1e}" for k, v in w.info["ref_chk"].items())
-            table(f"{title} -- {w.name}  (reference: compensated fixed-step DOP853, {P.REF_STEPS} steps/cycle; "
-                  f"it differs from: {chk})", HEADER, rows)
-    table("Compile / first-call times (excluded from the rows above)", ["what", "seconds"],
-          [[k, f"{v:.2f}"] for k, v in compile_s.items()])
+            table(
+                f"{title} -- {w.name}  (reference: compensated fixed-step DOP853, {P.REF_STEPS} steps/cycle; "
+                f"it differs from: {chk})",
+                HEADER,
+                rows,
+            )
+    table(
+        "Compile / first-call times (excluded from the rows above)",
+        ["what", "seconds"],
+        [[k, f"{v:.2f}"] for k, v in compile_s.items()],
+    )
     dump["compile_s"] = compile_s
     if args.json:
         import json

@@ -1,4 +1,4 @@
-"""Benchmark of writing a long run's recording (``trident_cli.record.write_recording``).
+"""Benchmark of writing a long run's recording (``trident_cli.viz.record.write_recording``).
 
 Run by hand, not by pytest::
 
@@ -27,7 +27,6 @@ from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
-
 from _report import fmt_t, table  # noqa: E402
 
 GOAL_S = 3.0
@@ -35,20 +34,31 @@ GOAL_S = 3.0
 
 def _data(cycles: int):
     """The RecordingData of the test's run (tests/test_record.py, ``_data``)."""
-    from trident_cli.gait import Gait
-    from trident_cli.geometry import Geometry
-    from trident_cli.record import RecordingData
-    from trident_cli.simulate import simulate
+    from trident_cli.dynamics.simulate import simulate
+    from trident_cli.model.gait import Gait
+    from trident_cli.model.geometry import Geometry
+    from trident_cli.viz.record import RecordingData
 
     xi0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    res = simulate(Geometry(), xi0, Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0), cycles, case=2,
-                   steps_per_cycle=32)
+    res = simulate(Geometry(), xi0, Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0), cycles, case=2, steps_per_cycle=32)
     return res, RecordingData(
-        name="bench_record", geometry=Geometry(), case=2, times=res.t, states=res.xi, inputs=res.u,
-        poincare=res.poincare, hinge_fixed_point=res.poincare[-1, 3:6], contraction_rate=0.8,
-        predicted_displacement=np.array([-0.1005, 0.0, 0.0]), requested_displacement=np.array([-0.1, 0.0, 0.0]),
-        goal=np.array([-2.0, 1.0]), design_log="kappa = [-0.338, 0, 0.338]", phases=[(0, "translate")],
-        status=res.status, message=res.message)
+        name="bench_record",
+        geometry=Geometry(),
+        case=2,
+        times=res.t,
+        states=res.xi,
+        inputs=res.u,
+        poincare=res.poincare,
+        hinge_fixed_point=res.poincare[-1, 3:6],
+        contraction_rate=0.8,
+        predicted_displacement=np.array([-0.1005, 0.0, 0.0]),
+        requested_displacement=np.array([-0.1, 0.0, 0.0]),
+        goal=np.array([-2.0, 1.0]),
+        design_log="kappa = [-0.338, 0, 0.338]",
+        phases=[(0, "translate")],
+        status=res.status,
+        message=res.message,
+    )
 
 
 def main() -> None:
@@ -56,10 +66,12 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print(f"python {platform.python_version()}, numpy {np.__version__}, rerun-sdk {version('rerun-sdk')}; "
-          f"{platform.machine()} {platform.processor() or ''}, {os.cpu_count()} CPUs; load average "
-          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    from trident_cli.record import write_recording
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, rerun-sdk {version('rerun-sdk')}; "
+        f"{platform.machine()} {platform.processor() or ''}, {os.cpu_count()} CPUs; load average "
+        f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}"
+    )
+    from trident_cli.viz.record import write_recording
 
     res, data = _data(args.cycles)
     with tempfile.TemporaryDirectory() as tmp:
@@ -74,11 +86,16 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
             sizes.append(path.stat().st_size)
     med = statistics.median(times)
-    table(f"write_recording, {args.cycles} cycles, {len(res.t):,} samples ({sizes[0] / 1e6:.1f} MB)",
-          ["write", "time"],
-          [["first (untimed in the median)", fmt_t(first)], [f"median of {len(times)}", fmt_t(med)],
-           ["range", f"{fmt_t(min(times))} - {fmt_t(max(times))}"],
-           ["per sample", fmt_t(med / len(res.t))]])
+    table(
+        f"write_recording, {args.cycles} cycles, {len(res.t):,} samples ({sizes[0] / 1e6:.1f} MB)",
+        ["write", "time"],
+        [
+            ["first (untimed in the median)", fmt_t(first)],
+            [f"median of {len(times)}", fmt_t(med)],
+            ["range", f"{fmt_t(min(times))} - {fmt_t(max(times))}"],
+            ["per sample", fmt_t(med / len(res.t))],
+        ],
+    )
     print(f"\ngoal: median < {GOAL_S:.1f} s: {'met' if med < GOAL_S else 'NOT MET'} ({fmt_t(med)})")
 
 

@@ -1,4 +1,4 @@
-"""Benchmark of the fast simulator (``trident_cli.simulate.simulate``) against ``solve_ivp``.
+"""Benchmark of the fast simulator (``trident_cli.dynamics.simulate.simulate``) against ``solve_ivp``.
 
 Run by hand, not by pytest::
 
@@ -38,15 +38,16 @@ from importlib.metadata import version  # not `import numba`: the first call mus
 
 import numpy as np
 
-# Only the light modules here: trident_cli.simulate imports numba (and scipy's DOP853 tableau)
+# The workload and the baseline (eq. (7) by the matrix route), shared with bench_translate.py.
+from _baseline import BASELINE_TOL, EPS, GEOM, K1, K2, OMEGA, REFERENCE_TOL, XI0, T, solve_matrix
+from _report import fmt_t, table  # noqa: E402
+
+from trident_cli.dynamics.simulate import choose_steps, simulate
+
+# Only the light modules here: trident_cli.dynamics.simulate imports numba (and scipy's DOP853 tableau)
 # lazily, at the first simulation, which is what the "first call" row measures.  scipy.integrate
 # is imported inside the baseline for the same reason.
-from trident_cli.gait import Gait
-from trident_cli.simulate import choose_steps, simulate
-
-# The workload and the baseline (eq. (7) by the matrix route), shared with bench_translate.py.
-from _baseline import BASELINE_TOL, EPS, GEOM, K1, K2, OMEGA, REFERENCE_TOL, T, XI0, solve_matrix
-from _report import fmt_t, table  # noqa: E402
+from trident_cli.model.gait import Gait
 
 GAIT = Gait(K1, K2, EPS, OMEGA)
 CASE = 2
@@ -61,9 +62,9 @@ import json, sys, time
 ph = {}
 t = time.perf_counter()
 import numpy as np
-from trident_cli.simulate import simulate
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry
 ph["import"] = time.perf_counter() - t
 if "--breakdown" in sys.argv:
     t = time.perf_counter()
@@ -76,7 +77,7 @@ t = time.perf_counter()
 r = simulate(Geometry(), np.array([np.pi/2, 0, -np.pi/2, 0, 0, 0, 0, 0, 0]),
              Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0), 1, case=2)
 ph["first_call"] = time.perf_counter() - t
-from trident_cli import _kernels
+from trident_cli.dynamics import _kernels
 st = _kernels.integrate_gait.stats
 ph.update(status=r.status, hit=sum(st.cache_hits.values()), miss=sum(st.cache_misses.values()))
 print(json.dumps(ph))
@@ -121,15 +122,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, help="cycles of the fast path and the reference (200)")
     ap.add_argument("--baseline-cycles", type=int, help="cycles of each baseline run (20)")
-    ap.add_argument("--repeats", type=int,
-                    help="timed runs of the fast path (>= 5); the baseline gets half as many, at least 3 (7)")
-    ap.add_argument("--quick", action="store_true",
-                    help="defaults of 20 cycles, 5 baseline cycles, 5 runs; a 2,000-cycle long run; "
-                         "no compilation from scratch")
+    ap.add_argument(
+        "--repeats", type=int, help="timed runs of the fast path (>= 5); the baseline gets half as many, at least 3 (7)"
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="defaults of 20 cycles, 5 baseline cycles, 5 runs; a 2,000-cycle long run; no compilation from scratch",
+    )
     args = ap.parse_args()
     defaults = (20, 5, 5) if args.quick else (200, 20, 7)
-    cycles, nb, repeats = (d if a is None else a
-                           for a, d in zip((args.cycles, args.baseline_cycles, args.repeats), defaults))
+    cycles, nb, repeats = (
+        d if a is None else a for a, d in zip((args.cycles, args.baseline_cycles, args.repeats), defaults)
+    )
     long_cycles = 2_000 if args.quick else 10_000
     cycles = max(1, cycles)
     nb = max(1, min(nb, cycles))
@@ -137,11 +142,12 @@ def main() -> None:
     runs_base = max(3, runs_fast // 2)
     runs_cold = 3 if args.quick else 5
 
-    print("trident simulator benchmark: the paper's translation gait, Case 2, "
-          f"eps={EPS}, omega={OMEGA}, T=2*pi")
-    print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {version('scipy')}, "
-          f"numba {version('numba')}; {platform.machine()}, {os.cpu_count()} CPUs; "
-          f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}")
+    print(f"trident simulator benchmark: the paper's translation gait, Case 2, eps={EPS}, omega={OMEGA}, T=2*pi")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, scipy {version('scipy')}, "
+        f"numba {version('numba')}; {platform.machine()}, {os.cpu_count()} CPUs; "
+        f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}"
+    )
 
     def fast(n: int = cycles, **kw):
         return simulate(GEOM, XI0, GAIT, n, case=CASE, **kw)
@@ -151,11 +157,16 @@ def main() -> None:
     t0 = time.perf_counter()
     r_fast = fast()
     t_first = time.perf_counter() - t0
-    from trident_cli import _kernels
+    from trident_cli.dynamics import _kernels
 
     stats = _kernels.integrate_gait.stats
-    cache_state = ("numba cache hit" if sum(stats.cache_hits.values()) else
-                   "compiled (numba cache miss)" if sum(stats.cache_misses.values()) else "unknown")
+    cache_state = (
+        "numba cache hit"
+        if sum(stats.cache_hits.values())
+        else "compiled (numba cache miss)"
+        if sum(stats.cache_misses.values())
+        else "unknown"
+    )
     if r_fast.status != "ok":
         sys.exit(f"the fast path did not complete: {r_fast.message}")
     steps = r_fast.steps_per_cycle
@@ -180,20 +191,37 @@ def main() -> None:
         f"Timing (median of the runs; baseline per cycle over {nb} cycles, fast path over {cycles} cycles)",
         ["", "cycles", "runs", "median", "per cycle"],
         [
-            [f"baseline solve_ivp DOP853 rtol=1e-9 ({nfev_base / nb:.0f} rhs/cycle)", nb, runs_base,
-             fmt_t(med_base), fmt_t(per_base)],
-            [f"fast simulate(), step count chosen ({steps} steps/cycle)", cycles, runs_fast, fmt_t(med_fast),
-             fmt_t(per_fast)],
+            [
+                f"baseline solve_ivp DOP853 rtol=1e-9 ({nfev_base / nb:.0f} rhs/cycle)",
+                nb,
+                runs_base,
+                fmt_t(med_base),
+                fmt_t(per_base),
+            ],
+            [
+                f"fast simulate(), step count chosen ({steps} steps/cycle)",
+                cycles,
+                runs_fast,
+                fmt_t(med_fast),
+                fmt_t(per_fast),
+            ],
             [f"fast simulate(steps_per_cycle={steps})", cycles, runs_fast, fmt_t(med_fixed), fmt_t(per_fixed)],
             ["choose_steps() alone (part of the chosen-steps row)", "-", runs_fast, fmt_t(med_choose), "-"],
-            [f"reference solve_ivp DOP853 rtol=1e-12 ({(nfev1 + nfev2) / cycles:.0f} rhs/cycle)", cycles, 1,
-             fmt_t(t_ref), fmt_t(t_ref / cycles)],
+            [
+                f"reference solve_ivp DOP853 rtol=1e-12 ({(nfev1 + nfev2) / cycles:.0f} rhs/cycle)",
+                cycles,
+                1,
+                fmt_t(t_ref),
+                fmt_t(t_ref / cycles),
+            ],
         ],
     )
     print(f"  speed-up per cycle: {ratio:.0f}x (goal >= {SPEEDUP_GOAL:.0f}x: {verdict(ratio >= SPEEDUP_GOAL)})")
     print(f"  note: the baseline runs only {nb} cycles per run (it is slow); its time is reported per cycle.")
-    print(f"  choosing the step count: {fmt_t(med_choose)}, {100 * med_choose / med_fast:.0f}% of the "
-          f"{cycles}-cycle run, {med_choose / per_fixed:.1f} cycles' worth of integration.")
+    print(
+        f"  choosing the step count: {fmt_t(med_choose)}, {100 * med_choose / med_fast:.0f}% of the "
+        f"{cycles}-cycle run, {med_choose / per_fixed:.1f} cycles' worth of integration."
+    )
 
     # 5. Accuracy.
     r_nb = fast(nb)
@@ -212,9 +240,11 @@ def main() -> None:
             [f"fast simulate(steps_per_cycle={2 * steps}) (checks the reference)", cycles, f"{err_2x:.2e}"],
         ],
     )
-    print(f"  fast path over {cycles} cycles: {err_fast:.2e} (goal <= {ERROR_GOAL:.0e}: "
-          f"{verdict(err_fast <= ERROR_GOAL)}); final pose x, y, theta0 = "
-          f"{ref_end[6]:.4f}, {ref_end[7]:.4f}, {ref_end[8]:.4f}")
+    print(
+        f"  fast path over {cycles} cycles: {err_fast:.2e} (goal <= {ERROR_GOAL:.0e}: "
+        f"{verdict(err_fast <= ERROR_GOAL)}); final pose x, y, theta0 = "
+        f"{ref_end[6]:.4f}, {ref_end[7]:.4f}, {ref_end[8]:.4f}"
+    )
 
     # 6. Long run: time and memory of the result.
     med_long, _, r_long = timed(lambda: fast(long_cycles), 3)
@@ -230,18 +260,28 @@ def main() -> None:
         ["", "cycles", "time (median of 3)", "per cycle", "samples", "result MB", "peak traced MB"],
         [
             ["fast simulate()", cycles, "-", "-", r_fast.t.size, f"{result_nbytes(r_fast) / 1e6:.2f}", "-"],
-            ["fast simulate()", long_cycles, fmt_t(med_long), fmt_t(med_long / long_cycles), r_long.t.size,
-             f"{result_nbytes(r_long) / 1e6:.2f}", f"{peak / 1e6:.2f}"],
+            [
+                "fast simulate()",
+                long_cycles,
+                fmt_t(med_long),
+                fmt_t(med_long / long_cycles),
+                r_long.t.size,
+                f"{result_nbytes(r_long) / 1e6:.2f}",
+                f"{peak / 1e6:.2f}",
+            ],
         ],
     )
-    print(f"  status {r_long.status!r}: {r_long.message}; {r_long.poincare.shape[0]} Poincare samples. "
-          f"Bound: {max_samples * (n + 4) * 8 / 1e6:.1f} MB of trajectory + {(n * 8)} B per cycle.")
+    print(
+        f"  status {r_long.status!r}: {r_long.message}; {r_long.poincare.shape[0]} Poincare samples. "
+        f"Bound: {max_samples * (n + 4) * 8 / 1e6:.1f} MB of trajectory + {(n * 8)} B per cycle."
+    )
 
     # 7. First call, compile and cold start (fresh interpreters).
     env = dict(os.environ)  # unchanged, OPENBLAS_CORETYPE included
     t_pass = statistics.median(run_python(["-c", "pass"], env)[0] for _ in range(runs_cold))
-    t_import = statistics.median(run_python(["-c", "import trident_cli.simulate"], env)[0]
-                                 for _ in range(runs_cold))
+    t_import = statistics.median(
+        run_python(["-c", "import trident_cli.dynamics.simulate"], env)[0] for _ in range(runs_cold)
+    )
 
     def cold_runs(*extra: str) -> tuple[float, dict]:
         """Median wall time and median phases of one-cycle simulations in fresh interpreters."""
@@ -258,7 +298,7 @@ def main() -> None:
         ["  of which: the steady-state run (median above)", "", fmt_t(med_fast)],
         ["  of which: lazy imports, cache load or compile, choose steps", "", fmt_t(t_first - med_fast)],
         ['python -c "pass" (interpreter floor)', runs_cold, fmt_t(t_pass)],
-        ['python -c "import trident_cli.simulate"', runs_cold, fmt_t(t_import)],
+        ['python -c "import trident_cli.dynamics.simulate"', runs_cold, fmt_t(t_import)],
         [f"python: one-cycle simulation, wall ({ph['cache']})", runs_cold, fmt_t(t_cold)],
         ["  of which: imports (numpy, trident_cli)", "", fmt_t(ph["import"])],
         ["  of which: the first simulate() call", "", fmt_t(ph["first_call"])],
@@ -279,8 +319,7 @@ def main() -> None:
             ["python: one-cycle simulation, empty numba cache (compiles)", 1, fmt_t(t_comp)],
             ["  of which: the first simulate() call (imports + compilation)", "", fmt_t(p["first_call"])],
         ]
-    table("Start-up: first call, compilation and cold start (fresh subprocesses, median)",
-          ["", "runs", "time"], rows)
+    table("Start-up: first call, compilation and cold start (fresh subprocesses, median)", ["", "runs", "time"], rows)
 
 
 if __name__ == "__main__":

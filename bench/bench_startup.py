@@ -72,8 +72,9 @@ def run_once(argv: list[str], home: str, cache: str, tmp: str) -> dict:
     env.update(HOME=home, NUMBA_CACHE_DIR=cache, XDG_CACHE_HOME=os.path.join(home, ".cache"))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     tic = time.perf_counter()
-    p = subprocess.run([_trident(), *[a.format(tmp=tmp) for a in argv]], env=env, capture_output=True, text=True,
-                       cwd=tmp)
+    p = subprocess.run(
+        [_trident(), *[a.format(tmp=tmp) for a in argv]], env=env, capture_output=True, text=True, cwd=tmp
+    )
     wall = time.perf_counter() - tic
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -97,11 +98,19 @@ def measure(trials: int) -> list[dict]:
                 else:
                     home, cache = warm_home, warm_cache
                 res.append(run_once(argv, home, cache, root))
-            rows.append({"workload": name, "goal_s": goal, "least_s": least,
-                         "wall_s": statistics.median(r["wall"] for r in res),
-                         "cpu_s": statistics.median(r["cpu"] for r in res),
-                         "walls": [r["wall"] for r in res], "cpus": [r["cpu"] for r in res],
-                         "exit_codes": sorted({r["rc"] for r in res}), "compile_notice": any(r["notice"] for r in res)})
+            rows.append(
+                {
+                    "workload": name,
+                    "goal_s": goal,
+                    "least_s": least,
+                    "wall_s": statistics.median(r["wall"] for r in res),
+                    "cpu_s": statistics.median(r["cpu"] for r in res),
+                    "walls": [r["wall"] for r in res],
+                    "cpus": [r["cpu"] for r in res],
+                    "exit_codes": sorted({r["rc"] for r in res}),
+                    "compile_notice": any(r["notice"] for r in res),
+                }
+            )
     return rows
 
 
@@ -114,14 +123,25 @@ def main() -> None:
     load = os.getloadavg()
     print(f"machine: {name}; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; python {sys.version.split()[0]}")
     rows = measure(args.trials)
-    table(f"start-up, median of {args.trials} trials (wall; user + sys CPU of the child)",
-          ["workload", "wall", "cpu", "goal (least)", "exit", "compiles"],
-          [[r["workload"], fmt_t(r["wall_s"]), fmt_t(r["cpu_s"]),
-            "-" if r["goal_s"] is None else f"{r['goal_s']:g} s ({r['least_s']:g} s)",
-            ",".join(map(str, r["exit_codes"])), "yes" if r["compile_notice"] else "no"] for r in rows])
+    table(
+        f"start-up, median of {args.trials} trials (wall; user + sys CPU of the child)",
+        ["workload", "wall", "cpu", "goal (least)", "exit", "compiles"],
+        [
+            [
+                r["workload"],
+                fmt_t(r["wall_s"]),
+                fmt_t(r["cpu_s"]),
+                "-" if r["goal_s"] is None else f"{r['goal_s']:g} s ({r['least_s']:g} s)",
+                ",".join(map(str, r["exit_codes"])),
+                "yes" if r["compile_notice"] else "no",
+            ]
+            for r in rows
+        ],
+    )
     if args.json is not None:
-        args.json.write_text(json.dumps({"machine": name, "load_average": load, "trials": args.trials,
-                                         "rows": rows}, indent=2))
+        args.json.write_text(
+            json.dumps({"machine": name, "load_average": load, "trials": args.trials, "rows": rows}, indent=2)
+        )
 
 
 if __name__ == "__main__":

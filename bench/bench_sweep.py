@@ -70,8 +70,10 @@ def machine() -> str:
     except Exception:
         model = "?"
     la = os.getloadavg()
-    return (f"{model}, {os.cpu_count()} CPUs, load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; Python "
-            f"{platform.python_version()}; {datetime.datetime.now():%Y-%m-%d %H:%M}")
+    return (
+        f"{model}, {os.cpu_count()} CPUs, load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; Python "
+        f"{platform.python_version()}; {datetime.datetime.now():%Y-%m-%d %H:%M}"
+    )
 
 
 def versions() -> str:
@@ -109,8 +111,12 @@ def run_cmd(sweep: Path, out: Path, *extra: str, keep: bool = False) -> tuple[fl
     if out.exists() and not keep:
         out.unlink()
     t = time.perf_counter()
-    p = subprocess.run(trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record", *extra],
-                       capture_output=True, text=True, cwd=out.parent)
+    p = subprocess.run(
+        trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record", *extra],
+        capture_output=True,
+        text=True,
+        cwd=out.parent,
+    )
     wall = time.perf_counter() - t
     try:
         js = json.loads(p.stdout)
@@ -141,23 +147,55 @@ class DaskCluster:
         self.address = f"tcp://127.0.0.1:{self.port}"
 
     def __enter__(self):
-        from trident_cli.sweep import WORKER_ENV
+        from trident_cli.sweep.runner import WORKER_ENV
 
         env = dict(os.environ, **WORKER_ENV)  # as the local cluster's workers get it
         log = open(self.folder / "dask.log", "a")
         try:
-            self.procs.append(subprocess.Popen(dask_exe() + ["scheduler", "--host", "127.0.0.1", "--port",
-                                                             str(self.port), "--dashboard-address", "127.0.0.1:0",
-                                                             "--no-show"],
-                                               stdout=log, stderr=subprocess.STDOUT, env=env, cwd=self.folder,
-                                               start_new_session=True))
+            self.procs.append(
+                subprocess.Popen(
+                    dask_exe()
+                    + [
+                        "scheduler",
+                        "--host",
+                        "127.0.0.1",
+                        "--port",
+                        str(self.port),
+                        "--dashboard-address",
+                        "127.0.0.1:0",
+                        "--no-show",
+                    ],
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                    cwd=self.folder,
+                    start_new_session=True,
+                )
+            )
             for _ in range(self.n):
-                self.procs.append(subprocess.Popen(dask_exe() + ["worker", self.address, "--nthreads", "1",
-                                                                 "--nworkers", "1", "--no-dashboard", "--host",
-                                                                 "127.0.0.1", "--local-directory",
-                                                                 str(self.folder / "dask-worker-space")],
-                                                   stdout=log, stderr=subprocess.STDOUT, env=env, cwd=self.folder,
-                                                   start_new_session=True))
+                self.procs.append(
+                    subprocess.Popen(
+                        dask_exe()
+                        + [
+                            "worker",
+                            self.address,
+                            "--nthreads",
+                            "1",
+                            "--nworkers",
+                            "1",
+                            "--no-dashboard",
+                            "--host",
+                            "127.0.0.1",
+                            "--local-directory",
+                            str(self.folder / "dask-worker-space"),
+                        ],
+                        stdout=log,
+                        stderr=subprocess.STDOUT,
+                        env=env,
+                        cwd=self.folder,
+                        start_new_session=True,
+                    )
+                )
             from distributed import Client
 
             with Client(self.address, timeout=30) as c:
@@ -188,8 +226,13 @@ def interrupt_and_resume(sweep: Path, out: Path, min_parts: int, ref: Path) -> d
     if parts.exists():
         shutil.rmtree(parts)
     t = time.perf_counter()
-    p = subprocess.Popen(trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=out.parent)
+    p = subprocess.Popen(
+        trident_exe() + ["sweep", str(sweep), "--out", str(out), "--json", "--no-record"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=out.parent,
+    )
     n_seen = 0
     try:
         while p.poll() is None:
@@ -212,8 +255,19 @@ def interrupt_and_resume(sweep: Path, out: Path, min_parts: int, ref: Path) -> d
     left = sorted(parts.glob("chunk-*.parquet")) if parts.exists() else []
     wall, js2, rc2 = run_cmd(sweep, out, "--resume", keep=True)
     ok, how = same_table(out, ref) if rc2 == 0 else (False, "resume failed")
-    return dict(seen=n_seen, rc1=rc1, js1=js1, stderr1=se[-500:], left=len(left), t_int=t_int, rc2=rc2, js2=js2,
-                wall2=wall, same=ok, how=how)
+    return dict(
+        seen=n_seen,
+        rc1=rc1,
+        js1=js1,
+        stderr1=se[-500:],
+        left=len(left),
+        t_int=t_int,
+        rc2=rc2,
+        js2=js2,
+        wall2=wall,
+        same=ok,
+        how=how,
+    )
 
 
 def med(x):
@@ -223,7 +277,7 @@ def med(x):
 def _evaluate(sweep: str, n_chunks: int, counter, barrier, out) -> None:
     """In a fresh process: chunks taken one at a time from a shared counter and evaluated as a Dask task
     would, timed after a warm-up (the processes start together at the barrier)."""
-    from trident_cli import sweep as S  # imports no numba: the environment below is in time for it
+    from trident_cli.sweep import runner as S  # imports no numba: the environment below is in time for it
 
     os.environ.update(S.WORKER_ENV)
 
@@ -276,8 +330,10 @@ def main() -> None:
     try:
         sweep = write_sweep(tmp, args.sphere)
         n_pts = 2 * args.sphere
-        print(f"sweep file {sweep}: atlas_paper_kappa.toml with sphere = {args.sphere:,} x eps in {{0.1, 0.2}} = "
-              f"{n_pts:,} points; command: {' '.join(trident_exe())} sweep ... --json --no-record")
+        print(
+            f"sweep file {sweep}: atlas_paper_kappa.toml with sphere = {args.sphere:,} x eps in {{0.1, 0.2}} = "
+            f"{n_pts:,} points; command: {' '.join(trident_exe())} sweep ... --json --no-record"
+        )
         outs = {k: tmp / f"{k}.parquet" for k in ("w2", "w1", "sched", "resume")}
         t = time.perf_counter()
         _, js, rc = run_cmd(sweep, outs["w2"])
@@ -288,28 +344,34 @@ def main() -> None:
             t = time.perf_counter()
             _, js, rc = run_cmd(sweep, outs["sched"], "--scheduler", dc.address, "--workers", "2")
             print(f"warm-up run on the scheduler (excluded): {time.perf_counter() - t:.2f} s, exit {rc}")
-            runs = {"local, 2 workers": lambda: run_cmd(sweep, outs["w2"], "--workers", "2"),
-                    "local, --workers 1": lambda: run_cmd(sweep, outs["w1"], "--workers", "1"),
-                    "--scheduler, 2 dask workers": lambda: run_cmd(sweep, outs["sched"], "--scheduler", dc.address,
-                                                                    "--workers", "2")}
+            runs = {
+                "local, 2 workers": lambda: run_cmd(sweep, outs["w2"], "--workers", "2"),
+                "local, --workers 1": lambda: run_cmd(sweep, outs["w1"], "--workers", "1"),
+                "--scheduler, 2 dask workers": lambda: run_cmd(
+                    sweep, outs["sched"], "--scheduler", dc.address, "--workers", "2"
+                ),
+            }
             names = list(runs)
             n_chunks = -(-n_pts // 500)
             ceil, pair = [], []
             for r in range(args.repeats):
                 got = {}
-                for k in names[r % 3:] + names[: r % 3]:
+                for k in names[r % 3 :] + names[: r % 3]:
                     wall, js, rc = runs[k]()
                     if rc == 0:
-                        res[k].append((wall, js["timing"]["compute_s"], js["timing"]["total_s"], js["workers"],
-                                       js["computed"]))
+                        res[k].append(
+                            (wall, js["timing"]["compute_s"], js["timing"]["total_s"], js["workers"], js["computed"])
+                        )
                         got[k] = js["timing"]["compute_s"]
                 c1, c2 = ceiling(sweep, n_chunks)
                 ceil.append((c1, c2))
                 if "local, 2 workers" in got and "local, --workers 1" in got:
                     pair.append(got["local, --workers 1"] / got["local, 2 workers"])
-                print(f"  round {r + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}; 2 workers vs 1 this round "
-                      f"{pair[-1] if pair else float('nan'):.2f}x; without Dask (the machine) {c1 / c2:.2f}x "
-                      f"({c1:.2f} s / {c2:.2f} s)")
+                print(
+                    f"  round {r + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}; 2 workers vs 1 this round "
+                    f"{pair[-1] if pair else float('nan'):.2f}x; without Dask (the machine) {c1 / c2:.2f}x "
+                    f"({c1:.2f} s / {c2:.2f} s)"
+                )
         la = os.getloadavg()
         rows = []
         base = med([x[0] for x in res["local, 2 workers"]])
@@ -321,15 +383,43 @@ def main() -> None:
             w = [x[0] for x in xs]
             c = [x[1] for x in xs]
             tot = [x[2] for x in xs]
-            rows.append([k, f"{med(w):.2f}", f"{min(w):.2f}-{max(w):.2f}", f"{med(tot):.2f}",
-                         f"{med([a - b for a, b in zip(w, c)]):.2f}", f"{n_pts / med(w) * 60:,.0f}",
-                         f"{n_pts / max(w) * 60:,.0f}-{n_pts / min(w) * 60:,.0f}", f"{med(c):.2f}",
-                         f"{min(c):.2f}-{max(c):.2f}", f"{n_pts / med(c):,.0f}",
-                         f"{med(w) / base:.2f} / {med(c) / base_c:.2f}", str(xs[0][3]), str(len(xs))])
-        table(f"a-c. `trident sweep`, {n_pts:,} points, whole command (subprocess wall time); compute_s from --json "
-              f"(load at the end {la[0]:.2f} {la[1]:.2f} {la[2]:.2f})",
-              ["run", "wall s", "range", "total_s (json)", "wall - compute_s", "points/min (wall)", "range", "compute_s", "range", "points/s (compute)",
-               "x local 2 (wall/compute)", "workers", "runs"], rows)
+            rows.append(
+                [
+                    k,
+                    f"{med(w):.2f}",
+                    f"{min(w):.2f}-{max(w):.2f}",
+                    f"{med(tot):.2f}",
+                    f"{med([a - b for a, b in zip(w, c)]):.2f}",
+                    f"{n_pts / med(w) * 60:,.0f}",
+                    f"{n_pts / max(w) * 60:,.0f}-{n_pts / min(w) * 60:,.0f}",
+                    f"{med(c):.2f}",
+                    f"{min(c):.2f}-{max(c):.2f}",
+                    f"{n_pts / med(c):,.0f}",
+                    f"{med(w) / base:.2f} / {med(c) / base_c:.2f}",
+                    str(xs[0][3]),
+                    str(len(xs)),
+                ]
+            )
+        table(
+            f"a-c. `trident sweep`, {n_pts:,} points, whole command (subprocess wall time); compute_s from --json "
+            f"(load at the end {la[0]:.2f} {la[1]:.2f} {la[2]:.2f})",
+            [
+                "run",
+                "wall s",
+                "range",
+                "total_s (json)",
+                "wall - compute_s",
+                "points/min (wall)",
+                "range",
+                "compute_s",
+                "range",
+                "points/s (compute)",
+                "x local 2 (wall/compute)",
+                "workers",
+                "runs",
+            ],
+            rows,
+        )
         w1 = [x[1] for x in res["local, --workers 1"]]
         w2 = [x[1] for x in res["local, 2 workers"]]
         ws = [x[0] for x in res["--scheduler, 2 dask workers"]]
@@ -348,34 +438,64 @@ def main() -> None:
             rs.append(r)
             n_chunk = 500
             js2 = r["js2"]
-            only_missing = (js2.get("reused") == r["left"] * n_chunk and js2.get("computed") == n_pts - r["left"] *
-                            n_chunk)
-            rrows.append([f"trial {trial + 1}: SIGINT at >= {min_parts} parts", f"{r['seen']}", f"{r['rc1']}",
-                          f"{r['js1'].get('status', '?')}", f"{r['left']}", f"{js2.get('reused', '?'):,}" if
-                          isinstance(js2.get('reused'), int) else "?",
-                          f"{js2.get('computed', '?'):,}" if isinstance(js2.get('computed'), int) else "?",
-                          "yes" if only_missing else "NO", f"{r['rc2']}", "yes" if r["same"] else f"NO ({r['how']})",
-                          f"{r['wall2']:.2f}"])
-        table("d. interrupted (SIGINT) then --resume", ["trial", "parts seen", "exit", "status", "parts left",
-                                                         "reused", "computed", "only missing", "resume exit",
-                                                         "identical table", "resume wall s"], rrows)
+            only_missing = (
+                js2.get("reused") == r["left"] * n_chunk and js2.get("computed") == n_pts - r["left"] * n_chunk
+            )
+            rrows.append(
+                [
+                    f"trial {trial + 1}: SIGINT at >= {min_parts} parts",
+                    f"{r['seen']}",
+                    f"{r['rc1']}",
+                    f"{r['js1'].get('status', '?')}",
+                    f"{r['left']}",
+                    f"{js2.get('reused', '?'):,}" if isinstance(js2.get("reused"), int) else "?",
+                    f"{js2.get('computed', '?'):,}" if isinstance(js2.get("computed"), int) else "?",
+                    "yes" if only_missing else "NO",
+                    f"{r['rc2']}",
+                    "yes" if r["same"] else f"NO ({r['how']})",
+                    f"{r['wall2']:.2f}",
+                ]
+            )
+        table(
+            "d. interrupted (SIGINT) then --resume",
+            [
+                "trial",
+                "parts seen",
+                "exit",
+                "status",
+                "parts left",
+                "reused",
+                "computed",
+                "only missing",
+                "resume exit",
+                "identical table",
+                "resume wall s",
+            ],
+            rrows,
+        )
         print("\nIssue 10 goals:")
         pm = n_pts / med(wl) * 60
-        print(f"  a. whole command, local cluster, 2 workers, {n_pts:,} points: {pm:,.0f} points/min (range "
-              f"{n_pts / max(wl) * 60:,.0f}-{n_pts / min(wl) * 60:,.0f}); goal >= 1,000,000: "
-              f"{'met' if pm >= 1e6 else 'MISSED'}; least 200,000: {'met' if pm >= 2e5 else 'MISSED'}")
+        print(
+            f"  a. whole command, local cluster, 2 workers, {n_pts:,} points: {pm:,.0f} points/min (range "
+            f"{n_pts / max(wl) * 60:,.0f}-{n_pts / min(wl) * 60:,.0f}); goal >= 1,000,000: "
+            f"{'met' if pm >= 1e6 else 'MISSED'}; least 200,000: {'met' if pm >= 2e5 else 'MISSED'}"
+        )
         sp = med(w1) / med(w2)
         cr = [a / b for a, b in ceil]
-        print(f"  b. 2 workers vs 1 on compute_s: {sp:.2f}x (ratio of the medians; per round {min(pairs):.2f}-"
-              f"{max(pairs):.2f}, median {med(pairs):.2f}x); goal >= 1.8x: {'met' if sp >= 1.8 else 'MISSED'}; least "
-              f"1.6x: {'met' if sp >= 1.6 else 'MISSED'}.  The same chunks without Dask, 2 processes vs 1 (what the "
-              f"machine gave in those rounds): median {med(cr):.2f}x, {min(cr):.2f}-{max(cr):.2f}; best-of-rounds "
-              f"times: trident {min(w1) / min(w2):.2f}x, without Dask {min(a for a, _ in ceil) / min(b for _, b in ceil):.2f}x")
+        print(
+            f"  b. 2 workers vs 1 on compute_s: {sp:.2f}x (ratio of the medians; per round {min(pairs):.2f}-"
+            f"{max(pairs):.2f}, median {med(pairs):.2f}x); goal >= 1.8x: {'met' if sp >= 1.8 else 'MISSED'}; least "
+            f"1.6x: {'met' if sp >= 1.6 else 'MISSED'}.  The same chunks without Dask, 2 processes vs 1 (what the "
+            f"machine gave in those rounds): median {med(cr):.2f}x, {min(cr):.2f}-{max(cr):.2f}; best-of-rounds "
+            f"times: trident {min(w1) / min(w2):.2f}x, without Dask {min(a for a, _ in ceil) / min(b for _, b in ceil):.2f}x"
+        )
         rel = med(ws) / med(wl)
         relc = med([x[1] for x in res["--scheduler, 2 dask workers"]]) / med(w2)
-        print(f"  c. --scheduler: same table: {same_s}; wall {rel:.2f}x the local cluster's (compute_s {relc:.2f}x); "
-              f"goal within 20% (at most 1.2x): {'met' if rel <= 1.2 else 'MISSED'}; least 30%: "
-              f"{'met' if rel <= 1.3 else 'MISSED'} (faster counts as within)")
+        print(
+            f"  c. --scheduler: same table: {same_s}; wall {rel:.2f}x the local cluster's (compute_s {relc:.2f}x); "
+            f"goal within 20% (at most 1.2x): {'met' if rel <= 1.2 else 'MISSED'}; least 30%: "
+            f"{'met' if rel <= 1.3 else 'MISSED'} (faster counts as within)"
+        )
         ok = all(r["rc1"] == 130 and r["same"] for r in rs)
         print(f"  d. resume: exit 130 on SIGINT and identical table in every trial: {ok}")
     finally:

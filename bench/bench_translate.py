@@ -13,7 +13,7 @@ are all included.
 
 * baseline: ``solve_ivp(DOP853, rtol=1e-9, atol=1e-11)`` on the matrix form of eq. (7)
   (``bench/_baseline.py``, shared with bench_simulate.py), in a fresh subprocess with its imports
-  (numpy, scipy.integrate, trident_cli.kinematics).  2000 cycles would take about a minute, so it
+  (numpy, scipy.integrate, trident_cli.model.kinematics).  2000 cycles would take about a minute, so it
   runs ``--baseline-cycles`` cycles and is scaled: once its start-up (interpreter + imports) plus
   2000 / baseline-cycles times its integration.
 * integration alone: the baseline's integration scaled to 2000 cycles, against the command's
@@ -97,8 +97,10 @@ def trident_exe() -> str:
         return str(exe)
     found = shutil.which("trident")
     if found is None:
-        sys.exit("the `trident` console script was found neither next to this python nor on PATH; "
-                 "install the project first (pip install -e .)")
+        sys.exit(
+            "the `trident` console script was found neither next to this python nor on PATH; "
+            "install the project first (pip install -e .)"
+        )
     return found
 
 
@@ -107,8 +109,7 @@ def translate(exe: str, cycles: int, env: dict) -> tuple[float, dict]:
     dt, out = run([exe, "translate", "--cycles", str(cycles), "--no-record", "--json"], env)
     d = json.loads(out)
     if d.get("status") != "ok" or d.get("cycles") != cycles:
-        raise RuntimeError(f"trident translate did not complete {cycles} cycles: {d.get('status')}: "
-                           f"{d.get('message')}")
+        raise RuntimeError(f"trident translate did not complete {cycles} cycles: {d.get('status')}: {d.get('message')}")
     return dt, d
 
 
@@ -117,38 +118,46 @@ def translate(exe: str, cycles: int, env: dict) -> tuple[float, dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int,
-                    help="timed runs of every measurement, at least 5 (default 7; 5 with --quick)")
-    ap.add_argument("--baseline-cycles", type=int,
-                    help="cycles of each baseline run, scaled to 2000 (default 20; 5 with --quick)")
-    ap.add_argument("--quick", action="store_true",
-                    help="defaults of 5 runs and 5 baseline cycles; no first-ever run with an empty numba cache")
+    ap.add_argument(
+        "--repeats", type=int, help="timed runs of every measurement, at least 5 (default 7; 5 with --quick)"
+    )
+    ap.add_argument(
+        "--baseline-cycles", type=int, help="cycles of each baseline run, scaled to 2000 (default 20; 5 with --quick)"
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="defaults of 5 runs and 5 baseline cycles; no first-ever run with an empty numba cache",
+    )
     args = ap.parse_args()
     runs = max(5, args.repeats if args.repeats is not None else (5 if args.quick else 7))
     nb = max(1, min(CYCLES, args.baseline_cycles if args.baseline_cycles is not None else (5 if args.quick else 20)))
     exe = trident_exe()
     env = dict(os.environ)  # unchanged, OPENBLAS_CORETYPE included
 
-    print(f"trident translate benchmark: `trident translate --cycles {CYCLES} --no-record --json`, "
-          "default scenario (paper, Fig. 3)")
-    print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {version('scipy')}, "
-          f"numba {version('numba')}; {platform.machine()}, {os.cpu_count()} CPUs; "
-          f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}")
+    print(
+        f"trident translate benchmark: `trident translate --cycles {CYCLES} --no-record --json`, "
+        "default scenario (paper, Fig. 3)"
+    )
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, scipy {version('scipy')}, "
+        f"numba {version('numba')}; {platform.machine()}, {os.cpu_count()} CPUs; "
+        f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}"
+    )
     print(f"command: {exe}; {runs} runs of each measurement (median), baseline over {nb} cycles per run")
 
     # 1. In-process simulate() on exactly the command's inputs (the default scenario's).  Nothing has
     #    touched numba yet, so the first call pays its import and the load of the cached kernels.
-    from trident_cli.kinematics import CASE_ROOT
-    from trident_cli.scenario import DEFAULT_TRANSLATE, default_scenario_path, load_scenario
-    from trident_cli.simulate import simulate
+    from trident_cli.app.scenario import DEFAULT_TRANSLATE, default_scenario_path, load_scenario
+    from trident_cli.dynamics.simulate import simulate
+    from trident_cli.model.kinematics import CASE_ROOT
 
     sc = load_scenario(default_scenario_path(DEFAULT_TRANSLATE))
     geom, xi0, gait = sc.geometry(), sc.xi0(), sc.explicit_gait()
     numba_before = "numba" in sys.modules
 
     def sim():
-        r = simulate(geom, xi0, gait, CYCLES, CASE_ROOT, threshold=sc.robot.singularity_threshold,
-                     samples_per_cycle=32)
+        r = simulate(geom, xi0, gait, CYCLES, CASE_ROOT, threshold=sc.robot.singularity_threshold, samples_per_cycle=32)
         if r.status != "ok":
             sys.exit(f"simulate() did not complete: {r.message}")
         return r
@@ -210,41 +219,81 @@ def main() -> None:
         f"Whole command vs baseline (fresh subprocesses, wall time, imports included; median of {runs} runs)",
         ["", "cycles", "measured", "range of the runs", f"per {CYCLES} cycles"],
         [
-            [f"trident translate --cycles {CYCLES} --no-record --json", CYCLES, fmt_t(cmd_wall),
-             spread(c[0] for c in cmd), fmt_t(cmd_wall)],
-            ["  of which: timing.simulate_s (JSON)", "", fmt_t(sim_s),
-             spread(c[1]["timing"]["simulate_s"] for c in cmd), fmt_t(sim_s)],
-            ["  of which: the rest (interpreter, imports, scenario, analysis, JSON)", "", fmt_t(rest), "",
-             fmt_t(rest)],
-            [f"baseline solve_ivp DOP853 rtol=1e-9 ({nfev / nb:.0f} rhs/cycle), python -c", nb, fmt_t(b_wall),
-             spread(b[0] for b in base), fmt_t(b_wall_full)],
+            [
+                f"trident translate --cycles {CYCLES} --no-record --json",
+                CYCLES,
+                fmt_t(cmd_wall),
+                spread(c[0] for c in cmd),
+                fmt_t(cmd_wall),
+            ],
+            [
+                "  of which: timing.simulate_s (JSON)",
+                "",
+                fmt_t(sim_s),
+                spread(c[1]["timing"]["simulate_s"] for c in cmd),
+                fmt_t(sim_s),
+            ],
+            ["  of which: the rest (interpreter, imports, scenario, analysis, JSON)", "", fmt_t(rest), "", fmt_t(rest)],
+            [
+                f"baseline solve_ivp DOP853 rtol=1e-9 ({nfev / nb:.0f} rhs/cycle), python -c",
+                nb,
+                fmt_t(b_wall),
+                spread(b[0] for b in base),
+                fmt_t(b_wall_full),
+            ],
             ["  of which: interpreter + imports + exit (counted once)", "", fmt_t(b_fixed), "", fmt_t(b_fixed)],
-            ["    imports alone (numpy, scipy.integrate, trident_cli.kinematics)", "", fmt_t(b_imports), "", ""],
-            [f"  of which: integration (scaled x{scale:g})", "", fmt_t(b_int),
-             spread(b[1]["integration"] for b in base), fmt_t(b_int_full)],
+            ["    imports alone (numpy, scipy.integrate, trident_cli.model.kinematics)", "", fmt_t(b_imports), "", ""],
+            [
+                f"  of which: integration (scaled x{scale:g})",
+                "",
+                fmt_t(b_int),
+                spread(b[1]["integration"] for b in base),
+                fmt_t(b_int_full),
+            ],
         ],
     )
-    print(f"  note: the baseline runs only {nb} cycles per run (2000 would take about "
-          f"{b_wall_full:.0f} s); per 2000 cycles = its start-up once + {scale:g} x its integration.")
-    print(f"  check: baseline state after {nb} cycles vs the command's Poincare sample {nb}: max diff "
-          f"{agree:.1e}" + ("" if agree <= AGREE_TOL else "  WARNING: NOT THE SAME MOTION"))
+    print(
+        f"  note: the baseline runs only {nb} cycles per run (2000 would take about "
+        f"{b_wall_full:.0f} s); per 2000 cycles = its start-up once + {scale:g} x its integration."
+    )
+    print(
+        f"  check: baseline state after {nb} cycles vs the command's Poincare sample {nb}: max diff "
+        f"{agree:.1e}" + ("" if agree <= AGREE_TOL else "  WARNING: NOT THE SAME MOTION")
+    )
 
     table(
         f"Integration alone, per {CYCLES} cycles (median)",
         ["", "runs", "time", "range of the runs", "ratio"],
         [
-            [f"baseline integration (scaled from {nb} cycles, {fmt_t(b_per_cycle)} per cycle)", runs,
-             fmt_t(b_int_full), "", "1x"],
+            [
+                f"baseline integration (scaled from {nb} cycles, {fmt_t(b_per_cycle)} per cycle)",
+                runs,
+                fmt_t(b_int_full),
+                "",
+                "1x",
+            ],
             ["command's timing.simulate_s", runs, fmt_t(sim_s), "", f"{b_int_full / sim_s:.0f}x"],
-            ["simulate() in this process, steady state", runs, fmt_t(pure), spread(t_pure),
-             f"{b_int_full / pure:.0f}x"],
-            ["simulate() in this process, first call (numba import, cache load, run)"
-             + ("" if not numba_before else " [numba was already imported]"), 1, fmt_t(t_first), "",
-             f"{b_int_full / t_first:.0f}x"],
+            [
+                "simulate() in this process, steady state",
+                runs,
+                fmt_t(pure),
+                spread(t_pure),
+                f"{b_int_full / pure:.0f}x",
+            ],
+            [
+                "simulate() in this process, first call (numba import, cache load, run)"
+                + ("" if not numba_before else " [numba was already imported]"),
+                1,
+                fmt_t(t_first),
+                "",
+                f"{b_int_full / t_first:.0f}x",
+            ],
         ],
     )
-    print("  timing.simulate_s is the time inside the compiled integrator (after its code is loaded); "
-          "timing.run_s is the whole run_scenario.")
+    print(
+        "  timing.simulate_s is the time inside the compiled integrator (after its code is loaded); "
+        "timing.run_s is the whole run_scenario."
+    )
 
     rows = [
         ['python -c "pass" (interpreter floor)', runs, fmt_t(t_pass), ""],
@@ -253,8 +302,14 @@ def main() -> None:
         ["  (the untimed warm-up run before everything, the same command)", 1, fmt_t(t_warm), ""],
     ]
     if compiled is not None:
-        rows.append([f"same, first-ever run: empty NUMBA_CACHE_DIR (compiles; {compiled[2]} cache files written)",
-                     1, fmt_t(compiled[0]), fmt_t(compiled[1])])
+        rows.append(
+            [
+                f"same, first-ever run: empty NUMBA_CACHE_DIR (compiles; {compiled[2]} cache files written)",
+                1,
+                fmt_t(compiled[0]),
+                fmt_t(compiled[1]),
+            ]
+        )
     else:
         rows.append(["same, first-ever run with an empty numba cache", "-", "skipped (--quick)", ""])
     table("Cold start (fresh subprocesses, wall time, median)", ["", "runs", "wall", "timing.simulate_s"], rows)
@@ -267,9 +322,11 @@ def main() -> None:
     print(f"  integration, timing.simulate_s:  {fmt_t(b_int_full)} / {fmt_t(sim_s)} = {r_int:.0f}x")
     print(f"  integration, steady simulate():  {fmt_t(b_int_full)} / {fmt_t(pure)} = {r_pure:.0f}x")
     print(f"\nverdict: whole command >= {CMD_GOAL:.0f}x faster: {r_cmd:.1f}x, {verdict(r_cmd >= CMD_GOAL)}")
-    print(f"verdict: integration alone (timing.simulate_s) >= {INTEGRATION_GOAL:.0f}x faster: {r_int:.0f}x, "
-          f"{verdict(r_int >= INTEGRATION_GOAL)}"
-          f" (steady-state simulate(): {r_pure:.0f}x, {verdict(r_pure >= INTEGRATION_GOAL)})")
+    print(
+        f"verdict: integration alone (timing.simulate_s) >= {INTEGRATION_GOAL:.0f}x faster: {r_int:.0f}x, "
+        f"{verdict(r_int >= INTEGRATION_GOAL)}"
+        f" (steady-state simulate(): {r_pure:.0f}x, {verdict(r_pure >= INTEGRATION_GOAL)})"
+    )
 
 
 if __name__ == "__main__":

@@ -8,10 +8,10 @@ import subprocess
 import textwrap
 from pathlib import Path
 
+from env_helpers import wait_for
 from typer.testing import CliRunner
 
-from env_helpers import wait_for
-from trident_cli.cli import TEST_HOLD_ENV, app
+from trident_cli.cli.commands import TEST_HOLD_ENV, app
 
 
 def _no_nan(token: str):
@@ -26,8 +26,9 @@ def invoke(args: list):
 def assert_clean(result) -> None:
     """No traceback and no exception escaping the command (CliRunner catches them, so look)."""
     assert "Traceback" not in result.output, result.output
-    assert result.exception is None or isinstance(result.exception, SystemExit), \
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
         f"uncaught {type(result.exception).__name__}: {result.exception}"
+    )
 
 
 def json_of(result) -> dict:

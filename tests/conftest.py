@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import kinematics
-from trident_cli.gait import Gait
-from trident_cli.geometry import PAPER_GEOMETRY, Geometry
+from trident_cli.model import kinematics
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry
 
 #: The paper's translation start, Sec. IV-B: phi0 = [pi/2, 0, -pi/2, 0, 0, 0], w0 = 0.
 PAPER_XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -66,8 +66,9 @@ def any_geom(request) -> Geometry:
     return GEOMETRIES[request.param]
 
 
-def draw_state(geom: Geometry, rng: np.random.Generator, case: int = 1, min_margin: float = 0.25,
-               spread: float = np.pi) -> np.ndarray:
+def draw_state(
+    geom: Geometry, rng: np.random.Generator, case: int = 1, min_margin: float = 0.25, spread: float = np.pi
+) -> np.ndarray:
     """A random state; in Case 2 one whose proximal block is well away from singular (margin >= min_margin),
     so that tolerances stated relative to O(1) quantities are meaningful."""
     for _ in range(1000):

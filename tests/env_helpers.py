@@ -28,8 +28,9 @@ def wait_for(what: str, event: Callable[[], T], poll: float = 0.02) -> T:
         if got:
             return got
         if time.monotonic() > end:
-            raise AssertionError(f"{what}: still not after {HANG_GUARD:.0f} s, a hang (this is a hang guard, not a "
-                                 "time limit)")
+            raise AssertionError(
+                f"{what}: still not after {HANG_GUARD:.0f} s, a hang (this is a hang guard, not a time limit)"
+            )
         time.sleep(poll)
 
 
@@ -57,11 +58,13 @@ def headless_viewer_missing() -> str | None:
     """Why the headless viewer tests cannot run here (only a missing Vulkan driver: genuinely optional, a skip
     that says what to install), or None.  The viewer executable itself comes with rerun-sdk, a hard
     dependency: without it the install is broken, and the test fails."""
-    from trident_cli import record
+    from trident_cli.viz import record
 
     if record.viewer_executable() is None:
-        raise AssertionError("the Rerun viewer executable `rerun` (part of rerun-sdk) is found neither next to this "
-                             "Python nor on PATH: the install is broken, reinstall rerun-sdk")
+        raise AssertionError(
+            "the Rerun viewer executable `rerun` (part of rerun-sdk) is found neither next to this "
+            "Python nor on PATH: the install is broken, reinstall rerun-sdk"
+        )
     return vulkan_missing()
 
 

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trident_cli import maps, sweep
-from trident_cli.gait import Gait, Kappa
-from trident_cli.geometry import PAPER_GEOMETRY
+from trident_cli.maps import joint_maps as maps
+from trident_cli.model.gait import Gait, Kappa
+from trident_cli.model.geometry import PAPER_GEOMETRY
+from trident_cli.sweep import runner as sweep
 
 ATLAS = Path(__file__).resolve().parents[1] / "scenarios" / "atlas_paper_kappa.toml"
 
@@ -54,7 +55,9 @@ def test_fraction_with_an_unfolded_stable_cycle(atlas, eps, count):
     # the criterion, from the table's own columns: folded <=> least fold distance along the cycle <= margin
     margin = np.array(c["fold_margin"])[sel]
     np.testing.assert_allclose(margin, np.arcsin(0.2), rtol=1e-15)
-    fdm = np.array([[np.nan if v is None else v for v in r] for r in np.array(c["fold_distance_min"], dtype=object)[sel]])
+    fdm = np.array(
+        [[np.nan if v is None else v for v in r] for r in np.array(c["fold_distance_min"], dtype=object)[sel]]
+    )
     with np.errstate(invalid="ignore"):
         assert np.all(us == (stable & ~np.any(fdm <= margin[:, None], axis=1)))
     # the verdicts are well-conditioned: no point's least fold distance (over its hinges) is within 5e-5 rad of
@@ -96,10 +99,13 @@ def test_a_longer_link_changes_the_answer_a_little(tmp_path):
     assert share[0] > 0.9 and abs(share[1] - share[0]) < 0.01
 
 
-@pytest.mark.parametrize("eps, kappa, speed, ratio, angle, mu", [
-    (0.1, (0.2999, -0.3451, 0.1395), 0.005116, 1.27, 17.4, 0.9970),
-    (0.2, (0.2855, -0.3417, 0.1739), 0.020933, 1.28, 21.9, 0.9888),
-])
+@pytest.mark.parametrize(
+    "eps, kappa, speed, ratio, angle, mu",
+    [
+        (0.1, (0.2999, -0.3451, 0.1395), 0.005116, 1.27, 17.4, 0.9970),
+        (0.2, (0.2855, -0.3417, 0.1739), 0.020933, 1.28, 21.9, 0.9888),
+    ],
+)
 def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle, mu):
     """README: the fastest unfolded-stable direction, its speed (length per unit time) and the ratio to the paper
     gait's speed at the same amplitude, and its angle from the paper's kappa."""

@@ -6,7 +6,7 @@ on stderr and no traceback; with --json, stdout must hold exactly one JSON objec
 
 Truths used: the paper's numbers and the facts of CONVENTIONS.md, the physical meaning of the
 payload (the measured displacement is the first Poincare step of the pose), and a replay of the
-printed schedule through :func:`trident_cli.simulate.simulate` (the run must be reproducible from
+printed schedule through :func:`trident_cli.dynamics.simulate.simulate` (the run must be reproducible from
 its own JSON alone).  Recording content is tested elsewhere; here only that the file is written.
 """
 
@@ -21,10 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from trident_cli import __version__, kinematics
-from trident_cli.geometry import PAPER_GEOMETRY
-
 from cli_helpers import (  # noqa: E402
     UNWRITABLE_OUT,
     UNWRITABLE_OUT_IDS,
@@ -36,6 +32,10 @@ from cli_helpers import (  # noqa: E402
     unwritable_out,
 )
 
+from trident_cli.core.meta import __version__
+from trident_cli.model import kinematics
+from trident_cli.model.geometry import PAPER_GEOMETRY
+
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
 PAPER = SCEN / "paper_fig3_translation.toml"
@@ -46,11 +46,36 @@ GOAL = SCEN / "translate_goal.toml"
 
 PHI0 = np.array([math.pi / 2, 0.0, -math.pi / 2])  # the paper's root angles
 XI0 = np.array([math.pi / 2, 0, -math.pi / 2, 0, 0, 0, 0, 0, 0])
-TRANSLATE_KEYS = {"status", "message", "final_state", "poincare", "kappa", "K1", "K2",
-                  "requested_displacement_per_cycle", "predicted_displacement_per_cycle",
-                  "measured_displacement_per_cycle", "equilibrium", "equilibria", "timing", "recording", "schedule"}
-ANALYZE_KEYS = {"status", "larc_rank", "larc_singular_values", "larc_rank_case2", "singularity_margin", "kappa",
-                "K1", "K2", "predicted_displacement_per_cycle", "equilibria", "exact_cycle"}
+TRANSLATE_KEYS = {
+    "status",
+    "message",
+    "final_state",
+    "poincare",
+    "kappa",
+    "K1",
+    "K2",
+    "requested_displacement_per_cycle",
+    "predicted_displacement_per_cycle",
+    "measured_displacement_per_cycle",
+    "equilibrium",
+    "equilibria",
+    "timing",
+    "recording",
+    "schedule",
+}
+ANALYZE_KEYS = {
+    "status",
+    "larc_rank",
+    "larc_singular_values",
+    "larc_rank_case2",
+    "singularity_margin",
+    "kappa",
+    "K1",
+    "K2",
+    "predicted_displacement_per_cycle",
+    "equilibria",
+    "exact_cycle",
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -240,7 +265,9 @@ def test_analyze_human_report():
 
 def test_analyze_exact_cycle_null_with_a_reason(tmp_path):
     """One link per branch: no hinges, so no exact hinge orbit; the JSON says null and why."""
-    p = scenario_file(tmp_path, """\
+    p = scenario_file(
+        tmp_path,
+        """\
         name = "single"
         [robot]
         links_per_branch = 1
@@ -249,7 +276,8 @@ def test_analyze_exact_cycle_null_with_a_reason(tmp_path):
         [gait]
         K1 = [0, -0.69, 0]
         K2 = [0.49, 0, 0.49]
-        """)
+        """,
+    )
     d = json_of(invoke(["analyze", p, "--json"]))
     assert d["exact_cycle"] is None
     assert isinstance(d["exact_cycle_reason"], str) and d["exact_cycle_reason"]
@@ -396,14 +424,17 @@ def test_translate_goal_is_reached(translate_goal):
 
 
 def test_translate_goal_not_reached_exits_1(tmp_path):
-    p = scenario_file(tmp_path, """\
+    p = scenario_file(
+        tmp_path,
+        """\
         name = "far"
         [gait]
         epsilon = 0.1
         cycles = 3
         [translate]
         goal = [5.0, 0.0]
-        """)
+        """,
+    )
     r = invoke(["translate", p, "--no-record", "--json"])
     d = assert_failure(r, 1, "not_reached")
     assert d["goal"]["reached"] is False
@@ -424,8 +455,8 @@ def test_translate_goal_cycles_option_exits_1():
 
 @pytest.mark.parametrize("which", ["translate_default", "translate_plus_x", "translate_goal"])
 def test_replay_from_the_json_schedule(request, which):
-    from trident_cli.gait import Gait
-    from trident_cli.simulate import simulate
+    from trident_cli.dynamics.simulate import simulate
+    from trident_cli.model.gait import Gait
 
     d = request.getfixturevalue(which)
     gaits = [Gait(np.array(s["K1"]), np.array(s["K2"]), s["epsilon"], s["omega"]) for s in d["schedule"]]
@@ -451,22 +482,31 @@ SINGULAR_START_EXPLICIT = """\
 
 BAD_FILES = {
     "syntax": ('name = "x"\n[gait]\nepsilon = 0.2.3\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n', ["line 3"]),
-    "unknown_key": ('name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilom = 0.2\n',
-                    ["gait.epsilom", "epsilon"]),
-    "wrong_field": ('name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\ncycles = "many"\n',
-                    ["gait.cycles"]),
-    "wrong_shape": ('name = "x"\n[initial]\npose = [0, 0]\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n',
-                    ["initial.pose"]),
-    "non_finite": ('name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilon = nan\n',
-                   ["gait.epsilon", "finite"]),
+    "unknown_key": (
+        'name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilom = 0.2\n',
+        ["gait.epsilom", "epsilon"],
+    ),
+    "wrong_field": ('name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\ncycles = "many"\n', ["gait.cycles"]),
+    "wrong_shape": (
+        'name = "x"\n[initial]\npose = [0, 0]\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n',
+        ["initial.pose"],
+    ),
+    "non_finite": (
+        'name = "x"\n[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilon = nan\n',
+        ["gait.epsilon", "finite"],
+    ),
     "infinite": ('name = "x"\n[gait]\nK1 = [0, -inf, 0]\nK2 = [0.49, 0, 0.49]\n', ["gait.K1", "finite"]),
     "nothing_to_run": ('name = "x"\n', ["nothing to run"]),
     # phi_.1 = [2pi/3, 0, -2pi/3]: all three links along +x, the proximal axles parallel (margin exactly 0)
     "singular_start": (textwrap.dedent(SINGULAR_START_EXPLICIT), ["singular"]),
-    "singular_start_direction": ('name = "s"\n[initial]\nshape = ["2*pi/3", 0, "-2*pi/3", 0, 0, 0]\n'
-                                 '[translate]\ndirection = [0.01, 0]\n', ["singular"]),
-    "singular_start_goal": ('name = "s"\n[initial]\nshape = ["2*pi/3", 0, "-2*pi/3", 0, 0, 0]\n'
-                            '[translate]\ngoal = [0.5, 0]\n', ["singular"]),
+    "singular_start_direction": (
+        'name = "s"\n[initial]\nshape = ["2*pi/3", 0, "-2*pi/3", 0, 0, 0]\n[translate]\ndirection = [0.01, 0]\n',
+        ["singular"],
+    ),
+    "singular_start_goal": (
+        'name = "s"\n[initial]\nshape = ["2*pi/3", 0, "-2*pi/3", 0, 0, 0]\n[translate]\ngoal = [0.5, 0]\n',
+        ["singular"],
+    ),
 }
 
 
@@ -585,14 +625,17 @@ def _root_line_singular_s(direction: np.ndarray, lo: float, hi: float) -> float:
 def _singular_run_file(tmp_path: Path, direction, amplitude: float, eps: float = 0.2, cycles: int = 3) -> Path:
     """K1 = 0, K2 = direction amplitude / eps: phi_.1(t) = PHI0 + direction amplitude sin t."""
     k2 = [float(v) for v in np.asarray(direction, float) * amplitude / eps]
-    return scenario_file(tmp_path, f"""\
+    return scenario_file(
+        tmp_path,
+        f"""\
         name = "to-singular"
         [gait]
         epsilon = {eps!r}
         cycles = {cycles}
         K1 = [0, 0, 0]
         K2 = [{k2[0]!r}, {k2[1]!r}, {k2[2]!r}]
-        """)
+        """,
+    )
 
 
 def _check_singular_payload(d: dict, phi_stop: np.ndarray) -> None:
@@ -636,8 +679,7 @@ def test_singular_crossing_mid_step_stops_at_the_first_crossing(tmp_path):
 
 def test_singular_crossing_at_a_step_end(tmp_path):
     """Crossing [2pi/3, 0, -2pi/3] at t = pi/6, a step end for step counts divisible by 12."""
-    r = invoke(["translate", _singular_run_file(tmp_path, [1.0, 0.0, -1.0], 2 * math.pi / 6), "--no-record",
-                "--json"])
+    r = invoke(["translate", _singular_run_file(tmp_path, [1.0, 0.0, -1.0], 2 * math.pi / 6), "--no-record", "--json"])
     d = assert_failure(r, 3, "singular")
     _check_singular_payload(d, PHI0 + math.pi / 6 * np.array([1.0, 0.0, -1.0]))
 
@@ -664,8 +706,9 @@ def test_singular_message_describes_the_geometry(tmp_path):
     parallel.  A message that says they "meet in one point" must not report a large miss."""
     import re
 
-    r = invoke(["translate", _singular_run_file(tmp_path, [1.0, 0.0, -1.0], 1.5 * math.pi / 6), "--no-record",
-                "--json"])
+    r = invoke(
+        ["translate", _singular_run_file(tmp_path, [1.0, 0.0, -1.0], 1.5 * math.pi / 6), "--no-record", "--json"]
+    )
     d = assert_failure(r, 3, "singular")
     m = re.search(r"largest miss ([0-9.e+-]+)", d["message"])
     if m:
@@ -718,7 +761,7 @@ def test_open_starts_the_viewer_on_the_recording(tmp_path, monkeypatch):
             calls.append(list(args))
 
     monkeypatch.setattr(subprocess, "Popen", FakePopen)
-    monkeypatch.setattr("trident_cli.cli._no_display", lambda: None)  # as if there were a display
+    monkeypatch.setattr("trident_cli.cli.commands._no_display", lambda: None)  # as if there were a display
     out = tmp_path / "v.rrd"
     r = invoke(["translate", "--out", out, "--cycles", "1", "--open", "--json"])
     assert r.exit_code == 0, r.output
@@ -736,8 +779,10 @@ def test_open_with_no_record_starts_nothing(monkeypatch):
     assert calls == []
 
 
-@pytest.mark.parametrize("cmd, target", [("translate", "trident_cli.runs.run_translate"),
-                                         ("analyze", "trident_cli.runs.run_analyze")])
+@pytest.mark.parametrize(
+    "cmd, target",
+    [("translate", "trident_cli.app.runs.run_translate"), ("analyze", "trident_cli.app.runs.run_analyze")],
+)
 def test_interrupted_exits_130(monkeypatch, cmd, target):
     def interrupted(*a, **k):
         raise KeyboardInterrupt
@@ -767,8 +812,9 @@ def test_analyze_reports_every_exact_orbit(analyze_default):
     assert len(cycles) == 8 and sum(c["stable"] for c in cycles) == 1
     stable = next(c for c in cycles if c["stable"])
     np.testing.assert_allclose(stable["hinge"], d["exact_cycle"]["hinge"], atol=1e-6)
-    np.testing.assert_allclose(sorted(stable["multipliers_abs"]), sorted(d["exact_cycle"]["multipliers_abs"]),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        sorted(stable["multipliers_abs"]), sorted(d["exact_cycle"]["multipliers_abs"]), atol=1e-6
+    )
     # L = 2d: the folded hinge -pi is a fixed point of every branch's map; the maps are hyperbolic
     for b in d["branch_maps"]:
         assert b["class"] == "hyperbolic" and abs(abs(b["fixed_points"][1]) - math.pi) < 1e-9
@@ -782,8 +828,10 @@ def test_analyze_case1_reports_root_maps(tmp_path):
 
 
 def test_analyze_n3_says_why_no_maps(tmp_path):
-    doc = ('name = "n3"\n[robot]\nlinks_per_branch = 3\n[initial]\nshape = ["pi/2", 0, "-pi/2", 0, 0, 0, 0, 0, 0]\n'
-           '[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n')
+    doc = (
+        'name = "n3"\n[robot]\nlinks_per_branch = 3\n[initial]\nshape = ["pi/2", 0, "-pi/2", 0, 0, 0, 0, 0, 0]\n'
+        "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n"
+    )
     d = json_of(invoke(["analyze", scenario_file(tmp_path, doc), "--json"]))
     assert d["branch_maps"] == [] and "two links per branch" in d["exact_maps_reason"]
 

@@ -10,12 +10,12 @@ import stat
 
 import numpy as np
 import pytest
-
 from cli_helpers import assert_clean, assert_failure, invoke, json_of, scenario_file
-from trident_cli import runs
-from trident_cli.gait import Gait
-from trident_cli.geometry import PAPER_GEOMETRY
-from trident_cli.simulate import MAX_STEPS, simulate
+
+from trident_cli.app import runs
+from trident_cli.dynamics.simulate import MAX_STEPS, simulate
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import PAPER_GEOMETRY
 
 SINGULAR_DESIGN = """\
 name = "too-far"
@@ -32,8 +32,9 @@ def test_designed_gait_singular_in_the_first_cycle(tmp_path):
     from rerun.chunk import RrdReader
 
     out = tmp_path / "s.rrd"
-    d = assert_failure(invoke(["translate", scenario_file(tmp_path, SINGULAR_DESIGN), "--out", out, "--json"]),
-                       3, "singular")
+    d = assert_failure(
+        invoke(["translate", scenario_file(tmp_path, SINGULAR_DESIGN), "--out", out, "--json"]), 3, "singular"
+    )
     assert d["cycles"] == 0 and d["schedule"] == [] and d["K1"] is None
     assert d["recording"] == str(out) and list(RrdReader(out).recordings())
     # the human report formats the same run (it used to crash on the empty schedule)
@@ -50,8 +51,15 @@ def test_cycles_option_bounded_with_json(cmd, value):
     assert "--cycles" in d["message"]
 
 
-@pytest.mark.parametrize("args", [["translate", "--bogus", "--json"], ["bogus", "--json"],
-                                  ["translate", "a.toml", "b.toml", "--json"], ["analyze", "--out", "--json"]])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["translate", "--bogus", "--json"],
+        ["bogus", "--json"],
+        ["translate", "a.toml", "b.toml", "--json"],
+        ["analyze", "--out", "--json"],
+    ],
+)
 def test_parser_errors_give_one_json_object(args):
     d = assert_failure(invoke(args), 2, "invalid_input")
     assert "--help" in d["message"]
@@ -115,8 +123,10 @@ def test_step_cap_is_never_a_plain_ok():
 
 
 def test_step_cap_reaches_the_run_message(tmp_path):
-    doc = 'name = "fast"\nmode = "reshape"\n[gait]\ncycles = 1\nepsilon = 1.0\nomega = 1.0\n' \
-          '[initial]\nshape = [0.3, -0.5, 0.8, 1.0, -1.2, 0.4]\n[gait]\nK1 = [1000, 0, 0]\nK2 = [0, 1000, 500]\n'
+    doc = (
+        'name = "fast"\nmode = "reshape"\n[gait]\ncycles = 1\nepsilon = 1.0\nomega = 1.0\n'
+        "[initial]\nshape = [0.3, -0.5, 0.8, 1.0, -1.2, 0.4]\n[gait]\nK1 = [1000, 0, 0]\nK2 = [0, 1000, 500]\n"
+    )
     r = invoke(["reshape", scenario_file(tmp_path, doc), "--no-record", "--json"])
     assert_clean(r)
     if r.exit_code == 2:  # the scenario's bounds may refuse such gains: then that is the honest answer
@@ -140,15 +150,19 @@ def test_write_json_equals_json_dumps():
     """The streamed writer gives what json.dumps of the plain values gives."""
     import io
 
-    obj = {"a": np.arange(3003.0).reshape(1001, 3), "b": runs.schedule_json([Gait([1, 2, 3], [4, 5, 6], 0.1)] * 2),
-           "c": [1.5, float("nan")], "d": {"e": np.float64(2.0)}}
+    obj = {
+        "a": np.arange(3003.0).reshape(1001, 3),
+        "b": runs.schedule_json([Gait([1, 2, 3], [4, 5, 6], 0.1)] * 2),
+        "c": [1.5, float("nan")],
+        "d": {"e": np.float64(2.0)},
+    }
     buf = io.StringIO()
     runs.write_json(obj, buf)
     assert json.loads(buf.getvalue()) == json.loads(json.dumps(runs.jsonable(obj)))
 
 
 def test_message_is_capped():
-    from trident_cli.cli import MAX_MESSAGE, _short
+    from trident_cli.cli.commands import MAX_MESSAGE, _short
 
     m = _short("x" * 50_000)
     assert len(m) <= MAX_MESSAGE + 40 and "more characters" in m

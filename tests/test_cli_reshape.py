@@ -4,7 +4,7 @@ Exit codes (trident_cli/cli.py): 0 done, 1 target not reached within gait.cycles
 Every failure prints one clear line on stderr and no traceback; with --json, stdout holds exactly one JSON
 object with the status.
 
-Truths used: a replay of the printed schedule through :func:`trident_cli.simulate.simulate` (the run must be
+Truths used: a replay of the printed schedule through :func:`trident_cli.dynamics.simulate.simulate` (the run must be
 reproducible from its own JSON alone), the payload's own numbers recomputed from its states (shape error,
 pose drift), Case 1's returning pose, and a read-back of the recording.
 """
@@ -16,12 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from trident_cli.gait import Gait
-from trident_cli.geometry import PAPER_GEOMETRY
-from trident_cli.simulate import simulate
-from trident_cli.stability import wrap
-
 from cli_helpers import (  # noqa: E402
     UNWRITABLE_OUT,
     UNWRITABLE_OUT_IDS,
@@ -33,6 +27,11 @@ from cli_helpers import (  # noqa: E402
     unwritable_out,
 )
 
+from trident_cli.analysis.stability import wrap
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import PAPER_GEOMETRY
+
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
 PAPER = SCEN / "paper_fig6_8_reshape.toml"
@@ -41,8 +40,19 @@ FIG5 = SCEN / "paper_fig5_hinge_convergence.toml"
 PLUS_X = SCEN / "translate_plus_x.toml"
 
 XI0 = np.array([-0.7, -1.0, -0.8, 2.2, 2.3, 2.2, 0.0, 0.0, 0.0])
-RESHAPE_KEYS = {"status", "message", "final_state", "poincare", "timing", "recording", "schedule",
-                "final_shape_error", "pose_drift", "cycles", "phases"}
+RESHAPE_KEYS = {
+    "status",
+    "message",
+    "final_state",
+    "poincare",
+    "timing",
+    "recording",
+    "schedule",
+    "final_shape_error",
+    "pose_drift",
+    "cycles",
+    "phases",
+}
 SCHEDULE_KEYS = {"cycle", "K1", "K2", "epsilon", "omega"}
 
 
@@ -62,6 +72,7 @@ def replay(d: dict):
 def hinge_rows(path: Path, entity: str = "/cycles/hinge/phi_12") -> tuple[np.ndarray, np.ndarray]:
     """(cycle index, value) of a per-cycle series, read back from the recording."""
     import rerun as rr  # a hard dependency: imported, never skipped
+
     ks, vs = [], []
     for chunk in rr.chunk.RrdReader(path).stream():
         if chunk.entity_path != entity or chunk.is_static:
@@ -170,7 +181,7 @@ def test_default_replays_from_the_json_alone(paper_run):
 
 def test_default_is_the_paper_file(paper_run):
     """No argument means the paper's scenario, the one shipped as scenarios/paper_fig6_8_reshape.toml."""
-    from trident_cli.scenario import DEFAULT_RESHAPE, default_scenario_path
+    from trident_cli.app.scenario import DEFAULT_RESHAPE, default_scenario_path
 
     _, d = paper_run
     assert d["name"] == "paper-fig6-8-reshape" and d["method"] == "paper"
@@ -196,6 +207,7 @@ def test_even_split_not_reached_exits_1_and_says_the_plan_did_not_converge(tmp_p
 def _design_text(path: Path) -> str:
     """The recording's design text (its markdown document), read back."""
     import rerun as rr  # a hard dependency: imported, not skipped
+
     texts = []
     for chunk in rr.chunk.RrdReader(path).stream():
         rb = chunk.to_record_batch()
@@ -289,19 +301,23 @@ def test_default_recording_path(tmp_path):
 # bad input: exit 2, one line on stderr, a JSON status with --json
 
 
-_START = '[initial]\nshape = [-0.7, -1.0, -0.8, 2.2, 2.3, 2.2]\n[gait]\nepsilon = 0.1\ncycles = 4\n'
+_START = "[initial]\nshape = [-0.7, -1.0, -0.8, 2.2, 2.3, 2.2]\n[gait]\nepsilon = 0.1\ncycles = 4\n"
 
 BAD_FILES = {
     "syntax": ('name = "x"\n[reshape]\ntarget_shape = [0, 0, 0, 0, 0, 0\nmethod = "exact"\n', ["syntax", "line 4"]),
     "unknown_key": (_START + '[reshape]\nmetod = "exact"\n', ["reshape.metod", "method"]),
     "bad_method": (_START + '[reshape]\nmethod = "fast"\n', ["reshape.method", "paper", "exact"]),
-    "target_5": (_START + '[reshape]\ntarget_shape = [0, 0, 0, 0, 0]\nmethod = "exact"\n',
-                 ["reshape.target_shape", "5", "6"]),
+    "target_5": (
+        _START + '[reshape]\ntarget_shape = [0, 0, 0, 0, 0]\nmethod = "exact"\n',
+        ["reshape.target_shape", "5", "6"],
+    ),
     "tolerance_0": (_START + '[reshape]\nmethod = "exact"\ntolerance = 0\n', ["reshape.tolerance"]),
-    "target_nan": (_START + '[reshape]\ntarget_shape = [0, 0, nan, 0, 0, 0]\nmethod = "exact"\n',
-                   ["reshape.target_shape", "finite"]),
+    "target_nan": (
+        _START + '[reshape]\ntarget_shape = [0, 0, nan, 0, 0, 0]\nmethod = "exact"\n',
+        ["reshape.target_shape", "finite"],
+    ),
     "tolerance_inf": (_START + '[reshape]\nmethod = "exact"\ntolerance = inf\n', ["reshape.tolerance", "finite"]),
-    "vicinity_inf": (_START + '[reshape]\nhinge_vicinity = -inf\n', ["reshape.hinge_vicinity", "finite"]),
+    "vicinity_inf": (_START + "[reshape]\nhinge_vicinity = -inf\n", ["reshape.hinge_vicinity", "finite"]),
     "gait_with_request": (_START + 'kappa = { k12 = 0.5 }\n[reshape]\nmethod = "exact"\n', ["gait", "kappa"]),
 }
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import pyarrow.parquet as pq
-
 from cli_helpers import assert_failure, invoke, json_of, scenario_file
 
 SMALL = """\
@@ -20,14 +19,30 @@ chunk = 5
 "gait.kappa" = { sphere = 12, norm = 0.478 }
 """
 
-JSON_KEYS = {"status", "message", "points", "computed", "reused", "ok", "singular", "invalid", "stable",
-             "unfolded_stable", "output", "recording", "workers", "scheduler", "timing"}
+JSON_KEYS = {
+    "status",
+    "message",
+    "points",
+    "computed",
+    "reused",
+    "ok",
+    "singular",
+    "invalid",
+    "stable",
+    "unfolded_stable",
+    "output",
+    "recording",
+    "workers",
+    "scheduler",
+    "timing",
+}
 
 
 def test_sweep_command_writes_the_table(tmp_path):
     out = tmp_path / "t.parquet"
-    d = json_of(invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", out, "--workers", "1", "--no-record",
-                        "--json"]))
+    d = json_of(
+        invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", out, "--workers", "1", "--no-record", "--json"])
+    )
     assert JSON_KEYS <= set(d) and d["status"] == "ok" and d["points"] == 12 == d["computed"]
     assert d["workers"] == 1 and d["scheduler"] == "local" and d["recording"] is None
     assert set(d["timing"]) == {"total_s", "compute_s", "points_per_s"}
@@ -55,20 +70,22 @@ def test_sweep_after_a_run_that_finished_no_chunk(tmp_path):
     instead of asking for --resume or --force."""
     out = tmp_path / "t.parquet"
     (tmp_path / "t.parquet.parts").mkdir()
-    d = json_of(invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", out, "--workers", "1", "--no-record",
-                        "--json"]))
+    d = json_of(
+        invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", out, "--workers", "1", "--no-record", "--json"])
+    )
     assert d["status"] == "ok" and d["computed"] == 12
 
 
 def test_a_table_that_is_not_parquet_is_refused_before_a_live_viewer_is_opened(tmp_path, monkeypatch):
     """The .parquet rule is part of the one output check, so `--spawn` with `--out x.csv` starts no viewer (before,
     the viewer was spawned, or a --connect handshake failed, and only then was the table's name refused)."""
-    from trident_cli import cli
+    from trident_cli.cli import commands as cli
 
     opened: list = []
     monkeypatch.setattr(cli, "_open_live", lambda *a, **k: opened.append(a))
-    r = invoke(["sweep", scenario_file(tmp_path, SMALL), "--out", tmp_path / "t.csv", "--workers", "1", "--spawn",
-                "--json"])
+    r = invoke(
+        ["sweep", scenario_file(tmp_path, SMALL), "--out", tmp_path / "t.csv", "--workers", "1", "--spawn", "--json"]
+    )
     d = assert_failure(r, 2, "invalid_input")
     assert ".parquet" in d["message"] and opened == []
     assert not (tmp_path / "t.csv.parts").exists() and not (tmp_path / "t.csv").exists()

@@ -5,27 +5,27 @@ from __future__ import annotations
 import os
 import time
 
-
-from trident_cli import compile_notice
+from trident_cli.core import compile_notice
 
 
 def _fake_cache(tmp_path, module: str, mtime: float) -> None:
-    d = tmp_path / "trident_cli_0123"
+    package, leaf = module.rsplit(".", 1)
+    d = tmp_path / f"{package}_0123"
     d.mkdir(exist_ok=True)
-    f = d / f"{module}.some_kernel-12.py311.nbi"
+    f = d / f"{leaf}.some_kernel-12.py311.nbi"
     f.write_bytes(b"")
     os.utime(f, (mtime, mtime))
 
 
 def test_a_cache_is_cold_until_it_holds_an_index_newer_than_the_source(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    src = os.path.join(os.path.dirname(compile_notice.__file__), "_kernels.py")
-    assert compile_notice.is_cold("_kernels")
-    _fake_cache(tmp_path, "_kernels", os.path.getmtime(src) - 10.0)  # stale: the source changed since
-    assert compile_notice.is_cold("_kernels")
-    _fake_cache(tmp_path, "_kernels", time.time() + 10.0)
-    assert not compile_notice.is_cold("_kernels")
-    assert compile_notice.is_cold("_maps_kernels")  # another module's index does not count
+    src = os.path.join(os.path.dirname(os.path.dirname(compile_notice.__file__)), "dynamics", "_kernels.py")
+    assert compile_notice.is_cold("dynamics._kernels")
+    _fake_cache(tmp_path, "dynamics._kernels", os.path.getmtime(src) - 10.0)  # stale: the source changed since
+    assert compile_notice.is_cold("dynamics._kernels")
+    _fake_cache(tmp_path, "dynamics._kernels", time.time() + 10.0)
+    assert not compile_notice.is_cold("dynamics._kernels")
+    assert compile_notice.is_cold("maps._kernels")  # another module's index does not count
 
 
 def test_the_notice_is_one_line_once_and_only_with_a_hook(tmp_path, monkeypatch):
@@ -33,11 +33,11 @@ def test_the_notice_is_one_line_once_and_only_with_a_hook(tmp_path, monkeypatch)
     monkeypatch.setattr(compile_notice, "_said", False)
     lines: list[str] = []
     compile_notice.set_hook(None)
-    compile_notice.before_loading("_kernels")  # no hook: nothing, and nothing used up
+    compile_notice.before_loading("dynamics._kernels")  # no hook: nothing, and nothing used up
     try:
         compile_notice.set_hook(lines.append)
-        compile_notice.before_loading("_kernels")
-        compile_notice.before_loading("_maps_kernels")
+        compile_notice.before_loading("dynamics._kernels")
+        compile_notice.before_loading("maps._kernels")
     finally:
         compile_notice.set_hook(None)
     assert len(lines) == 1 and "\n" not in lines[0] and "compiling" in lines[0] and str(tmp_path) in lines[0]
@@ -49,9 +49,10 @@ def test_loading_a_kernel_is_counted_as_kernel_time_and_a_loaded_kernel_is_not()
 
     code = """
 import numpy as np
-from trident_cli import compile_notice, maps
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry
+from trident_cli.core import compile_notice
+from trident_cli.maps import joint_maps as maps
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry
 xi = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0.0])
 gait = Gait([0.3, -0.2, 0.1], [0.1, 0.25, -0.3], 0.17, 1.1)
 k0 = compile_notice.kernel_seconds()
@@ -71,7 +72,7 @@ print(k0, k1, k2, k3)
 def test_a_local_sweep_cluster_says_once_that_its_workers_compile_on_a_cold_cache(tmp_path, monkeypatch):
     """The local workers share this process's cache: a cold one means they compile before the first chunk, which
     the caller says before the cluster starts (a cluster named by --scheduler has its own cache: nothing said)."""
-    from trident_cli import sweep
+    from trident_cli.sweep import runner as sweep
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(compile_notice, "_said", False)

@@ -6,7 +6,7 @@ What is checked, each against the run itself rather than against the drawing cod
 * every paper figure is written in every format (png, svg, pdf), atomically;
 * the drawn data are the run's arrays: read back from the figure's artists (Line2D.get_xydata,
   Polygon.get_xy), compared with ``times``/``states``/``poincare`` and with
-  :func:`trident_cli.geometry.world_points` for the robot drawn to scale;
+  :func:`trident_cli.model.geometry.world_points` for the robot drawn to scale;
 * top views are to scale (one length unit spans as many pixels in x as in y);
 * a reduced image of every PNG is not blank;
 * without matplotlib the functions raise :class:`FiguresUnavailable` naming the extra to install.
@@ -21,16 +21,15 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
-
 from env_helpers import HANG_GUARD
 
 pytest.importorskip("matplotlib", reason='matplotlib is not installed: pip install ".[figures]"')
 
-from trident_cli import figures
-from trident_cli.gait import Gait, Kappa
-from trident_cli.geometry import PAPER_GEOMETRY, Geometry, world_points
-from trident_cli.record import RecordingData, cycle_start_times
-from trident_cli.simulate import simulate
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait, Kappa
+from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, world_points
+from trident_cli.viz import figures
+from trident_cli.viz.record import RecordingData, cycle_start_times
 
 PAPER_XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)  # eq. (26) with the eps of (14)
@@ -42,8 +41,18 @@ EXACT_HINGE = np.array([1.03, 0.28, -1.01])
 
 
 def _data(name: str, geom: Geometry, res, case: int, **kw) -> RecordingData:
-    return RecordingData(name=name, geometry=geom, case=case, times=res.t, states=res.xi, inputs=res.u,
-                         poincare=res.poincare, status=res.status, message=res.message, **kw)
+    return RecordingData(
+        name=name,
+        geometry=geom,
+        case=case,
+        times=res.t,
+        states=res.xi,
+        inputs=res.u,
+        poincare=res.poincare,
+        status=res.status,
+        message=res.message,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -129,8 +138,12 @@ def test_every_paper_figure_in_every_format(runs, tmp_path, fmt):
     assert sorted(q.name for q in (tmp_path / "out").iterdir()) == sorted(p.name for p in paths)  # no temp files
     # reproducible: the same figure gives the same file
     again = figures.save_figure(figures.draw_postures(runs["fig6_paper"]), tmp_path / f"again.{fmt}", dpi=60)
-    assert again.read_bytes() == figures.save_figure(figures.draw_postures(runs["fig6_paper"]),
-                                                     tmp_path / f"again2.{fmt}", dpi=60).read_bytes()
+    assert (
+        again.read_bytes()
+        == figures.save_figure(
+            figures.draw_postures(runs["fig6_paper"]), tmp_path / f"again2.{fmt}", dpi=60
+        ).read_bytes()
+    )
     if fmt == "svg":
         # the gids become element ids: the data series can be found in the file
         assert 'id="a-phi_12"' in (tmp_path / "out" / "fig3.svg").read_text()
@@ -138,10 +151,14 @@ def test_every_paper_figure_in_every_format(runs, tmp_path, fmt):
 
 
 def test_only_and_bad_requests(runs, tmp_path):
-    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only=["fig8", "fig5"], dpi=40)] \
-        == ["fig5.png", "fig8.png"]
-    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only="fig5, fig3", dpi=40)] \
-        == ["fig3.png", "fig5.png"]
+    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only=["fig8", "fig5"], dpi=40)] == [
+        "fig5.png",
+        "fig8.png",
+    ]
+    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only="fig5, fig3", dpi=40)] == [
+        "fig3.png",
+        "fig5.png",
+    ]
     with pytest.raises(ValueError, match="fig9"):
         figures.write_paper_figures(runs, tmp_path, "png", only=["fig9"])
     with pytest.raises(ValueError, match="no figures"):
@@ -187,8 +204,9 @@ def test_save_is_atomic(runs, tmp_path):
 
 def test_translation_draws_the_run(runs):
     cen, lit = runs["fig3"], runs["fig3_literal"]
-    fig = figures.draw_translation_columns([figures.TranslationColumn(cen, EQUILIBRIUM),
-                                            figures.TranslationColumn(lit, None, EXACT_HINGE + 1.0)])
+    fig = figures.draw_translation_columns(
+        [figures.TranslationColumn(cen, EQUILIBRIUM), figures.TranslationColumn(lit, None, EXACT_HINGE + 1.0)]
+    )
     L = _lines(fig)
     for tag, d in (("a", cen), ("b", lit)):
         n = d.geometry.n_shape
@@ -205,8 +223,13 @@ def test_translation_draws_the_run(runs):
     assert [L[f"b-exact-{h}"].get_ydata()[0] for h in range(3)] == list(EXACT_HINGE + 1.0)
     # the paper's names in the legends (mathtext), units on the axes
     labels = {t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()}
-    assert {r"$\varphi_{11}$", r"$\varphi_{32}$", r"$x$", r"$\theta_0$", r"$\varphi_{\cdot 2}^{*}$ (first order)"} \
-        <= labels
+    assert {
+        r"$\varphi_{11}$",
+        r"$\varphi_{32}$",
+        r"$x$",
+        r"$\theta_0$",
+        r"$\varphi_{\cdot 2}^{*}$ (first order)",
+    } <= labels
     ylabels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()]
     assert all("[" in y and "]" in y for y in ylabels) and len(ylabels) == 4
     assert all(ax.get_xlabel() == r"time $t$ [s]" for ax in fig.axes if ax.get_xlabel())
@@ -310,8 +333,9 @@ def test_hinges_draw_the_run(runs):
     for k in range(3, 6):
         name = f"phi_{k - 2}2"
         assert np.array_equal(L[name].get_xydata(), np.column_stack([d.times, d.states[:, k]]))
-        assert np.array_equal(L[f"distance-{name}"].get_xydata(),
-                              np.column_stack([ct, np.abs(d.poincare[:, k] + np.pi)]))
+        assert np.array_equal(
+            L[f"distance-{name}"].get_xydata(), np.column_stack([ct, np.abs(d.poincare[:, k] + np.pi)])
+        )
     assert L["reference"].get_ydata()[0] == -np.pi
     assert L["equilibrium-1"].get_ydata()[0] == -3.0
     assert fig.axes[1].get_yscale() == "log"
@@ -368,18 +392,22 @@ def test_missing_matplotlib_is_a_clear_error(runs, monkeypatch):
     for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
         monkeypatch.setitem(sys.modules, name, None)  # None in sys.modules: "import" raises ImportError
     monkeypatch.setitem(sys.modules, "matplotlib", None)
-    for call in (lambda: figures.draw_translation(runs["fig3"]), lambda: figures.draw_postures(runs["fig6_paper"]),
-                 lambda: figures.write_paper_figures(runs, "/nonexistent/never", "png")):
+    for call in (
+        lambda: figures.draw_translation(runs["fig3"]),
+        lambda: figures.draw_postures(runs["fig6_paper"]),
+        lambda: figures.write_paper_figures(runs, "/nonexistent/never", "png"),
+    ):
         with pytest.raises(figures.FiguresUnavailable, match=r"pip install 'trident\[figures\]'"):
             call()
 
 
 def test_module_imports_without_matplotlib():
     """The module itself never needs matplotlib: only drawing does (the extra stays optional)."""
-    code = ("import sys; sys.modules['matplotlib'] = None\n"
-            "import trident_cli.figures as f\n"
-            "try:\n    f._mpl()\nexcept f.FiguresUnavailable as e:\n    print('ok', e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG_GUARD,
-                         check=False)
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "import trident_cli.viz.figures as f\n"
+        "try:\n    f._mpl()\nexcept f.FiguresUnavailable as e:\n    print('ok', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG_GUARD, check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok") and "trident[figures]" in out.stdout

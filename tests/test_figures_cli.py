@@ -1,4 +1,4 @@
-"""`trident figures` and `--figure`: the command line around trident_cli.figures (the drawing itself is tested
+"""`trident figures` and `--figure`: the command line around trident_cli.viz.figures (the drawing itself is tested
 in tests/test_figures.py)."""
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ def test_figures_writes_the_asked_ones(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig5.svg"]
 
 
-@pytest.mark.parametrize("args, word", [(["--format", "bmp"], "--format"), (["--only", "fig9"], "--only"),
-                                        (["--only", ","], "--only")])
+@pytest.mark.parametrize(
+    "args, word", [(["--format", "bmp"], "--format"), (["--only", "fig9"], "--only"), (["--only", ","], "--only")]
+)
 def test_figures_bad_options(tmp_path, args, word):
     d = assert_failure(invoke(["figures", "--out-dir", tmp_path, "--json"] + args), 2, "invalid_input")
     assert word in d["message"]
@@ -33,6 +34,9 @@ def test_translate_figure_option(tmp_path):
 
 
 def test_figure_option_needs_a_known_format(tmp_path):
-    d = assert_failure(invoke(["reshape", "--cycles", "2", "--no-record", "--figure", tmp_path / "x.gif", "--json"]),
-                       2, "invalid_input")
+    d = assert_failure(
+        invoke(["reshape", "--cycles", "2", "--no-record", "--figure", tmp_path / "x.gif", "--json"]),
+        2,
+        "invalid_input",
+    )
     assert "--figure" in d["message"] and d.get("cycles") is None  # refused before anything ran

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from trident_cli import gait as gm
-from trident_cli import kinematics as K
-from trident_cli import lie
-from trident_cli import simulate as S
-from trident_cli.gait import Gait, Kappa
+from trident_cli.dynamics import simulate as S
+from trident_cli.model import gait as gm
+from trident_cli.model import kinematics as K
+from trident_cli.model import lie
+from trident_cli.model.gait import Gait, Kappa
 
 
 def test_input_is_eq_11_and_14(rng):
@@ -45,8 +45,14 @@ def test_integral_by_quadrature(rng):
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"epsilon": -0.1}, {"epsilon": float("nan")}, {"omega": 0.0}, {"omega": -1.0}, {"K1": [1.0, 2.0]},
-     {"K2": [0.0, float("inf"), 0.0]}],
+    [
+        {"epsilon": -0.1},
+        {"epsilon": float("nan")},
+        {"omega": 0.0},
+        {"omega": -1.0},
+        {"K1": [1.0, 2.0]},
+        {"K2": [0.0, float("inf"), 0.0]},
+    ],
 )
 def test_gait_validation(kwargs):
     args = {"K1": [1.0, 0.0, 0.0], "K2": [0.0, 1.0, 0.0], "epsilon": 0.1, "omega": 1.0} | kwargs

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import geometry as G
-from trident_cli.geometry import Geometry
+from trident_cli.model import geometry as G
+from trident_cli.model.geometry import Geometry
 
 
 def _angle(v):
@@ -76,8 +76,7 @@ def test_links_wheels_and_angles_at_random_postures(any_geom, rng):
         seg = np.diff(J, axis=1)  # (3, N, 2)
         np.testing.assert_allclose(np.linalg.norm(seg, axis=-1), g.link_length, rtol=1e-13)
         np.testing.assert_allclose(np.linalg.norm(W - J[:, :-1], axis=-1), g.wheel_offset, rtol=1e-13)
-        np.testing.assert_allclose(np.linalg.norm(J[:, 1:] - W, axis=-1), g.link_length - g.wheel_offset,
-                                   atol=1e-13)
+        np.testing.assert_allclose(np.linalg.norm(J[:, 1:] - W, axis=-1), g.link_length - g.wheel_offset, atol=1e-13)
         ang = _angle(seg)
         np.testing.assert_allclose(_wrap(ang - pts["headings"]), 0.0, atol=1e-13)
         ba = G.branch_angles(g, phi)
@@ -99,10 +98,12 @@ def test_world_points_is_a_rigid_motion(any_geom, rng):
     db = np.linalg.norm(b[:, None] - b[None], axis=-1)
     dw = np.linalg.norm(w[:, None] - w[None], axis=-1)
     np.testing.assert_allclose(dw, db, atol=1e-12)
+
     # a proper rotation (no mirror): the signed area of the triangle is kept
     def area(v):
         a, b = v[1] - v[0], v[2] - v[0]
         return a[0] * b[1] - a[1] * b[0]
+
     np.testing.assert_allclose(area(world["vertices"]), area(body["vertices"]), rtol=1e-12)
     # vertex 2 lies at heading theta0 from the centre, at distance body_radius
     d = world["vertices"][1] - world["centre"]

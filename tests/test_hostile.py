@@ -32,12 +32,12 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from env_helpers import HANG_GUARD
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from env_helpers import HANG_GUARD
-from trident_cli.cli import app
+from trident_cli.cli.commands import app
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -101,8 +101,9 @@ def check(result, args: list) -> dict | None:
     args = [str(a) for a in args]
     out, err = result.stdout, result.stderr
     where = f"args {args!r}: exit {result.exit_code}; stderr {err[-600:]!r}; stdout {out[:300]!r}"
-    assert result.exception is None or isinstance(result.exception, SystemExit), \
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
         f"uncaught {type(result.exception).__name__}: {result.exception} ({where})"
+    )
     assert "Traceback" not in out and "Traceback" not in err, where
     assert result.exit_code in ALLOWED_EXIT, where
     assert len(err) <= MAX_MESSAGE and not DIGITS.search(err), where
@@ -138,26 +139,47 @@ def scenario(tmp: Path, text: str | bytes, name: str = "case.toml") -> Path:
 
 #: (id, scenario text, command, options).  Options always keep runs short (--cycles) or off disk.
 LISTED = [
-    ("angle_330_parentheses", '[initial]\nshape = ["' + "(" * 330 + "1" + ")" * 330 + '", 0, 0, 0, 0, 0]\n' + GAIT,
-     "translate", ["--no-record", "--cycles", "1"]),
+    (
+        "angle_330_parentheses",
+        '[initial]\nshape = ["' + "(" * 330 + "1" + ")" * 330 + '", 0, 0, 0, 0, 0]\n' + GAIT,
+        "translate",
+        ["--no-record", "--cycles", "1"],
+    ),
     ("angle_330_minus_signs", '[initial]\nshape = ["' + "-" * 330 + '1", 0, 0, 0, 0, 0]\n' + GAIT, "analyze", []),
-    ("angle_33_levels", '[initial]\nshape = ["' + "(" * 33 + "1" + ")" * 33 + '", 0, 0, 0, 0, 0]\n' + GAIT,
-     "analyze", []),
+    (
+        "angle_33_levels",
+        '[initial]\nshape = ["' + "(" * 33 + "1" + ")" * 33 + '", 0, 0, 0, 0, 0]\n' + GAIT,
+        "analyze",
+        [],
+    ),
     ("toml_600_nested_arrays", "x = " + "[" * 600 + "]" * 600 + "\n" + GAIT, "translate", ["--no-record"]),
     ("toml_600_nested_inline_tables", "x = " + "{a = " * 600 + "1" + "}" * 600 + "\n" + GAIT, "analyze", []),
     ("toml_20_nested_arrays", "[initial]\nshape = " + "[" * 20 + "]" * 20 + "\n" + GAIT, "analyze", []),
-    ("designed_gait_singular_in_the_first_cycle", "[gait]\nepsilon = 0.1\ncycles = 3\n[translate]\ndirection = [3, 0]\n",
-     "translate", ["--no-record"]),
+    (
+        "designed_gait_singular_in_the_first_cycle",
+        "[gait]\nepsilon = 0.1\ncycles = 3\n[translate]\ndirection = [3, 0]\n",
+        "translate",
+        ["--no-record"],
+    ),
     ("link_length_1000", "[robot]\nlink_length = 1000\n" + GAIT, "translate", ["--no-record", "--cycles", "3"]),
     ("link_length_1000_analyze", "[robot]\nlink_length = 1000\n" + GAIT, "analyze", []),
     ("wheel_offset_1e-9", "[robot]\nwheel_offset = 1e-9\n" + GAIT, "translate", ["--no-record", "--cycles", "3"]),
     ("body_radius_1e-6", "[robot]\nbody_radius = 1e-6\n" + GAIT, "analyze", []),
     ("K_1e300_analyze", "[gait]\nK1 = [0, -6.9e299, 0]\nK2 = [4.9e299, 0, 4.9e299]\n", "analyze", []),
-    ("K_1e300_translate", "[gait]\nK1 = [0, -6.9e299, 0]\nK2 = [4.9e299, 0, 4.9e299]\n", "translate",
-     ["--no-record", "--cycles", "3"]),
+    (
+        "K_1e300_translate",
+        "[gait]\nK1 = [0, -6.9e299, 0]\nK2 = [4.9e299, 0, 4.9e299]\n",
+        "translate",
+        ["--no-record", "--cycles", "3"],
+    ),
     ("K_loop_too_large", "[gait]\nK1 = [0, -69, 0]\nK2 = [49, 0, 49]\n", "translate", ["--no-record", "--cycles", "1"]),
     ("kappa_1e300", "[gait.kappa]\nk12 = 1e300\n", "analyze", []),
-    ("shape_1e300", "[initial]\nshape = [1e300, 0, 0, 0, 0, 0]\n" + GAIT, "translate", ["--no-record", "--cycles", "1"]),
+    (
+        "shape_1e300",
+        "[initial]\nshape = [1e300, 0, 0, 0, 0, 0]\n" + GAIT,
+        "translate",
+        ["--no-record", "--cycles", "1"],
+    ),
     ("goal_1e300", "[translate]\ngoal = [1e300, 0]\n", "translate", ["--no-record", "--cycles", "1"]),
     ("direction_1e3", "[gait]\ncycles = 2\n[translate]\ndirection = [1000, 0]\n", "translate", ["--no-record"]),
     ("integer_of_5000_digits", GAIT + "epsilon = " + "9" * 5000 + "\n", "analyze", []),
@@ -174,17 +196,34 @@ LISTED = [
     ("empty_file", "", "reshape", ["--no-record"]),
     ("omega_tiny", GAIT + "omega = 1e-300\n", "translate", ["--no-record", "--cycles", "1"]),
     ("epsilon_tiny", GAIT + "epsilon = 1e-300\n", "translate", ["--no-record", "--cycles", "1"]),
-    ("threshold_huge", "[robot]\nsingularity_threshold = 1e300\n" + GAIT, "translate", ["--no-record", "--cycles", "1"]),
-    ("tolerance_tiny_goal", "[gait]\ncycles = 2\n[translate]\ngoal = [0.01, 0]\ntolerance = 1e-300\n", "translate",
-     ["--no-record"]),
+    (
+        "threshold_huge",
+        "[robot]\nsingularity_threshold = 1e300\n" + GAIT,
+        "translate",
+        ["--no-record", "--cycles", "1"],
+    ),
+    (
+        "tolerance_tiny_goal",
+        "[gait]\ncycles = 2\n[translate]\ngoal = [0.01, 0]\ntolerance = 1e-300\n",
+        "translate",
+        ["--no-record"],
+    ),
 ]
 # the exact reshape of the paper's problem on a robot with link_length = 1000 (a valid robot)
 _EXACT = SHIPPED["reshape_exact.toml"]
 LISTED += [
-    ("link_length_1000_exact_reshape", _EXACT.replace("[initial]", "[robot]\nlink_length = 1000\n\n[initial]", 1),
-     "reshape", ["--no-record", "--cycles", "3"]),
-    ("wheel_offset_0.02_exact_reshape", _EXACT.replace("[initial]", "[robot]\nwheel_offset = 0.02\n\n[initial]", 1),
-     "reshape", ["--no-record", "--cycles", "3"]),
+    (
+        "link_length_1000_exact_reshape",
+        _EXACT.replace("[initial]", "[robot]\nlink_length = 1000\n\n[initial]", 1),
+        "reshape",
+        ["--no-record", "--cycles", "3"],
+    ),
+    (
+        "wheel_offset_0.02_exact_reshape",
+        _EXACT.replace("[initial]", "[robot]\nwheel_offset = 0.02\n\n[initial]", 1),
+        "reshape",
+        ["--no-record", "--cycles", "3"],
+    ),
 ]
 
 
@@ -197,8 +236,19 @@ def test_listed_hostile_scenarios(tmp_path, text, command, options, json_mode):
 
 
 #: --cycles values: the parser's errors, the bounds, and the huge counts that asked for gigabytes.
-CYCLES = ["abc", "1.5", "", "-1", "0", "1e3", "0x10", "99999999999999999999999999999", "1000001", "1000000000",
-          "100000000"]
+CYCLES = [
+    "abc",
+    "1.5",
+    "",
+    "-1",
+    "0",
+    "1e3",
+    "0x10",
+    "99999999999999999999999999999",
+    "1000001",
+    "1000000000",
+    "100000000",
+]
 
 
 @pytest.mark.parametrize("json_mode", [True, False], ids=["json", "text"])
@@ -212,13 +262,15 @@ def test_hostile_cycles_option(tmp_path, value, json_mode):
 
 
 ARGUMENT_ERRORS = [
-    (command, extra) for command in ("translate", "reshape", "analyze")
+    (command, extra)
+    for command in ("translate", "reshape", "analyze")
     for extra in (["--bogus"], ["--cycles"], ["--out"], ["more-arguments"])
 ] + [("analyze", ["--cycles", "3"]), ("analyze", ["--no-record"])]
 
 
-@pytest.mark.parametrize("command, extra", ARGUMENT_ERRORS,
-                         ids=[f"{c}_{'_'.join(e).strip('-')}" for c, e in ARGUMENT_ERRORS])
+@pytest.mark.parametrize(
+    "command, extra", ARGUMENT_ERRORS, ids=[f"{c}_{'_'.join(e).strip('-')}" for c, e in ARGUMENT_ERRORS]
+)
 def test_argument_errors_print_json(tmp_path, command, extra):
     """Errors that the argument parser catches, before the command runs: still one JSON object."""
     p = scenario(tmp_path, 'name = "a"\n' + GAIT)
@@ -294,9 +346,13 @@ def test_a_file_that_names_its_mode_is_still_refused_by_the_other_command(tmp_pa
 #: not look): run in a real process, stdout must still be exactly one JSON object.
 SUBPROCESS = {
     "exact_reshape_link_length_1000": (
-        _EXACT.replace("[initial]", "[robot]\nlink_length = 1000\n\n[initial]", 1), "reshape"),
+        _EXACT.replace("[initial]", "[robot]\nlink_length = 1000\n\n[initial]", 1),
+        "reshape",
+    ),
     "designed_gait_singular_in_the_first_cycle": (
-        "[gait]\nepsilon = 0.1\ncycles = 3\n[translate]\ndirection = [3, 0]\n", "translate"),
+        "[gait]\nepsilon = 0.1\ncycles = 3\n[translate]\ndirection = [3, 0]\n",
+        "translate",
+    ),
 }
 
 
@@ -304,9 +360,15 @@ SUBPROCESS = {
 def test_stdout_is_one_json_object_in_a_real_process(tmp_path, name):
     text, command = SUBPROCESS[name]
     p = scenario(tmp_path, text)
-    code = "import sys; from trident_cli.cli import app; sys.argv[0] = 'trident'; app()"
-    proc = subprocess.run([sys.executable, "-c", code, command, str(p), "--json", "--no-record", "--cycles", "3"],
-                          check=False, capture_output=True, text=True, timeout=HANG_GUARD, cwd=tmp_path)
+    code = "import sys; from trident_cli.cli.commands import app; sys.argv[0] = 'trident'; app()"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, command, str(p), "--json", "--no-record", "--cycles", "3"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD,
+        cwd=tmp_path,
+    )
     where = f"exit {proc.returncode}; stdout {proc.stdout[:400]!r}; stderr {proc.stderr[-400:]!r}"
     assert proc.returncode in ALLOWED_EXIT, where
     assert "Traceback" not in proc.stderr, where
@@ -377,12 +439,20 @@ numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([1e300, -1e300, 1e-300, 5e-324, 1e3, 1e-3, 1e-9, 1e6, 0.0, -0.0, math.pi, 3.0]),
 )
-leaves = st.one_of(numbers, angle_strings, st.booleans(), st.text(max_size=30),
-                   st.sampled_from(["translate", "reshape", "paper", "exact", ""]))
-values = st.recursive(leaves, lambda inner: st.one_of(st.lists(inner, max_size=7),
-                                                      st.dictionaries(st.sampled_from(["k12", "k23", "k31", "x"]),
-                                                                      inner, max_size=3)),
-                      max_leaves=12)
+leaves = st.one_of(
+    numbers,
+    angle_strings,
+    st.booleans(),
+    st.text(max_size=30),
+    st.sampled_from(["translate", "reshape", "paper", "exact", ""]),
+)
+values = st.recursive(
+    leaves,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=7), st.dictionaries(st.sampled_from(["k12", "k23", "k31", "x"]), inner, max_size=3)
+    ),
+    max_leaves=12,
+)
 
 
 FACTORS = [0.0, -1.0, 0.5, 0.9, 1.1, 2.0, 10.0, 1e3, 1e-3, 1e6, 1e-9]
@@ -486,9 +556,15 @@ def invocations(draw, tmp: Path) -> list:
     return args
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, database=None, print_blob=True,
-          phases=[Phase.explicit, Phase.generate],  # no shrinking: a hostile run may take seconds per try
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    print_blob=True,
+    phases=[Phase.explicit, Phase.generate],  # no shrinking: a hostile run may take seconds per try
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+)
 @given(data=st.data())
 def test_property_random_documents_and_options(data):
     with tempfile.TemporaryDirectory() as d:

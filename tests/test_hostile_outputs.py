@@ -38,10 +38,9 @@ from pathlib import Path
 import dask.config  # noqa: F401 - Dask reads DASK_* once, at its first import: here, before a test sets any
 import distributed  # noqa: F401
 import pytest
+from cli_helpers import assert_failure, invoke, json_of
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
-
-from cli_helpers import assert_failure, invoke, json_of
 
 GAIT = "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n"
 SCEN = 'name = "o"\n' + GAIT
@@ -56,7 +55,7 @@ SWEEP = textwrap.dedent("""\
     [sweep.axes]
     "gait.kappa" = { sphere = 12, norm = 0.478 }
     """)
-#: Bytes the temporary name adds: "." + name + "." + 32 hex + ".tmp" (trident_cli.outputs.TMP_EXTRA, counted
+#: Bytes the temporary name adds: "." + name + "." + 32 hex + ".tmp" (trident_cli.app.outputs.TMP_EXTRA, counted
 #: here again from the pattern the writers use).
 TMP_EXTRA = len(".") + len(".") + 32 + len(".tmp")
 ALLOWED_EXIT = {0, 1, 2, 3}
@@ -166,8 +165,9 @@ def test_figure_onto_the_recording_is_refused(tmp_path, how):
 
 def test_a_refused_output_leaves_no_folder_made_for_another(tmp_path):
     scen = _write(tmp_path / "scen.png", SCEN)
-    r = invoke(["translate", scen, "--out", tmp_path / "new" / "deeper" / "x.rrd", "--figure", scen, "--cycles", "1",
-                "--json"])
+    r = invoke(
+        ["translate", scen, "--out", tmp_path / "new" / "deeper" / "x.rrd", "--figure", scen, "--cycles", "1", "--json"]
+    )
     _refused_before_the_run(r, "--figure")
     assert not (tmp_path / "new").exists()
 
@@ -220,8 +220,13 @@ TARGETS = {
     "sweep_atlas": lambda d, n: ["sweep", d / "sweep.toml", "--out", n.with_suffix(".parquet"), "--workers", "1"],
     "figures_later_target": lambda d, n: ["figures", "--out-dir", n.parent, "--only", "fig3,fig4"],
 }
-NODE_NAME = {"translate_out": "n.rrd", "reshape_figure": "n.png", "sweep_table": "n.parquet", "sweep_atlas": "n.rrd",
-             "figures_later_target": "fig4.png"}
+NODE_NAME = {
+    "translate_out": "n.rrd",
+    "reshape_figure": "n.png",
+    "sweep_table": "n.parquet",
+    "sweep_atlas": "n.rrd",
+    "figures_later_target": "fig4.png",
+}
 
 
 @pytest.mark.parametrize("kind", NODES)
@@ -244,9 +249,9 @@ def test_non_regular_outputs_are_refused_and_kept(tmp_path, target, kind):
 @pytest.mark.parametrize("kind", ["fifo", "directory"])
 @pytest.mark.parametrize("which", ["table", "atlas"])
 def test_the_library_sweep_takes_the_same_route(tmp_path, kind, which):
-    """trident_cli.sweep.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
-    from trident_cli.scenario import ScenarioError
-    from trident_cli.sweep import run_sweep
+    """trident_cli.sweep.runner.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
+    from trident_cli.app.scenario import ScenarioError
+    from trident_cli.sweep.runner import run_sweep
 
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
     node = tmp_path / ("t.parquet" if which == "table" else "t.rrd")
@@ -269,10 +274,12 @@ BAD = os.fsdecode(b"bad\xff\xfe")
 def test_names_that_are_not_utf8_are_refused(tmp_path, target):
     scen = _write(tmp_path / "scen.toml", SCEN)
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
-    args = {"translate_out": ["translate", scen, "--out", tmp_path / f"{BAD}.rrd", "--cycles", "1"],
-            "figure": ["translate", scen, "--no-record", "--figure", tmp_path / f"{BAD}.png", "--cycles", "1"],
-            "sweep_table": ["sweep", sweep, "--out", tmp_path / f"{BAD}.parquet", "--workers", "1"],
-            "figures_out_dir": ["figures", "--out-dir", tmp_path / BAD, "--only", "fig5"]}[target]
+    args = {
+        "translate_out": ["translate", scen, "--out", tmp_path / f"{BAD}.rrd", "--cycles", "1"],
+        "figure": ["translate", scen, "--no-record", "--figure", tmp_path / f"{BAD}.png", "--cycles", "1"],
+        "sweep_table": ["sweep", sweep, "--out", tmp_path / f"{BAD}.parquet", "--workers", "1"],
+        "figures_out_dir": ["figures", "--out-dir", tmp_path / BAD, "--only", "fig5"],
+    }[target]
     r = invoke([*args, "--json"])
     d = _refused_before_the_run(r, "UTF-8")
     assert "\\xff" in d["message"], "the bad bytes are shown, escaped"
@@ -325,10 +332,12 @@ def test_a_read_only_folder_is_refused_before_the_run(tmp_path):
     scen = _write(tmp_path / "in.toml", SCEN)
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
     with tmpfs(tmp_path / "ro", ro=True) as ro:
-        for args in (["translate", scen, "--out", ro / "x.rrd", "--cycles", "1"],
-                     ["translate", scen, "--no-record", "--figure", ro / "x.svg", "--cycles", "1"],
-                     ["sweep", sweep, "--out", ro / "t.parquet", "--workers", "1"],
-                     ["figures", "--out-dir", ro, "--only", "fig5"]):
+        for args in (
+            ["translate", scen, "--out", ro / "x.rrd", "--cycles", "1"],
+            ["translate", scen, "--no-record", "--figure", ro / "x.svg", "--cycles", "1"],
+            ["sweep", sweep, "--out", ro / "t.parquet", "--workers", "1"],
+            ["figures", "--out-dir", ro, "--only", "fig5"],
+        ):
             _refused_before_the_run(invoke([*args, "--json"]), "Read-only file system")
         assert os.listdir(ro) == []
 
@@ -368,15 +377,16 @@ def test_figure_on_a_full_disk_keeps_the_recording_and_the_old_figure(tmp_path):
 # ---------------------------------------------------------------------------------------------
 # stdout (real processes: the console script's own streams)
 
-_MAIN = "import sys; from trident_cli.cli import main; sys.argv[0] = 'trident'; main()"
+_MAIN = "import sys; from trident_cli.cli.commands import main; sys.argv[0] = 'trident'; main()"
 
 
 def _trident(args, cwd, env=None, **kw) -> subprocess.CompletedProcess:
     """A real process of the console script; ``env``: variables to set (None: to unset)."""
     e = {k: v for k, v in os.environ.items() if k not in (env or {})}
     e.update({k: v for k, v in (env or {}).items() if v is not None})
-    return subprocess.run([sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd, env=e, check=False,
-                          timeout=600, **kw)
+    return subprocess.run(
+        [sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd, env=e, check=False, timeout=600, **kw
+    )
 
 
 @pytest.mark.parametrize("json_mode", [False, True], ids=["text", "json"])
@@ -384,8 +394,13 @@ def test_stdout_on_a_full_device_is_exit_2_and_keeps_the_recording(tmp_path, jso
     scen = _write(tmp_path / "in.toml", SCEN)
     rec = tmp_path / "run.rrd"
     with open("/dev/full", "w") as full:
-        p = _trident(["translate", scen, "--out", rec, "--cycles", "1"] + (["--json"] if json_mode else []),
-                     tmp_path, stdout=full, stderr=subprocess.PIPE, text=True)
+        p = _trident(
+            ["translate", scen, "--out", rec, "--cycles", "1"] + (["--json"] if json_mode else []),
+            tmp_path,
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("trident: ") and "Traceback" not in p.stderr, p.stderr
@@ -401,8 +416,12 @@ def test_a_reader_that_left_ends_quietly_with_141(tmp_path, command, json_mode):
     scen = _write(tmp_path / "in.toml", SCEN)
     rec = tmp_path / "run.rrd"
     args = [command, scen] + (["--out", rec, "--cycles", "1"] if command == "translate" else [])
-    p = subprocess.Popen([sys.executable, "-c", _MAIN, *map(str, args)] + (["--json"] if json_mode else []),
-                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [sys.executable, "-c", _MAIN, *map(str, args)] + (["--json"] if json_mode else []),
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     p.stdout.close()  # the reader left
     err = p.stderr.read().decode()
     code = p.wait(timeout=600)
@@ -428,15 +447,30 @@ def test_an_output_that_is_stdout_is_refused(tmp_path, command):
 def test_a_closed_stdout_is_refused_before_the_run(tmp_path):
     scen = _write(tmp_path / "in.toml", SCEN)
     rec = tmp_path / "run.rrd"
-    p = subprocess.run(["sh", "-c", f'exec "$0" -c "$1" translate "$2" --out "$3" --cycles 1 >&-', sys.executable,
-                        _MAIN, str(scen), str(rec)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [
+            "sh",
+            "-c",
+            'exec "$0" -c "$1" translate "$2" --out "$3" --cycles 1 >&-',
+            sys.executable,
+            _MAIN,
+            str(scen),
+            str(rec),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 2 and "stdout is closed" in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not rec.exists(), "a run with nowhere to report was started"
 
 
-ENCODINGS = {"ascii": {"PYTHONIOENCODING": "ascii"}, "latin1": {"PYTHONIOENCODING": "latin-1"},
-             "c_locale": {"LANG": "C", "LC_ALL": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0",
-                          "PYTHONIOENCODING": None}}
+ENCODINGS = {
+    "ascii": {"PYTHONIOENCODING": "ascii"},
+    "latin1": {"PYTHONIOENCODING": "latin-1"},
+    "c_locale": {"LANG": "C", "LC_ALL": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0", "PYTHONIOENCODING": None},
+}
 
 
 @pytest.mark.parametrize("enc", sorted(ENCODINGS))
@@ -458,7 +492,7 @@ def test_json_on_an_ascii_stdout_is_one_object(tmp_path):
 
 def test_transliteration_of_what_ascii_cannot_take():
     """The stand-ins: a table for trident's symbols, NFKD for accents and superscripts, escapes otherwise."""
-    import trident_cli.streams as s
+    import trident_cli.cli.streams as s
 
     assert "Δκ é² φ—😀".encode("ascii", s.ERRORS) == b"Dkappa e2 phi--\\U0001f600"
     assert "ω≤π".encode("latin-1", s.ERRORS) == b"omega<=pi"
@@ -470,9 +504,12 @@ def test_transliteration_of_what_ascii_cannot_take():
 
 #: (variable, value, command): each must be refused by name, exit 2, before anything runs.
 BAD_ENV = [
-    ("NUMBA_NUM_THREADS", "0", "translate"), ("NUMBA_NUM_THREADS", "-3", "analyze"),
-    ("NUMBA_NUM_THREADS", "banana", "reshape"), ("NUMBA_NUM_THREADS", "", "sweep"),
-    ("NUMBA_THREADING_LAYER", "banana", "analyze"), ("NUMBA_CACHE_DIR", "FILE", "translate"),
+    ("NUMBA_NUM_THREADS", "0", "translate"),
+    ("NUMBA_NUM_THREADS", "-3", "analyze"),
+    ("NUMBA_NUM_THREADS", "banana", "reshape"),
+    ("NUMBA_NUM_THREADS", "", "sweep"),
+    ("NUMBA_THREADING_LAYER", "banana", "analyze"),
+    ("NUMBA_CACHE_DIR", "FILE", "translate"),
     ("NUMBA_CACHE_DIR", "/proc/nope", "analyze"),
     ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", "sweep"),
     ("DASK_DISTRIBUTED__WORKER__MEMORY__SPILL", "2", "sweep"),
@@ -480,24 +517,32 @@ BAD_ENV = [
     ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "banana", "sweep"),
     ("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "many", "sweep"),
     ("DASK_DISTRIBUTED__WORKER", "banana", "sweep"),
-    ("DASK_TEMPORARY_DIRECTORY", "FILE", "sweep"), ("DASK_TEMPORARY_DIRECTORY", "/proc/nope", "sweep"),
-    ("TMPDIR", "MISSING", "sweep"), ("TMPDIR", "FILE", "figures"),
-    ("MPLBACKEND", "banana", "figures"), ("MPLBACKEND", "banana", "translate_figure"),
-    ("RERUN", "off", "translate_record"), ("RERUN", "FALSE", "translate_record"), ("RERUN", "0", "sweep_atlas"),
+    ("DASK_TEMPORARY_DIRECTORY", "FILE", "sweep"),
+    ("DASK_TEMPORARY_DIRECTORY", "/proc/nope", "sweep"),
+    ("TMPDIR", "MISSING", "sweep"),
+    ("TMPDIR", "FILE", "figures"),
+    ("MPLBACKEND", "banana", "figures"),
+    ("MPLBACKEND", "banana", "translate_figure"),
+    ("RERUN", "off", "translate_record"),
+    ("RERUN", "FALSE", "translate_record"),
+    ("RERUN", "0", "sweep_atlas"),
 ]
 
 
 def _command(tmp_path: Path, command: str) -> list:
     scen = _write(tmp_path / "in.toml", SCEN)
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
-    return {"translate": ["translate", scen, "--no-record", "--cycles", "1"],
-            "reshape": ["reshape", scen, "--no-record", "--cycles", "1"], "analyze": ["analyze", scen],
-            "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record"],
-            "figures": ["figures", "--out-dir", tmp_path / "figs", "--only", "fig5"],
-            "translate_figure": ["translate", scen, "--no-record", "--cycles", "1", "--figure", tmp_path / "f.png"],
-            "translate_record": ["translate", scen, "--out", tmp_path / "r.rrd", "--cycles", "1"],
-            "sweep_atlas": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
-            "version": ["version"]}[command]
+    return {
+        "translate": ["translate", scen, "--no-record", "--cycles", "1"],
+        "reshape": ["reshape", scen, "--no-record", "--cycles", "1"],
+        "analyze": ["analyze", scen],
+        "sweep": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record"],
+        "figures": ["figures", "--out-dir", tmp_path / "figs", "--only", "fig5"],
+        "translate_figure": ["translate", scen, "--no-record", "--cycles", "1", "--figure", tmp_path / "f.png"],
+        "translate_record": ["translate", scen, "--out", tmp_path / "r.rrd", "--cycles", "1"],
+        "sweep_atlas": ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1"],
+        "version": ["version"],
+    }[command]
 
 
 def _env_value(tmp_path: Path, value: str) -> str:
@@ -517,30 +562,46 @@ def test_bad_environment_variables_are_refused_by_name(tmp_path, monkeypatch, na
 def test_a_read_only_dask_temporary_directory_is_refused(tmp_path, monkeypatch):
     with tmpfs(tmp_path / "ro", ro=True) as ro:
         monkeypatch.setenv("DASK_TEMPORARY_DIRECTORY", str(ro))
-        _refused_before_the_run(invoke([*_command(tmp_path, "sweep"), "--json"]), "DASK_TEMPORARY_DIRECTORY",
-                                "Read-only file system")
+        _refused_before_the_run(
+            invoke([*_command(tmp_path, "sweep"), "--json"]), "DASK_TEMPORARY_DIRECTORY", "Read-only file system"
+        )
 
 
-@pytest.mark.parametrize("name, value, command", [
-    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", "translate"), ("MPLBACKEND", "banana", "analyze"),
-    ("TMPDIR", "MISSING", "translate"), ("NUMBA_NUM_THREADS", "0", "version"), ("RERUN", "off", "translate"),
-])
+@pytest.mark.parametrize(
+    "name, value, command",
+    [
+        ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", "translate"),
+        ("MPLBACKEND", "banana", "analyze"),
+        ("TMPDIR", "MISSING", "translate"),
+        ("NUMBA_NUM_THREADS", "0", "version"),
+        ("RERUN", "off", "translate"),
+    ],
+)
 def test_variables_a_command_does_not_use_are_not_its_business(tmp_path, monkeypatch, name, value, command):
     monkeypatch.setenv(name, _env_value(tmp_path, value))
     r = invoke(_command(tmp_path, command) + (["--json"] if command != "version" else []))
     assert r.exit_code == 0, r.output
 
 
-@pytest.mark.parametrize("name, value", [
-    ("DASK_DISTRIBUTED__WORKER__MEMORY__MAX_SPILL", "8GB"), ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "False"),
-    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.5"), ("DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL", "10 minutes"),
-    ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "60"), ("DASK_SOMETHING_DASK_DOES_NOT_KNOW", "x"),
-    ("NUMBA_NUM_THREADS", "2"), ("NUMBA_THREADING_LAYER", "workqueue"), ("TMPDIR", "DIR"), ("MPLBACKEND", "svg"),
-    ("TMPDIR", ""),  # empty is unset, to Python (tempfile) and POSIX alike
-])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("DASK_DISTRIBUTED__WORKER__MEMORY__MAX_SPILL", "8GB"),
+        ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "False"),
+        ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.5"),
+        ("DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL", "10 minutes"),
+        ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "60"),
+        ("DASK_SOMETHING_DASK_DOES_NOT_KNOW", "x"),
+        ("NUMBA_NUM_THREADS", "2"),
+        ("NUMBA_THREADING_LAYER", "workqueue"),
+        ("TMPDIR", "DIR"),
+        ("MPLBACKEND", "svg"),
+        ("TMPDIR", ""),  # empty is unset, to Python (tempfile) and POSIX alike
+    ],
+)
 def test_good_values_pass_the_environment_check(tmp_path, monkeypatch, name, value):
     """What Dask, numba and matplotlib accept (their own documented values) is accepted here too."""
-    from trident_cli import environment
+    from trident_cli.app import environment
 
     monkeypatch.setenv(name, str(tmp_path) if value == "DIR" else value)
     environment.check(*environment.USES)
@@ -552,16 +613,22 @@ def test_a_malformed_dask_config_file_is_refused(tmp_path):
     cfg.mkdir()
     _write(cfg / "x.yaml", "distributed:\n  worker: [unclosed\n")
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
-    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--json"], tmp_path,
-                 env={"DASK_CONFIG": str(cfg)}, capture_output=True, text=True)
+    p = _trident(
+        ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--json"],
+        tmp_path,
+        env={"DASK_CONFIG": str(cfg)},
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     d = json.loads(p.stdout)
     assert "DASK_CONFIG" in d["message"] and "x.yaml" in d["message"]
     assert not (tmp_path / "t.parquet.parts").exists()
 
 
-@pytest.mark.parametrize("name, value", [("NUMBA_NUM_THREADS", "0"), ("NUMBA_OPT", "banana"),
-                                         ("NUMBA_DISABLE_JIT", "banana")])
+@pytest.mark.parametrize(
+    "name, value", [("NUMBA_NUM_THREADS", "0"), ("NUMBA_OPT", "banana"), ("NUMBA_DISABLE_JIT", "banana")]
+)
 def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
     """Where numba is imported for the first time: its own refusals and its parse warnings become exit 2."""
     p = _trident(["analyze", "--json"], tmp_path, env={name: value}, capture_output=True, text=True)
@@ -575,19 +642,60 @@ def test_numba_variables_in_a_fresh_process(tmp_path, name, value):
 
 
 #: How an output path is made; those in REFUSED must give exit 2.
-OUT_KINDS = ["new", "new_in_new_folder", "existing_file", "same_as_input", "symlink_to_input", "hardlink_to_input",
-             "symlink_to_new", "fifo", "directory", "socket", "symlink_to_directory", "too_long", "just_fits",
-             "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output", "read_only"]
-REFUSED = {"read_only", "full_disk", "same_as_input", "symlink_to_input", "hardlink_to_input", "fifo", "directory", "socket",
-           "symlink_to_directory", "too_long", "bad_bytes", "missing_folder", "under_a_file", "same_as_other_output"}
+OUT_KINDS = [
+    "new",
+    "new_in_new_folder",
+    "existing_file",
+    "same_as_input",
+    "symlink_to_input",
+    "hardlink_to_input",
+    "symlink_to_new",
+    "fifo",
+    "directory",
+    "socket",
+    "symlink_to_directory",
+    "too_long",
+    "just_fits",
+    "bad_bytes",
+    "missing_folder",
+    "under_a_file",
+    "same_as_other_output",
+    "read_only",
+]
+REFUSED = {
+    "read_only",
+    "full_disk",
+    "same_as_input",
+    "symlink_to_input",
+    "hardlink_to_input",
+    "fifo",
+    "directory",
+    "socket",
+    "symlink_to_directory",
+    "too_long",
+    "bad_bytes",
+    "missing_folder",
+    "under_a_file",
+    "same_as_other_output",
+}
 #: (variable, value, whether the value is bad); a bad one refuses every command that computes.
-ENV_CHOICES = [("NUMBA_NUM_THREADS", "1", False), ("NUMBA_NUM_THREADS", "0", True), ("NUMBA_NUM_THREADS", "x", True),
-               ("NUMBA_THREADING_LAYER", "workqueue", False), ("NUMBA_THREADING_LAYER", "banana", True),
-               ("NUMBA_CACHE_DIR", "FILE", True)]
+ENV_CHOICES = [
+    ("NUMBA_NUM_THREADS", "1", False),
+    ("NUMBA_NUM_THREADS", "0", True),
+    ("NUMBA_NUM_THREADS", "x", True),
+    ("NUMBA_THREADING_LAYER", "workqueue", False),
+    ("NUMBA_THREADING_LAYER", "banana", True),
+    ("NUMBA_CACHE_DIR", "FILE", True),
+]
 FIG_ENV = [("MPLBACKEND", "agg", False), ("MPLBACKEND", "banana", True)]
-SWEEP_ENV = [("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.6", False),
-             ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", True), ("DASK_TEMPORARY_DIRECTORY", "DIR", False),
-             ("DASK_TEMPORARY_DIRECTORY", "FILE", True), ("TMPDIR", "MISSING", True), ("TMPDIR", "DIR", False)]
+SWEEP_ENV = [
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "0.6", False),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "banana", True),
+    ("DASK_TEMPORARY_DIRECTORY", "DIR", False),
+    ("DASK_TEMPORARY_DIRECTORY", "FILE", True),
+    ("TMPDIR", "MISSING", True),
+    ("TMPDIR", "DIR", False),
+]
 
 
 def _mount_tmpfs(path: Path, opts: str) -> bool:
@@ -613,8 +721,11 @@ def _make_out(tmp: Path, kind: str, suffix: str, scen: Path, other: Path | None,
     elif kind == "same_as_input":
         return scen
     elif kind in ("symlink_to_input", "symlink_to_new", "symlink_to_directory"):
-        target = {"symlink_to_input": scen, "symlink_to_new": tmp / f"target{suffix}",
-                  "symlink_to_directory": tmp / "adir"}[kind]
+        target = {
+            "symlink_to_input": scen,
+            "symlink_to_new": tmp / f"target{suffix}",
+            "symlink_to_directory": tmp / "adir",
+        }[kind]
         if kind == "symlink_to_directory":
             target.mkdir(exist_ok=True)
         p.symlink_to(target)
@@ -650,8 +761,9 @@ def hostile_runs(draw, tmp: Path, mounts: list[Path]):
     # about half the runs in a clean environment, so that many really run
     chosen = draw(st.one_of(st.just([]), st.lists(st.sampled_from(choices), max_size=2, unique_by=lambda c: c[0])))
     for name, value, bad in chosen:
-        env[name] = {"FILE": str(_write(tmp / "a-file", "x")), "DIR": str(tmp), "MISSING": str(tmp / "missing")
-                     }.get(value, value)
+        env[name] = {"FILE": str(_write(tmp / "a-file", "x")), "DIR": str(tmp), "MISSING": str(tmp / "missing")}.get(
+            value, value
+        )
         refuse |= bad
     out = None
     if command == "sweep":
@@ -668,8 +780,21 @@ def hostile_runs(draw, tmp: Path, mounts: list[Path]):
             out = _make_out(tmp, kind if kind != "same_as_other_output" else "new", ".rrd", scen, None, mounts)
             args += ["--out", out]
             refuse |= kind in REFUSED - {"same_as_other_output"}
-        fkind = draw(st.sampled_from(["none", "none", "new", "same_as_other_output", "fifo", "bad_bytes", "directory",
-                                      "same_as_input", "full_disk"]))
+        fkind = draw(
+            st.sampled_from(
+                [
+                    "none",
+                    "none",
+                    "new",
+                    "same_as_other_output",
+                    "fifo",
+                    "bad_bytes",
+                    "directory",
+                    "same_as_input",
+                    "full_disk",
+                ]
+            )
+        )
         if fkind != "none":
             if fkind == "same_as_other_output" and out is None:
                 fkind = "new"
@@ -707,9 +832,15 @@ def _environ(env: dict):
                 os.environ[k] = v
 
 
-@settings(max_examples=100, deadline=None, derandomize=True, database=None, print_blob=True,
-          phases=[Phase.explicit, Phase.generate],
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
+@settings(
+    max_examples=100,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    print_blob=True,
+    phases=[Phase.explicit, Phase.generate],
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+)
 @given(data=st.data())
 def test_property_random_outputs_and_environments(data):
     with tempfile.TemporaryDirectory() as d:
@@ -758,8 +889,13 @@ def test_a_threading_layer_numba_cannot_load_is_refused_before_the_sweep_not_mid
     run instead, and run where it loads."""
     probe = subprocess.run([sys.executable, "-c", "import numba.np.ufunc.tbbpool"], capture_output=True)
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
-    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
-                 tmp_path, env={"NUMBA_THREADING_LAYER": "tbb"}, capture_output=True, text=True)
+    p = _trident(
+        ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
+        tmp_path,
+        env={"NUMBA_THREADING_LAYER": "tbb"},
+        capture_output=True,
+        text=True,
+    )
     d = json.loads(p.stdout)
     if probe.returncode == 0:
         assert p.returncode == 0, d
@@ -777,25 +913,34 @@ def test_figure_through_a_symlink_is_drawn_in_the_format_typed_and_the_link_stay
     target = _write(tmp_path / link_to, "old")
     (tmp_path / "fig.png").symlink_to(target.name)
     scen = _write(tmp_path / "in.toml", SCEN)
-    r = invoke(["translate", scen, "--cycles", "1", "--out", tmp_path / "r.rrd", "--figure", tmp_path / "fig.png",
-                "--json"])
+    r = invoke(
+        ["translate", scen, "--cycles", "1", "--out", tmp_path / "r.rrd", "--figure", tmp_path / "fig.png", "--json"]
+    )
     assert r.exit_code == 0, r.output
     assert json_of(r)["status"] == "ok"
     assert (tmp_path / "fig.png").is_symlink() and target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("yaml_text, key", [
-    ("distributed:\n  comm:\n    timeouts:\n      connect: abc\n", "distributed.comm.timeouts.connect"),
-    ("distributed:\n  worker:\n    memory:\n      target: 5x\n", "distributed.worker.memory.target"),
-    ("distributed:\n  scheduler:\n    allowed-failures: many\n", "distributed.scheduler.allowed-failures"),
-])
+@pytest.mark.parametrize(
+    "yaml_text, key",
+    [
+        ("distributed:\n  comm:\n    timeouts:\n      connect: abc\n", "distributed.comm.timeouts.connect"),
+        ("distributed:\n  worker:\n    memory:\n      target: 5x\n", "distributed.worker.memory.target"),
+        ("distributed:\n  scheduler:\n    allowed-failures: many\n", "distributed.scheduler.allowed-failures"),
+    ],
+)
 def test_a_dask_config_file_setting_dask_cannot_use_is_refused_naming_the_file(tmp_path, yaml_text, key):
     """The DASK_* rules hold for the same keys set in Dask's YAML files ($DASK_CONFIG, ~/.config/dask): before, such
     a file gave exit 70 (an invalid time unit) or worker tracebacks and exit 70 (a memory target of '5x')."""
     cfg = _write(tmp_path / "bad.yaml", yaml_text)
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
-    p = _trident(["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
-                 tmp_path, env={"DASK_CONFIG": str(cfg)}, capture_output=True, text=True)
+    p = _trident(
+        ["sweep", sweep, "--out", tmp_path / "t.parquet", "--workers", "1", "--no-record", "--json"],
+        tmp_path,
+        env={"DASK_CONFIG": str(cfg)},
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     d = json.loads(p.stdout)
     assert str(cfg) in d["message"] and key in d["message"], d

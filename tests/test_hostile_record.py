@@ -35,7 +35,7 @@ rr = pytest.importorskip("rerun")
 
 from env_helpers import free_port  # noqa: E402
 
-from trident_cli import record  # noqa: E402
+from trident_cli.viz import record  # noqa: E402
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
 RERUN = record.viewer_executable()
@@ -78,15 +78,28 @@ def _one_json(text: str) -> dict:
 
 
 def _run(args, cwd: Path, env: dict | None = None, preexec=None) -> subprocess.CompletedProcess:
-    return subprocess.run([TRIDENT, *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env,
-                          timeout=HANG_GUARD, preexec_fn=preexec, check=False)
+    return subprocess.run(
+        [TRIDENT, *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=HANG_GUARD,
+        preexec_fn=preexec,
+        check=False,
+    )
 
 
 def _verify(path: Path) -> subprocess.CompletedProcess:
     """Rerun's own reader of .rrd files (an independent check of completeness).  In a session of its own, so that
     the hang guard ends the verifier too, not only the ``rerun`` launcher that started it."""
-    proc = subprocess.Popen([RERUN, "rrd", "verify", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [RERUN, "rrd", "verify", str(path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         out, err = proc.communicate(timeout=HANG_GUARD)
     finally:
@@ -116,8 +129,12 @@ class Room:
 
     def __enter__(self) -> Room:
         if hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("mount"):
-            r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={self.size}", "tmpfs", str(self.dir)],
-                               capture_output=True, timeout=30, check=False)
+            r = subprocess.run(
+                ["mount", "-t", "tmpfs", "-o", f"size={self.size}", "tmpfs", str(self.dir)],
+                capture_output=True,
+                timeout=30,
+                check=False,
+            )
             self.mounted = r.returncode == 0
         if not self.mounted:
             if not hasattr(resource, "RLIMIT_FSIZE"):
@@ -147,8 +164,13 @@ def full_size(tmp_path_factory) -> int:
 
 @pytest.mark.parametrize("room", ["32k", "48k", "64k", "half", "all but the footer"])
 def test_a_recording_that_does_not_fit_is_exit_2_and_keeps_the_old_file(room, full_size, tmp_path):
-    size = {"32k": 32 << 10, "48k": 48 << 10, "64k": 64 << 10, "half": full_size // 2,
-            "all but the footer": full_size - 8192}[room]
+    size = {
+        "32k": 32 << 10,
+        "48k": 48 << 10,
+        "64k": 64 << 10,
+        "half": full_size // 2,
+        "all but the footer": full_size - 8192,
+    }[room]
     size -= size % 4096  # whole pages: what a tmpfs counts
     with Room(tmp_path, size) as r:
         old = r.dir / "x.rrd"
@@ -197,7 +219,7 @@ def test_the_atlas_recording_does_not_fit(tmp_path):
     """write_atlas_recording (the sweep's atlas) on a full disk: an OSError, the old file kept, nothing left."""
     import pyarrow.parquet as pq
 
-    from trident_cli import sweep
+    from trident_cli.sweep import runner as sweep
 
     src = tmp_path / "s.toml"
     src.write_text(SWEEP)
@@ -227,12 +249,19 @@ def test_other_failures_to_write_are_one_error_and_leave_nothing(obstacle, tmp_p
     exit 2 at the CLI), the obstacle left as it was and no temporary file."""
     import numpy as np
 
-    from trident_cli import errors
-    from trident_cli.geometry import Geometry
+    from trident_cli.core import errors
+    from trident_cli.model.geometry import Geometry
 
     n = Geometry().n_state
-    data = record.RecordingData(name="x", geometry=Geometry(), case=2, times=np.linspace(0, 1, 5),
-                                states=np.zeros((5, n)), inputs=np.zeros((5, 3)), poincare=np.zeros((1, n)))
+    data = record.RecordingData(
+        name="x",
+        geometry=Geometry(),
+        case=2,
+        times=np.linspace(0, 1, 5),
+        states=np.zeros((5, n)),
+        inputs=np.zeros((5, 3)),
+        poincare=np.zeros((1, n)),
+    )
     with contextlib.ExitStack() as stack:
         if obstacle == "a directory in the way":
             target = tmp_path / "x.rrd"
@@ -243,8 +272,13 @@ def test_other_failures_to_write_are_one_error_and_leave_nothing(obstacle, tmp_p
         else:
             ro = tmp_path / "ro"
             ro.mkdir()
-            if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)],
-                                                   capture_output=True, timeout=30).returncode != 0:
+            if (
+                os.geteuid() != 0
+                or subprocess.run(
+                    ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)], capture_output=True, timeout=30
+                ).returncode
+                != 0
+            ):
                 pytest.skip("a read-only filesystem needs root to mount a tmpfs")
             stack.callback(subprocess.run, ["umount", "-l", str(ro)], capture_output=True, timeout=30)
             target = ro / "x.rrd"
@@ -262,8 +296,9 @@ def test_a_sweep_whose_atlas_does_not_fit_is_exit_2(tmp_path):
     with Room(tmp_path, 96 << 10) as r:
         old = r.dir / "t.rrd"
         old.write_bytes(b"old atlas")
-        proc = _run(["sweep", "s.toml", "--out", r.dir / "t.parquet", "--workers", 1, "--json"], tmp_path,
-                    preexec=r.preexec)
+        proc = _run(
+            ["sweep", "s.toml", "--out", r.dir / "t.parquet", "--workers", 1, "--json"], tmp_path, preexec=r.preexec
+        )
         assert old.read_bytes() == b"old atlas"
         assert _tmp_files(r.dir) == []
         assert proc.returncode == 2, proc.stderr
@@ -370,8 +405,13 @@ def _takes_everything_answers_nothing(server, conn):
     server.drain(conn)
 
 
-NOT_VIEWERS = {"http1": _http1, "closes": _closes, "garbage": _garbage, "headers frame": _headers_frame,
-               "silent": _silent}
+NOT_VIEWERS = {
+    "http1": _http1,
+    "closes": _closes,
+    "garbage": _garbage,
+    "headers frame": _headers_frame,
+    "silent": _silent,
+}
 
 
 @pytest.fixture
@@ -463,8 +503,10 @@ def test_a_peer_that_takes_nothing_bounds_the_end_of_the_run(server_of, tmp_path
 def test_a_sweep_to_a_peer_that_takes_nothing_ends(server_of, tmp_path):
     (tmp_path / "s.toml").write_text(SWEEP)
     s = server_of(_settings_then_silent)
-    proc = _run(["sweep", "s.toml", "--connect", "--url", s.url, "--out", tmp_path / "t.parquet", "--workers", 1,
-                 "--json"], tmp_path)
+    proc = _run(
+        ["sweep", "s.toml", "--connect", "--url", s.url, "--out", tmp_path / "t.parquet", "--workers", 1, "--json"],
+        tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     obj = _one_json(proc.stdout)
     assert obj["status"] == "ok" and obj["recording"] == str(tmp_path / "t.rrd")
@@ -473,8 +515,10 @@ def test_a_sweep_to_a_peer_that_takes_nothing_ends(server_of, tmp_path):
     assert _tmp_files(tmp_path) == []
 
 
-@pytest.mark.parametrize("command,sig,code", [("translate", signal.SIGINT, 130), ("translate", signal.SIGTERM, 143),
-                                              ("sweep", signal.SIGINT, 130)])
+@pytest.mark.parametrize(
+    "command,sig,code",
+    [("translate", signal.SIGINT, 130), ("translate", signal.SIGTERM, 143), ("sweep", signal.SIGINT, 130)],
+)
 def test_a_signal_while_waiting_on_the_peer_ends_the_process(command, sig, code, server_of, tmp_path):
     """The run is complete and its file written when the last wait on the stream begins: a signal then ends
     the process at once with the signal's code, one JSON object saying so, and the whole file."""
@@ -485,8 +529,13 @@ def test_a_signal_while_waiting_on_the_peer_ends_the_process(command, sig, code,
     else:
         rrd, args = tmp_path / "x.rrd", ["translate", "--out", "x.rrd"]
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-    proc = subprocess.Popen([TRIDENT, *args, "--connect", "--url", s.url, "--json"],
-                            stdout=out.open("w"), stderr=err.open("w"), cwd=tmp_path, start_new_session=True)
+    proc = subprocess.Popen(
+        [TRIDENT, *args, "--connect", "--url", s.url, "--json"],
+        stdout=out.open("w"),
+        stderr=err.open("w"),
+        cwd=tmp_path,
+        start_new_session=True,
+    )
     try:
         _wait_for(lambda: rrd.exists() or proc.poll() is not None)  # the file is written first, then the wait
         assert proc.poll() is None, err.read_text()
@@ -497,8 +546,10 @@ def test_a_signal_while_waiting_on_the_peer_ends_the_process(command, sig, code,
             proc.kill()
     assert proc.returncode == code, err.read_text()
     obj = _one_json(out.read_text())
-    assert obj["status"] == "interrupted" and f"the {'sweep' if command == 'sweep' else 'run'} itself was complete" \
-        in obj["message"]
+    assert (
+        obj["status"] == "interrupted"
+        and f"the {'sweep' if command == 'sweep' else 'run'} itself was complete" in obj["message"]
+    )
     assert Path(tmp_path, obj["recording"]) == rrd and _verify(rrd).returncode == 0
     assert _tmp_files(tmp_path) == []
     assert "Traceback" not in err.read_text()
@@ -509,8 +560,9 @@ def test_a_peer_that_stops_taking_data_mid_run_is_dropped(server_of, tmp_path):
     mid-run; the bounded wait drops the stream with a warning and the run goes on to the end, file and all."""
     (tmp_path / "n3.toml").write_text(N3)
     s = server_of(_settings_then_silent)
-    proc = _run(["translate", "n3.toml", "--cycles", 3000, "--connect", "--url", s.url, "--out", "x.rrd", "--json"],
-                tmp_path)
+    proc = _run(
+        ["translate", "n3.toml", "--cycles", 3000, "--connect", "--url", s.url, "--out", "x.rrd", "--json"], tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     obj = _one_json(proc.stdout)
     assert obj["status"] == "ok" and obj["cycles"] == 3000 and len(obj["poincare"]) == 3001
@@ -527,9 +579,25 @@ def test_two_signals_while_the_stream_is_stuck_stop_at_once(server_of, tmp_path)
     (tmp_path / "n3.toml").write_text(N3)
     s = server_of(_settings_then_silent)
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-    proc = subprocess.Popen([TRIDENT, "translate", "n3.toml", "--cycles", "100000", "--connect", "--url", s.url,
-                             "--out", "x.rrd", "--json"], stdout=out.open("w"), stderr=err.open("w"), cwd=tmp_path,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            TRIDENT,
+            "translate",
+            "n3.toml",
+            "--cycles",
+            "100000",
+            "--connect",
+            "--url",
+            s.url,
+            "--out",
+            "x.rrd",
+            "--json",
+        ],
+        stdout=out.open("w"),
+        stderr=err.open("w"),
+        cwd=tmp_path,
+        start_new_session=True,
+    )
     try:
         _wait_for(lambda: s.received > 60000 or proc.poll() is not None)
         assert proc.poll() is None, err.read_text()
@@ -551,9 +619,26 @@ def test_a_signal_mid_run_on_a_full_disk_is_the_signal_s_code(server_of, tmp_pat
     s = server_of(_takes_everything_answers_nothing)
     with Room(tmp_path, 64 << 10) as r:
         out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-        proc = subprocess.Popen([TRIDENT, "translate", "n3.toml", "--cycles", "200000", "--connect", "--url", s.url,
-                                 "--out", str(r.dir / "x.rrd"), "--json"], stdout=out.open("w"), stderr=err.open("w"),
-                                cwd=tmp_path, start_new_session=True, preexec_fn=r.preexec)
+        proc = subprocess.Popen(
+            [
+                TRIDENT,
+                "translate",
+                "n3.toml",
+                "--cycles",
+                "200000",
+                "--connect",
+                "--url",
+                s.url,
+                "--out",
+                str(r.dir / "x.rrd"),
+                "--json",
+            ],
+            stdout=out.open("w"),
+            stderr=err.open("w"),
+            cwd=tmp_path,
+            start_new_session=True,
+            preexec_fn=r.preexec,
+        )
         try:
             _wait_for(lambda: s.received > 1 << 20 or proc.poll() is not None)  # samples stream: the run goes
             assert proc.poll() is None, err.read_text()
@@ -613,7 +698,7 @@ def test_open_without_a_display_warns_in_one_line(display, tmp_path):
 
 def test_a_display_that_answers_is_one(tmp_path, monkeypatch):
     """The other side of --open's check: a Wayland socket that exists, or an X server that accepts on 6000 + N."""
-    from trident_cli import cli
+    from trident_cli.cli import commands as cli
 
     monkeypatch.delenv("DISPLAY", raising=False)
     wl = socket.socket(socket.AF_UNIX)
@@ -638,8 +723,19 @@ def test_a_display_that_answers_is_one(tmp_path, monkeypatch):
 
 def test_a_control_character_in_a_sweep_s_url(tmp_path):
     (tmp_path / "s.toml").write_text(SWEEP)
-    proc = _run(["sweep", "s.toml", "--connect", "--url", f"rerun+http://127.0.0.1:{free_port()}/\nproxy", "--out",
-                 tmp_path / "t.parquet", "--json"], tmp_path)
+    proc = _run(
+        [
+            "sweep",
+            "s.toml",
+            "--connect",
+            "--url",
+            f"rerun+http://127.0.0.1:{free_port()}/\nproxy",
+            "--out",
+            tmp_path / "t.parquet",
+            "--json",
+        ],
+        tmp_path,
+    )
     assert proc.returncode == 2, proc.stderr
     obj = _one_json(proc.stdout)
     assert obj["status"] == "invalid_input" and "/\\nproxy" in obj["message"] and "\n" not in obj["message"]

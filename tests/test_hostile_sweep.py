@@ -31,20 +31,20 @@ import signal
 import socket
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from cli_helpers import assert_failure, invoke, json_of
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from cli_helpers import assert_failure, invoke, json_of
 from test_sweep import SMALL, fake_evaluator, write
-from trident_cli import cli, sweep
-from trident_cli.scenario import ScenarioError
+
+from trident_cli.app.scenario import ScenarioError
+from trident_cli.cli import commands as cli
+from trident_cli.sweep import runner as sweep
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -72,8 +72,9 @@ def cluster():
 
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
-                      silence_logs=logging.ERROR) as c:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR
+    ) as c:
         yield c.scheduler_address
 
 
@@ -81,8 +82,9 @@ def cluster():
 def reference(tmp_path_factory, cluster):
     """SMALL run fresh and uninterrupted: the table every resumed run must reproduce."""
     d = tmp_path_factory.mktemp("ref")
-    res = sweep.run_sweep(write(d, SMALL), out=d / "ref.parquet", scheduler=cluster, record=False,
-                          evaluator=fake_evaluator)
+    res = sweep.run_sweep(
+        write(d, SMALL), out=d / "ref.parquet", scheduler=cluster, record=False, evaluator=fake_evaluator
+    )
     assert res.status == "ok" and res.computed == 48
     return pq.read_table(d / "ref.parquet")
 
@@ -227,8 +229,10 @@ MUTATIONS = {
     "damaged_early": (lambda t, o: _flip_middle(chunk(o, 2), 0.05), {2}),
     "truncated": (lambda t, o: chunk(o, 1).write_bytes(chunk(o, 1).read_bytes()[:-100]), {1}),
     "another_sweeps": (lambda t, o: _other_sweeps_part(t, o, 2), {2}),
-    "without_metadata": (lambda t, o: pq.write_table(pq.read_table(chunk(o, 4)).replace_schema_metadata(None),
-                                                     chunk(o, 4)), {4}),
+    "without_metadata": (
+        lambda t, o: pq.write_table(pq.read_table(chunk(o, 4)).replace_schema_metadata(None), chunk(o, 4)),
+        {4},
+    ),
     "empty": (lambda t, o: chunk(o, 6).write_bytes(b""), {6}),
     "beyond_the_last_chunk": (lambda t, o: shutil.copyfile(chunk(o, 0), chunk(o, 9)), set()),
 }
@@ -268,11 +272,18 @@ def test_no_single_byte_damage_before_the_footer_goes_unnoticed(tmp_path):
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck))
-@given(plan=st.dictionaries(st.integers(0, N_CHUNKS - 1),
-                            st.sampled_from(["copy", "flip", "truncate", "delete", "fifo", "folder"]), max_size=4),
-       source=st.integers(0, N_CHUNKS - 1), at=st.floats(0.0, 1.0))
-def test_property_any_damage_to_the_parts_resumes_to_the_fresh_table(tmp_path_factory, cluster, reference, plan,
-                                                                     source, at):
+@given(
+    plan=st.dictionaries(
+        st.integers(0, N_CHUNKS - 1),
+        st.sampled_from(["copy", "flip", "truncate", "delete", "fifo", "folder"]),
+        max_size=4,
+    ),
+    source=st.integers(0, N_CHUNKS - 1),
+    at=st.floats(0.0, 1.0),
+)
+def test_property_any_damage_to_the_parts_resumes_to_the_fresh_table(
+    tmp_path_factory, cluster, reference, plan, source, at
+):
     tmp_path = tmp_path_factory.mktemp("prop")
     p, out = all_parts(tmp_path)
     changed = set()
@@ -303,7 +314,7 @@ def test_property_any_damage_to_the_parts_resumes_to_the_fresh_table(tmp_path_fa
 HOLDER = """\
 import sys
 from pathlib import Path
-from trident_cli import sweep
+from trident_cli.sweep import runner as sweep
 lock = sweep.PartsLock(Path(sys.argv[1]), "holder")
 lock.acquire()
 print("locked", flush=True)
@@ -316,7 +327,7 @@ import sys, time
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_sweep import fake_evaluator
-from trident_cli import sweep
+from trident_cli.sweep import runner as sweep
 
 GO = Path(sys.argv[3])
 
@@ -344,8 +355,9 @@ def test_a_second_sweep_on_a_locked_out_is_refused_at_once_naming_the_holder(tmp
     parts = sweep.parts_dir(out)
     (parts / "notes.txt").write_text("mine")
     before = {q.name: q.read_bytes() for q in parts.iterdir() if q.name != sweep._LOCK_FILE}
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(parts)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(parts)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         d = assert_failure(invoke(["sweep", p, "--out", out, "--json", "--no-record", *options]), 2, "invalid_input")
@@ -362,8 +374,9 @@ def test_a_lock_dies_with_its_holder(tmp_path, cluster, reference):
     sweep."""
     p, out = all_parts(tmp_path)
     parts = sweep.parts_dir(out)
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(parts)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(parts)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
     assert holder.stdout.readline().strip() == "locked"
     holder.kill()
     holder.wait()
@@ -376,13 +389,19 @@ def test_a_second_force_start_while_a_real_sweep_runs_is_refused_and_the_first_f
     p = write(tmp_path, SMALL)
     out = tmp_path / "t.parquet"
     go = tmp_path / "go"
-    first = subprocess.Popen([sys.executable, "-c", GATED.format(tests=str(TESTS)), str(p), str(out), str(go)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    first = subprocess.Popen(
+        [sys.executable, "-c", GATED.format(tests=str(TESTS)), str(p), str(out), str(go)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     try:
         _wait_for_lock(sweep.parts_dir(out), first)
         for options in (["--force"], []):
-            d = assert_failure(invoke(["sweep", p, "--out", out, "--json", "--no-record", *options]), 2,
-                               "invalid_input")
+            d = assert_failure(
+                invoke(["sweep", p, "--out", out, "--json", "--no-record", *options]), 2, "invalid_input"
+            )
             assert f"PID {first.pid}" in d["message"]
     finally:
         go.write_text("go")
@@ -401,24 +420,29 @@ MEMORY_CAP = 256 << 20
 
 #: name -> (the axes, their sizes)
 HUGE_AXES = {
-    "sphere_1e9": ('"gait.epsilon" = [0.1, 0.2]\n"gait.kappa" = { sphere = 1000000000, norm = 0.4 }',
-                   [2, 10**9]),
-    "three_linspace_1e9": ('"gait.epsilon" = { linspace = [0.1, 0.2, 1000000000] }\n'
-                           '"gait.omega" = { linspace = [0.5, 2.0, 1000000000] }\n'
-                           '"initial.shape.3" = { linspace = [-1.0, 1.0, 1000000000] }', [10**9] * 3),
+    "sphere_1e9": ('"gait.epsilon" = [0.1, 0.2]\n"gait.kappa" = { sphere = 1000000000, norm = 0.4 }', [2, 10**9]),
+    "three_linspace_1e9": (
+        '"gait.epsilon" = { linspace = [0.1, 0.2, 1000000000] }\n'
+        '"gait.omega" = { linspace = [0.5, 2.0, 1000000000] }\n'
+        '"initial.shape.3" = { linspace = [-1.0, 1.0, 1000000000] }',
+        [10**9] * 3,
+    ),
     "logspace_just_over": ('"gait.omega" = { logspace = [0.1, 10.0, 10000001] }', [10**7 + 1]),
     # each axis in bounds, but all four (320 MB) are more than the cap: refused from the count alone
-    "product_over_2_62": ('"gait.epsilon" = { linspace = [0.1, 0.2, 10000000] }\n'
-                          '"gait.omega" = { linspace = [0.5, 2.0, 10000000] }\n'
-                          '"initial.shape.3" = { linspace = [-1.0, 1.0, 10000000] }\n'
-                          '"initial.shape.4" = { linspace = [-1.0, 1.0, 10000000] }', [10**7] * 4),
+    "product_over_2_62": (
+        '"gait.epsilon" = { linspace = [0.1, 0.2, 10000000] }\n'
+        '"gait.omega" = { linspace = [0.5, 2.0, 10000000] }\n'
+        '"initial.shape.3" = { linspace = [-1.0, 1.0, 10000000] }\n'
+        '"initial.shape.4" = { linspace = [-1.0, 1.0, 10000000] }',
+        [10**7] * 4,
+    ),
 }
 
 #: Loads a sweep under an address-space cap; prints the message of the ScenarioError, or "loaded N".
 CAPPED_LOAD = """\
 import resource, sys
-from trident_cli import sweep
-from trident_cli.scenario import ScenarioError
+from trident_cli.sweep import runner as sweep
+from trident_cli.app.scenario import ScenarioError
 with open("/proc/self/status") as f:
     used = next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmSize:"))
 resource.setrlimit(resource.RLIMIT_AS, (used + int(sys.argv[2]), resource.getrlimit(resource.RLIMIT_AS)[1]))
@@ -431,8 +455,7 @@ except ScenarioError as e:
 
 
 def _capped_load(path: Path) -> str:
-    r = subprocess.run([sys.executable, "-c", CAPPED_LOAD, str(path), str(MEMORY_CAP)], capture_output=True,
-                       text=True)
+    r = subprocess.run([sys.executable, "-c", CAPPED_LOAD, str(path), str(MEMORY_CAP)], capture_output=True, text=True)
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     return r.stdout.strip()
 
@@ -461,14 +484,17 @@ def test_an_axis_at_the_bound_is_built_under_the_same_cap(tmp_path):
 
 
 def test_random_samples_beyond_2_62_are_refused(tmp_path):
-    text = SMALL.split("[sweep.axes]")[0] + '[sweep.random]\nsamples = 10000000000000000000\n"gait.epsilon" = [0.1, 0.2]\n'
+    text = (
+        SMALL.split("[sweep.axes]")[0] + '[sweep.random]\nsamples = 10000000000000000000\n"gait.epsilon" = [0.1, 0.2]\n'
+    )
     with pytest.raises(ScenarioError, match="2\\^62"):
         sweep.load_sweep(write(tmp_path, text))
 
 
 def test_too_many_chunks_are_refused_even_with_force(tmp_path):
     text = SMALL.replace("chunk = 7", "chunk = 1").split("[sweep.axes]")[0] + (
-        '[sweep.axes]\n"gait.epsilon" = { linspace = [0.1, 0.2, 10000] }\n"gait.omega" = { linspace = [0.5, 2.0, 1001] }\n')
+        '[sweep.axes]\n"gait.epsilon" = { linspace = [0.1, 0.2, 10000] }\n"gait.omega" = { linspace = [0.5, 2.0, 1001] }\n'
+    )
     spec = sweep.load_sweep(write(tmp_path, text))
     assert spec.n_chunks == 10000 * 1001 > sweep.MAX_CHUNKS
     with pytest.raises(ScenarioError, match="chunks"):
@@ -488,8 +514,9 @@ def _address_cap(extra: int):
         resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
-_SIZE = st.one_of(st.integers(1, 40), st.integers(sweep.MAX_AXIS_VALUES - 2, sweep.MAX_AXIS_VALUES + 2),
-                  st.integers(10**7, 10**13))
+_SIZE = st.one_of(
+    st.integers(1, 40), st.integers(sweep.MAX_AXIS_VALUES - 2, sweep.MAX_AXIS_VALUES + 2), st.integers(10**7, 10**13)
+)
 _FORM = st.sampled_from(["linspace", "logspace", "sphere"])
 
 
@@ -543,11 +570,13 @@ def test_a_manifest_that_is_not_a_json_object_is_bad_input(tmp_path, content):
 def small_tmpfs(path: Path, size: str):
     """A tmpfs of ``size`` mounted at ``path`` (root only: skipped otherwise, saying so)."""
     path.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True, text=True
+    )
     if r.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({r.stderr.strip() or 'mount failed'}): the full-disk "
-                    "cases need one")
+        pytest.skip(
+            f"cannot mount a small tmpfs here ({r.stderr.strip() or 'mount failed'}): the full-disk cases need one"
+        )
     try:
         yield path
     finally:
@@ -584,8 +613,9 @@ def test_a_full_disk_is_bad_input_and_keeps_what_was_finished(tmp_path, cluster,
         # make room: --resume finishes from what was kept, to the fresh table
         (disk / "filler").unlink()
         r = sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator, resume=bool(kept))
-        assert r.status == "ok" and r.reused == sum(7 if i < 6 else 6 for i in
-                                                    (int(k.stem.split("-")[1]) for k in kept))
+        assert r.status == "ok" and r.reused == sum(
+            7 if i < 6 else 6 for i in (int(k.stem.split("-")[1]) for k in kept)
+        )
         assert pq.read_table(out).equals(reference, check_metadata=True)
 
 
@@ -607,8 +637,12 @@ def test_a_full_disk_at_the_command_line_is_exit_2_without_a_traceback(tmp_path)
     p = write(tmp_path, REAL)
     with small_tmpfs(tmp_path / "disk", "64k") as disk:
         _fill(disk, 20_000)
-        r = subprocess.run(_trident() + ["sweep", str(p), "--out", str(disk / "t.parquet"), "--json", "--no-record",
-                                         "--workers", "2"], capture_output=True, text=True, cwd=tmp_path)
+        r = subprocess.run(
+            _trident() + ["sweep", str(p), "--out", str(disk / "t.parquet"), "--json", "--no-record", "--workers", "2"],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+        )
     assert r.returncode == 2, (r.stdout, r.stderr)
     d = _one_json(r.stdout)
     assert d["status"] == "invalid_input" and "No space left on device" in d["message"]
@@ -624,9 +658,13 @@ def _signalled_run(tmp_path: Path, sig: int, wait_for: str) -> subprocess.Comple
     """`trident sweep` on REAL, signalled once ``wait_for`` (a glob under tmp_path) exists, and again and again
     until it exits (two signals sent at once would merge into one: the kernel does not queue them)."""
     p = write(tmp_path, REAL)
-    proc = subprocess.Popen(_trident() + ["sweep", str(p), "--out", "t.parquet", "--json", "--no-record",
-                                          "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        _trident() + ["sweep", str(p), "--out", "t.parquet", "--json", "--no-record", "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     while not list(tmp_path.glob(wait_for)) and proc.poll() is None:
         time.sleep(0.01)
     while True:
@@ -642,29 +680,37 @@ def _signalled_run(tmp_path: Path, sig: int, wait_for: str) -> subprocess.Comple
 @pytest.fixture(scope="module")
 def real_reference(tmp_path_factory):
     d = tmp_path_factory.mktemp("real")
-    r = subprocess.run(_trident() + ["sweep", str(write(d, REAL)), "--out", "t.parquet", "--json", "--no-record",
-                                     "--workers", "2"], capture_output=True, text=True, cwd=d)
+    r = subprocess.run(
+        _trident() + ["sweep", str(write(d, REAL)), "--out", "t.parquet", "--json", "--no-record", "--workers", "2"],
+        capture_output=True,
+        text=True,
+        cwd=d,
+    )
     assert r.returncode == 0, r.stderr
     return pq.read_table(d / "t.parquet")
 
 
 @pytest.mark.parametrize("attempt", range(2))
-@pytest.mark.parametrize("sig, code, wait_for", [
-    (signal.SIGINT, 130, "t.parquet.parts/chunk-*.parquet"),  # while the chunks run
-    (signal.SIGTERM, 143, "t.parquet.parts/chunk-*.parquet"),
-    # while the cluster starts (before: the hard stop's os._exit could land while multiprocessing launched a
-    # worker, whose spawn then failed on stderr with EOFError, or the exit code was lost; about 1 run in 4)
-    (signal.SIGINT, 130, "t.parquet.parts/.lock"),
-], ids=["int_computing", "term_computing", "int_starting"])
-def test_a_double_signal_leaves_at_once_with_one_json_object_and_no_traceback(tmp_path, sig, code, wait_for,
-                                                                             attempt):
+@pytest.mark.parametrize(
+    "sig, code, wait_for",
+    [
+        (signal.SIGINT, 130, "t.parquet.parts/chunk-*.parquet"),  # while the chunks run
+        (signal.SIGTERM, 143, "t.parquet.parts/chunk-*.parquet"),
+        # while the cluster starts (before: the hard stop's os._exit could land while multiprocessing launched a
+        # worker, whose spawn then failed on stderr with EOFError, or the exit code was lost; about 1 run in 4)
+        (signal.SIGINT, 130, "t.parquet.parts/.lock"),
+    ],
+    ids=["int_computing", "term_computing", "int_starting"],
+)
+def test_a_double_signal_leaves_at_once_with_one_json_object_and_no_traceback(tmp_path, sig, code, wait_for, attempt):
     """(Before: a Dask UnboundLocalError traceback on stderr in 4 of 10 tries.)"""
     r = _signalled_run(tmp_path, sig, wait_for)
     assert r.returncode == code, (r.stdout, r.stderr)
     d = _one_json(r.stdout)
     # stopped at once by the second signal (or, if the first had already stopped it, by the first)
-    assert d["status"] == "interrupted" and ("twice: stopped at once" in d["message"] or
-                                             d["message"].startswith("interrupted: "))
+    assert d["status"] == "interrupted" and (
+        "twice: stopped at once" in d["message"] or d["message"].startswith("interrupted: ")
+    )
     assert "Traceback" not in r.stderr and "Error" not in r.stderr, r.stderr
     assert r.stderr.strip() == f"trident: {d['message']}"  # one paragraph: no warning of a leaked resource either
 
@@ -672,8 +718,12 @@ def test_a_double_signal_leaves_at_once_with_one_json_object_and_no_traceback(tm
 def test_what_a_double_signal_kept_resumes_to_the_uninterrupted_table(tmp_path, real_reference):
     r = _signalled_run(tmp_path, signal.SIGINT, "t.parquet.parts/chunk-*.parquet")
     assert r.returncode == 130, r.stderr
-    again = subprocess.run(_trident() + ["sweep", "s.toml", "--out", "t.parquet", "--json", "--no-record",
-                                         "--workers", "2", "--resume"], capture_output=True, text=True, cwd=tmp_path)
+    again = subprocess.run(
+        _trident() + ["sweep", "s.toml", "--out", "t.parquet", "--json", "--no-record", "--workers", "2", "--resume"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert again.returncode == 0, again.stderr
     assert pq.read_table(tmp_path / "t.parquet").equals(real_reference, check_metadata=True)
 
@@ -702,12 +752,15 @@ def test_a_signal_during_the_assembly_is_said_to_have_come_too_late(tmp_path, mo
     _run_cli_with_signal_at(monkeypatch, cluster, "assemble", 1)
     out = tmp_path / "t.parquet"
     d = json_of(invoke(["sweep", write(tmp_path, SMALL), "--out", out, "--json", "--no-record"]))
-    assert d["status"] == "ok" and "too late to stop the sweep" in d["message"] and "interrupted (Ctrl-C)" in d["message"]
+    assert (
+        d["status"] == "ok" and "too late to stop the sweep" in d["message"] and "interrupted (Ctrl-C)" in d["message"]
+    )
     assert pq.read_table(out).equals(reference, check_metadata=True)
 
 
-def test_a_double_signal_during_the_assembly_keeps_the_parts_and_no_temporary_table(tmp_path, monkeypatch, cluster,
-                                                                                    reference):
+def test_a_double_signal_during_the_assembly_keeps_the_parts_and_no_temporary_table(
+    tmp_path, monkeypatch, cluster, reference
+):
     _run_cli_with_signal_at(monkeypatch, cluster, "assemble", 1)
     counts, calls = sweep._counts, []
 
@@ -741,8 +794,13 @@ def test_files_put_by_hand_in_the_parts_folder_are_kept(tmp_path, cluster, refer
         p, out = write(tmp_path, SMALL), tmp_path / "t.parquet"
         sweep.parts_dir(out).mkdir()
     parts = sweep.parts_dir(out)
-    mine = {"notes.txt": b"mine", "chunk-12.parquet": b"not a part name", ".hidden": b"h",
-            "chunk-0000001.parquet.bak": b"a copy", "manifest.json.old": b"{}"}
+    mine = {
+        "notes.txt": b"mine",
+        "chunk-12.parquet": b"not a part name",
+        ".hidden": b"h",
+        "chunk-0000001.parquet.bak": b"a copy",
+        "manifest.json.old": b"{}",
+    }
     for name, data in mine.items():
         (parts / name).write_bytes(data)
     (parts / "sub").mkdir()
@@ -773,8 +831,22 @@ def test_a_bad_scheduler_leaves_no_parts_folder(tmp_path, monkeypatch, address):
 
     monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1)
     out = tmp_path / "t.parquet"
-    d = assert_failure(invoke(["sweep", write(tmp_path, SMALL), "--out", out, "--json", "--no-record", "--scheduler",
-                               address.format(port=free_port())]), 2, "invalid_input")
+    d = assert_failure(
+        invoke(
+            [
+                "sweep",
+                write(tmp_path, SMALL),
+                "--out",
+                out,
+                "--json",
+                "--no-record",
+                "--scheduler",
+                address.format(port=free_port()),
+            ]
+        ),
+        2,
+        "invalid_input",
+    )
     assert "scheduler" in d["message"]
     assert not os.path.lexists(sweep.parts_dir(out)) and not out.exists()
 
@@ -784,8 +856,11 @@ def test_a_bad_scheduler_keeps_the_parts_of_an_earlier_run(tmp_path, monkeypatch
     p, out = all_parts(tmp_path)
     chunk(out, 2).unlink()  # something to compute, so the scheduler is asked for
     before = sorted(q.name for q in sweep.parts_dir(out).glob("chunk-*"))
-    assert_failure(invoke(["sweep", p, "--out", out, "--resume", "--json", "--no-record", "--scheduler", "banana://x"]),
-                   2, "invalid_input")
+    assert_failure(
+        invoke(["sweep", p, "--out", out, "--resume", "--json", "--no-record", "--scheduler", "banana://x"]),
+        2,
+        "invalid_input",
+    )
     assert sorted(q.name for q in sweep.parts_dir(out).glob("chunk-*")) == before
 
 
@@ -795,11 +870,19 @@ def test_a_norm_out_of_bounds_says_so(tmp_path, norm):
     with pytest.raises(ScenarioError) as e:
         sweep.load_sweep(write(tmp_path, text))
     msg = str(e.value)
-    assert "out of bounds" in msg and "sweep.axes.\"gait.kappa\".norm" in msg and "inf" not in msg
+    assert "out of bounds" in msg and 'sweep.axes."gait.kappa".norm' in msg and "inf" not in msg
 
 
-@pytest.mark.parametrize("key, index", [("initial.shape.00", "0"), ("initial.shape.01", "1"),
-                                        ("initial.pose.007", "7"), ("gait.K1.00", "0"), ("initial.shape.-01", "-1")])
+@pytest.mark.parametrize(
+    "key, index",
+    [
+        ("initial.shape.00", "0"),
+        ("initial.shape.01", "1"),
+        ("initial.pose.007", "7"),
+        ("gait.K1.00", "0"),
+        ("initial.shape.-01", "-1"),
+    ],
+)
 def test_a_leading_zero_is_not_an_index(tmp_path, key, index):
     text = SMALL.replace('"robot.link_length" = [0.9, 2.0]', f'"{key}" = [0.1]')
     with pytest.raises(ScenarioError) as e:

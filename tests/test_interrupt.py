@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from cli_helpers import Hold, assert_failure, invoke
 from env_helpers import HANG_GUARD, wait_for
 
@@ -23,7 +22,8 @@ from env_helpers import HANG_GUARD, wait_for
 @pytest.fixture
 def signal_during_second_chunk(monkeypatch):
     """As if SIGINT arrived while the integrator ran its second 200-cycle chunk."""
-    from trident_cli import _kernels, cli
+    from trident_cli.cli import commands as cli
+    from trident_cli.dynamics import _kernels
 
     real = _kernels.integrate_gait
     calls = {"chunks": 0}
@@ -61,7 +61,7 @@ def test_ctrl_c_keeps_a_valid_recording(tmp_path, signal_during_second_chunk):
 
 def _trident() -> list[str]:
     exe = os.path.join(os.path.dirname(sys.executable), "trident")
-    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "trident_cli.cli"]
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "trident_cli.cli.commands"]
 
 
 def _handles_sigterm(pid: int) -> bool:
@@ -77,8 +77,9 @@ def _handles_sigterm(pid: int) -> bool:
 
 
 def _start(args: list, hold: Hold, cwd) -> subprocess.Popen:
-    return subprocess.Popen(_trident() + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=hold.env())
+    return subprocess.Popen(
+        _trident() + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env()
+    )
 
 
 def _finish(p: subprocess.Popen) -> tuple[int, str, str]:

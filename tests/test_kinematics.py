@@ -1,7 +1,7 @@
 """The kinematic model against independent truth.
 
 The main second route is the plain geometry: the world positions of the wheels
-(:func:`trident_cli.geometry.world_points`, which knows nothing of constraints), differentiated by
+(:func:`trident_cli.model.geometry.world_points`, which knows nothing of constraints), differentiated by
 Richardson-extrapolated central differences.  A state velocity is right iff every wheel's sideways
 velocity vanishes and the input part is the input (3N constraints + 3 inputs fix the 3N+3 rates).
 """
@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import autodiff as ad
-from trident_cli import geometry as G
-from trident_cli import kinematics as K
-from trident_cli import simulate as S
-from trident_cli.geometry import PAPER_GEOMETRY, Geometry
+from trident_cli.dynamics import simulate as S
+from trident_cli.model import autodiff as ad
+from trident_cli.model import geometry as G
+from trident_cli.model import kinematics as K
+from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry
 
 CASES = [1, 2]
 
@@ -221,8 +221,7 @@ def test_full_case2_determinant_is_the_proximal_one(any_geom, rng):
         A, B = K.constraint_matrices(g, xi[:n])
         M = np.hstack([-B[:, 3:], A @ K.rotation3(xi[n + 2]).T])
         P = K.proximal_block(g, xi[:n])
-        np.testing.assert_allclose(abs(np.linalg.det(M)), abs(np.linalg.det(P)) * g.wheel_offset ** (n - 3),
-                                   rtol=1e-9)
+        np.testing.assert_allclose(abs(np.linalg.det(M)), abs(np.linalg.det(P)) * g.wheel_offset ** (n - 3), rtol=1e-9)
         np.testing.assert_allclose(K.singularity_margin(g, xi[:n]), np.linalg.svd(P, compute_uv=False)[-1])
         np.testing.assert_allclose(S.margin(g, xi), K.singularity_margin(g, xi[:n]), rtol=1e-12, atol=1e-15)
 
@@ -303,8 +302,12 @@ def test_h_fields_blow_up_like_one_over_the_margin(paper_geom):
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize(
     "geom",
-    [PAPER_GEOMETRY, Geometry(wheel_offset=0.7), Geometry(body_radius=0.6, link_length=1.0, wheel_offset=0.9),
-     Geometry(links_per_branch=3, link_length=1.2, wheel_offset=0.5)],
+    [
+        PAPER_GEOMETRY,
+        Geometry(wheel_offset=0.7),
+        Geometry(body_radius=0.6, link_length=1.0, wheel_offset=0.9),
+        Geometry(links_per_branch=3, link_length=1.2, wheel_offset=0.5),
+    ],
     ids=["paper", "d0.7", "odd", "N3"],
 )
 def test_folded_hinge_rate_closed_form(geom, case, rng, random_state):
@@ -323,8 +326,9 @@ def test_folded_hinge_rate_closed_form(geom, case, rng, random_state):
         u = rng.normal(size=3)
         xd = K.xi_dot_matrix(g, xi, u, case)
         psidot_prev = xd[g.ix + 2] + sum(xd[g.joint_index(i, m)] for m in range(j))
-        np.testing.assert_allclose(xd[g.joint_index(i, j)], (L - 2 * d) / d * psidot_prev,
-                                   atol=1e-12 * np.max(np.abs(xd)))
+        np.testing.assert_allclose(
+            xd[g.joint_index(i, j)], (L - 2 * d) / d * psidot_prev, atol=1e-12 * np.max(np.abs(xd))
+        )
 
 
 def test_invalid_case_and_input():

@@ -17,10 +17,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from trident_cli import kinematics as K
-from trident_cli import lie
-from trident_cli import simulate as S
-from trident_cli.geometry import VERTEX_ANGLES, Geometry
+from trident_cli.dynamics import simulate as S
+from trident_cli.model import kinematics as K
+from trident_cli.model import lie
+from trident_cli.model.geometry import VERTEX_ANGLES, Geometry
 
 CASES = [1, 2]
 FIRST = ("12", "23", "31")
@@ -232,9 +232,14 @@ def test_case1_se2_symmetry(any_geom, rng):
         W = dict(zip(words[:9], bv(g, xr, 1, words[:9]).T))
         D = _dphi(g, alpha)
         expected = {
-            "1": c * V["1"] - s * V["2"], "2": s * V["1"] + c * V["2"], "3": V["3"],
-            "12": V["12"], "23": c * V["23"] - s * V["31"], "31": c * V["31"] + s * V["23"],
-            "121": c * V["121"] - s * V["122"], "122": s * V["121"] + c * V["122"],
+            "1": c * V["1"] - s * V["2"],
+            "2": s * V["1"] + c * V["2"],
+            "3": V["3"],
+            "12": V["12"],
+            "23": c * V["23"] - s * V["31"],
+            "31": c * V["31"] + s * V["23"],
+            "121": c * V["121"] - s * V["122"],
+            "122": s * V["121"] + c * V["122"],
             "311": c * c * V["311"] - c * s * V["312"] + s * c * V["231"] - s * s * V["232"],
         }
         for w, e in expected.items():

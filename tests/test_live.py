@@ -24,11 +24,13 @@ from pathlib import Path
 import pyarrow as pa
 import pytest
 import rerun as rr
-
 from cli_helpers import Hold
 from env_helpers import HANG_GUARD, PatientViewer, wait_for
-from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing
-from trident_cli import record, runs
+from env_helpers import free_port as _free_port
+from env_helpers import headless_viewer_missing as _headless_viewer_missing
+
+from trident_cli.app import runs
+from trident_cli.viz import record
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
 
@@ -73,8 +75,11 @@ def viewer():
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the live viewer tests must run: {missing}")
         pytest.skip(missing)
-    v = PatientViewer(ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                                         executable_path=record.viewer_executable()))
+    v = PatientViewer(
+        ViewerClient.spawn(
+            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=record.viewer_executable()
+        )
+    )
     try:
         yield v
     finally:
@@ -90,8 +95,14 @@ def viewer():
 
 def _start(args: list, tmp_path: Path, hold: Hold | None = None) -> tuple[subprocess.Popen, Path, Path]:
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-    proc = subprocess.Popen([TRIDENT, *map(str, args)], stdout=out.open("w"), stderr=err.open("w"),
-                            cwd=tmp_path, start_new_session=True, env=None if hold is None else hold.env())
+    proc = subprocess.Popen(
+        [TRIDENT, *map(str, args)],
+        stdout=out.open("w"),
+        stderr=err.open("w"),
+        cwd=tmp_path,
+        start_new_session=True,
+        env=None if hold is None else hold.env(),
+    )
     return proc, out, err
 
 
@@ -163,12 +174,13 @@ def _content(path: Path) -> dict:
 # --- the live file is the file -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("mode,scenario,cycles", [("translate", "n3", 40), ("reshape", "reshape_exact.toml", None),
-                                                  ("reshape", None, 30)])
+@pytest.mark.parametrize(
+    "mode,scenario,cycles", [("translate", "n3", 40), ("reshape", "reshape_exact.toml", None), ("reshape", None, 30)]
+)
 def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path):
     """Streamed chunk by chunk (a lead-in, then the cycles), the live file holds exactly the rows and the
     blueprint that write_recording writes for the same run, plus the planning log (Procedure 2's progress)."""
-    from trident_cli.scenario import default_scenario_path
+    from trident_cli.app.scenario import default_scenario_path
 
     path = n3 if scenario == "n3" else None if scenario is None else default_scenario_path(scenario)
     sc = runs.load(path, mode)
@@ -209,8 +221,13 @@ def test_live_without_a_finish_leaves_no_file(tmp_path):
 
 def test_unreachable_connect_is_exit_2_before_the_run(tmp_path):
     url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
-    proc = subprocess.run([TRIDENT, "translate", "--connect", "--url", url, "--out", tmp_path / "x.rrd", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=HANG_GUARD)
+    proc = subprocess.run(
+        [TRIDENT, "translate", "--connect", "--url", url, "--out", tmp_path / "x.rrd", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=HANG_GUARD,
+    )
     assert proc.returncode == 2, proc.stderr
     obj = json.loads(proc.stdout)
     assert len(proc.stdout.strip().splitlines()) == 1
@@ -220,11 +237,14 @@ def test_unreachable_connect_is_exit_2_before_the_run(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--spawn", "--connect"], "choose one of"),
-    (["--url", "rerun+http://127.0.0.1:9/proxy"], "add --connect"),
-    (["--connect", "--url", "http://example.org"], "not a Rerun viewer address"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--spawn", "--connect"], "choose one of"),
+        (["--url", "rerun+http://127.0.0.1:9/proxy"], "add --connect"),
+        (["--connect", "--url", "http://example.org"], "not a Rerun viewer address"),
+    ],
+)
 def test_inconsistent_live_options_are_exit_2(args, needle, tmp_path):
     from cli_helpers import invoke
 
@@ -242,12 +262,16 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
     # the command is held after its first chunk: the viewer must have the run's beginning while the command
     # waits mid-run, and the rest once it has finished
     hold = Hold(tmp_path / "hold")
-    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 1500,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
+    proc, out, err = _start(
+        ["translate", n3, "--connect", "--url", viewer.url, "--cycles", 1500, "--out", tmp_path / "live.rrd", "--json"],
+        tmp_path,
+        hold,
+    )
     try:
         _held_with_data(proc, hold)
-        mid = wait_for("the run's beginning in the viewer",
-                       lambda: _sim_time_end(viewer.get_state(), "live-three-links"))
+        mid = wait_for(
+            "the run's beginning in the viewer", lambda: _sim_time_end(viewer.get_state(), "live-three-links")
+        )
         assert proc.poll() is None
         mid_shot = viewer.take_screenshot()
         hold.release()
@@ -267,8 +291,16 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
     (rec,) = [r for r in st.recordings if "live-three-links" in str(r.store_id)]
     schema = viewer.get_recording_schema(rec.store_id)
     ents = {e.entity_path for e in schema.entities}
-    for e in ("/world/robot/body", "/world/robot/branch1/link3", "/world/path", "/world/grid", "/joints/root/phi_11",
-              "/cycles/hinge/phi_13", "/design", "/log/status"):
+    for e in (
+        "/world/robot/body",
+        "/world/robot/branch1/link3",
+        "/world/path",
+        "/world/grid",
+        "/joints/root/phi_11",
+        "/cycles/hinge/phi_13",
+        "/design",
+        "/log/status",
+    ):
         assert e in ents, f"{e} missing from the viewer; has {sorted(ents)[:20]}…"
     # the viewer's views are the file's blueprint's (whose names also include its two tabs)
     in_file = _blueprint_view_names(tmp_path / "live.rrd") - {"motion (sim_time)", "limit cycle (per cycle)"}
@@ -284,8 +316,7 @@ def test_connect_streams_while_the_run_goes(viewer, n3, tmp_path):
                 Path(os.environ["TRIDENT_LIVE_SHOTS"], name).write_bytes((tmp_path / name).read_bytes())
 
 
-def _close_viewer_midway(proc: subprocess.Popen, hold: Hold, viewer, reached, out: Path, err: Path,
-                         rrd: Path) -> dict:
+def _close_viewer_midway(proc: subprocess.Popen, hold: Hold, viewer, reached, out: Path, err: Path, rrd: Path) -> dict:
     """Close the viewer, as its user would, while the command is held mid-run and ``reached()`` says its data
     are in the viewer; the command must go on to exit 0 with one warning that names the viewer and the file it
     still wrote.  Its JSON."""
@@ -307,11 +338,20 @@ def _close_viewer_midway(proc: subprocess.Popen, hold: Hold, viewer, reached, ou
 
 def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
     hold = Hold(tmp_path / "hold")
-    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
-    obj = _close_viewer_midway(proc, hold, viewer,
-                               lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
-                               out, err, tmp_path / "live.rrd")
+    proc, out, err = _start(
+        ["translate", n3, "--connect", "--url", viewer.url, "--cycles", 2000, "--out", tmp_path / "live.rrd", "--json"],
+        tmp_path,
+        hold,
+    )
+    obj = _close_viewer_midway(
+        proc,
+        hold,
+        viewer,
+        lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
+        out,
+        err,
+        tmp_path / "live.rrd",
+    )
     assert obj["status"] == "ok" and obj["cycles"] == 2000
     text = err.read_text()
     if "RUST_LOG" not in os.environ:  # said once by trident, not by Rerun on every flush tick
@@ -328,8 +368,21 @@ def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
 
 def test_serve_keeps_serving_until_ctrl_c(viewer, tmp_path):
     grpc_port, web_port = _free_port(), _free_port()
-    proc, out, err = _start(["translate", "--serve", "--grpc-port", grpc_port, "--web-port", web_port, "--cycles", 20,
-                             "--no-record", "--json"], tmp_path)
+    proc, out, err = _start(
+        [
+            "translate",
+            "--serve",
+            "--grpc-port",
+            grpc_port,
+            "--web-port",
+            web_port,
+            "--cycles",
+            20,
+            "--no-record",
+            "--json",
+        ],
+        tmp_path,
+    )
     try:
         wait_for("'press Ctrl-C' on stderr", lambda: "press Ctrl-C" in err.read_text() or proc.poll() is not None)
         assert proc.poll() is None, err.read_text()
@@ -338,8 +391,10 @@ def test_serve_keeps_serving_until_ctrl_c(viewer, tmp_path):
         obj = _one_json(out)  # the report is out, the server still up
         assert obj["status"] == "ok" and obj["recording"] is None
         viewer.open(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
-        wait_for("the served run in the viewer",
-                 lambda: _sim_time_end(viewer.get_state(), "paper-fig3-translation") is not None)
+        wait_for(
+            "the served run in the viewer",
+            lambda: _sim_time_end(viewer.get_state(), "paper-fig3-translation") is not None,
+        )
         assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
     finally:
@@ -350,12 +405,17 @@ def test_serve_keeps_serving_until_ctrl_c(viewer, tmp_path):
 
 def test_ctrl_c_mid_stream_keeps_the_run_and_the_file(viewer, n3, tmp_path):
     hold = Hold(tmp_path / "hold")
-    proc, out, err = _start(["translate", n3, "--connect", "--url", viewer.url, "--cycles", 3000,
-                             "--out", tmp_path / "live.rrd", "--json"], tmp_path, hold)
+    proc, out, err = _start(
+        ["translate", n3, "--connect", "--url", viewer.url, "--cycles", 3000, "--out", tmp_path / "live.rrd", "--json"],
+        tmp_path,
+        hold,
+    )
     try:
         done, total = _held_with_data(proc, hold)
-        wait_for("the run's beginning in the viewer",
-                 lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None)
+        wait_for(
+            "the run's beginning in the viewer",
+            lambda: _sim_time_end(viewer.get_state(), "live-three-links") is not None,
+        )
         proc.send_signal(signal.SIGINT)
         hold.release()
     finally:

@@ -2,9 +2,9 @@
 (the robot moves cycle by cycle), tested the way a user sees it: a headless viewer, the command in a subprocess,
 ``get_state()`` looked at while the command is held at a progress report (the test-only ``TRIDENT_TEST_HOLD``,
 tests/cli_helpers.py ``Hold``), so that nothing depends on the machine's speed.  The live atlas file holds the
-finished atlas exactly as :func:`~trident_cli.record.write_atlas_recording` writes it (the provisional
+finished atlas exactly as :func:`~trident_cli.viz.record.write_atlas_recording` writes it (the provisional
 per-chunk rows aside), and its final blueprint; the live goal run's file equals
-:func:`~trident_cli.record.write_recording`'s.
+:func:`~trident_cli.viz.record.write_recording`'s.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import rerun as rr
-
 from cli_helpers import Hold
 from env_helpers import HANG_GUARD, wait_for
 from test_live import (  # noqa: F401
@@ -37,8 +36,10 @@ from test_live import (  # noqa: F401
 )
 from test_sweep import SMALL, fake_evaluator, write
 
-from trident_cli import record, runs, sweep
-from trident_cli.scenario import default_scenario_path
+from trident_cli.app import runs
+from trident_cli.app.scenario import default_scenario_path
+from trident_cli.sweep import runner as sweep
+from trident_cli.viz import record
 
 #: 2 x 20,000 kappa directions in 40 chunks: about three seconds of computing on one worker.
 LIVE_SWEEP = """\
@@ -91,8 +92,11 @@ def _atlas_end(state, name: str) -> int | None:
 def test_live_atlas_file_holds_the_written_atlas(variant, tmp_path):
     """Chunks fed in any order: the file holds write_atlas_recording's rows (static, they shadow the provisional
     per-chunk rows on the sweep_points timeline) and its blueprint; the groups are known before the first chunk."""
-    text = {"kappa": SMALL, "grid": SMALL.replace('"gait.kappa" = { sphere = 12, norm = 0.478 }\n', ""),
-            "reshape": SMALL}[variant]
+    text = {
+        "kappa": SMALL,
+        "grid": SMALL.replace('"gait.kappa" = { sphere = 12, norm = 0.478 }\n', ""),
+        "reshape": SMALL,
+    }[variant]
     spec = sweep.load_sweep(write(tmp_path, text))
     table = fake_evaluator(spec.points(0, spec.n_points))
     if variant == "reshape":  # the same points drawn by their shape change (a reshape table's columns)
@@ -102,8 +106,12 @@ def test_live_atlas_file_holds_the_written_atlas(variant, tmp_path):
         pts = spec.points(0, spec.n_points)
         valid = np.array([m is None for m in pts.invalid])
         n = int(valid.sum())
-        an = SimpleNamespace(status=np.zeros(n, int), shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
-                             root_class=np.tile([2, 2, 0], (n, 1)), root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)))
+        an = SimpleNamespace(
+            status=np.zeros(n, int),
+            shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
+            root_class=np.tile([2, 2, 0], (n, 1)),
+            root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)),
+        )
         table = sweep.table_from_analysis(pts, an, valid)
     info = sweep.spec_info(spec)
     info["summary"] = sweep.atlas_summary(table, info)
@@ -142,8 +150,15 @@ def test_run_sweep_hands_every_chunk_over_reused_ones_first(tmp_path):
     p = write(tmp_path, SMALL)
     out = tmp_path / "s.parquet"
     first: list = []
-    r = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=fake_evaluator, on_chunk=first.append,
-                        cancel=lambda: len(first) >= 2)
+    r = sweep.run_sweep(
+        p,
+        out=out,
+        workers=1,
+        record=False,
+        evaluator=fake_evaluator,
+        on_chunk=first.append,
+        cancel=lambda: len(first) >= 2,
+    )
     assert r.status == "interrupted" and first
     # run_sweep returns once its local cluster is closed: the chunks in flight have finished or stopped, and
     # the parts folder holds every finished chunk (those handed over, and any that finished while it stopped)
@@ -151,8 +166,16 @@ def test_run_sweep_hands_every_chunk_over_reused_ones_first(tmp_path):
     assert {t.column("point").to_pylist()[0] // 7 for t in first} <= set(parts)
     calls: list = []
     marks: list = []
-    r2 = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=fake_evaluator, resume=True,
-                         on_chunk=lambda t: calls.append(t), progress=lambda d, n: marks.append(len(calls)))
+    r2 = sweep.run_sweep(
+        p,
+        out=out,
+        workers=1,
+        record=False,
+        evaluator=fake_evaluator,
+        resume=True,
+        on_chunk=lambda t: calls.append(t),
+        progress=lambda d, n: marks.append(len(calls)),
+    )
     assert r2.status == "ok" and r2.reused == sum(min(48, 7 * (i + 1)) - 7 * i for i in parts)
     # the reused chunks come before the first progress report
     assert marks[0] == len(parts)
@@ -171,8 +194,14 @@ def test_run_sweep_hands_every_chunk_over_reused_ones_first(tmp_path):
 def test_sweep_unreachable_connect_is_exit_2_before_anything_runs(tmp_path):
     p = write(tmp_path, SMALL)
     url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
-    proc = subprocess.run([TRIDENT, "sweep", p, "--connect", "--url", url, "--out", tmp_path / "t.parquet", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=HANG_GUARD, check=False)
+    proc = subprocess.run(
+        [TRIDENT, "sweep", p, "--connect", "--url", url, "--out", tmp_path / "t.parquet", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=HANG_GUARD,
+        check=False,
+    )
     assert proc.returncode == 2, proc.stderr
     obj = _one_json_text(proc.stdout)
     assert obj["status"] == "invalid_input" and url in obj["message"] and "Nothing was run" in obj["message"]
@@ -180,8 +209,10 @@ def test_sweep_unreachable_connect_is_exit_2_before_anything_runs(tmp_path):
     assert sorted(q.name for q in tmp_path.iterdir()) == ["s.toml"]
 
 
-@pytest.mark.parametrize("args,needle", [(["--spawn", "--serve"], "choose one of"),
-                                         (["--url", "rerun+http://127.0.0.1:9/proxy"], "add --connect")])
+@pytest.mark.parametrize(
+    "args,needle",
+    [(["--spawn", "--serve"], "choose one of"), (["--url", "rerun+http://127.0.0.1:9/proxy"], "add --connect")],
+)
 def test_sweep_inconsistent_live_options_are_exit_2(args, needle, tmp_path):
     from cli_helpers import invoke
 
@@ -206,14 +237,21 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     # held at two progress reports mid-sweep: each time the viewer's atlas must reach exactly the points done
     hold = Hold(tmp_path / "hold")
     p = write(tmp_path, LIVE_SWEEP)
-    proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
-                             "--out", tmp_path / "live.parquet", "--json"], tmp_path, hold)
+    proc, out, err = _start(
+        ["sweep", p, "--connect", "--url", viewer.url, "--workers", 1, "--out", tmp_path / "live.parquet", "--json"],
+        tmp_path,
+        hold,
+    )
     seen = []
     try:
         for k in range(2):
             done, total = _held_with_data(proc, hold)
-            seen.append(wait_for(f"{done} points in the viewer's atlas",
-                                 lambda: done if _atlas_end(viewer.get_state(), "live-sweep-atlas") == done else 0))
+            seen.append(
+                wait_for(
+                    f"{done} points in the viewer's atlas",
+                    lambda: done if _atlas_end(viewer.get_state(), "live-sweep-atlas") == done else 0,
+                )
+            )
             if k == 0:
                 mid_shot = viewer.take_screenshot()
             hold.release(again=k == 0)
@@ -240,8 +278,12 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     st = wait_for("the final blueprint in the viewer", finished)
     (rec,) = [r for r in st.recordings if "live-sweep-atlas" in str(r.store_id)]
     ents = {e.entity_path for e in viewer.get_recording_schema(rec.store_id).entities}
-    for e in ("/atlas/gait.epsilon_0.1/stability/unfolded_stable", "/atlas/gait.epsilon_0.2/speed/points",
-              "/atlas/gait.epsilon_0.1/stability/paper", "/atlas/summary"):
+    for e in (
+        "/atlas/gait.epsilon_0.1/stability/unfolded_stable",
+        "/atlas/gait.epsilon_0.2/speed/points",
+        "/atlas/gait.epsilon_0.1/stability/paper",
+        "/atlas/summary",
+    ):
         assert e in ents, f"{e} missing from the viewer; has {sorted(ents)[:20]}"
     assert _static(rrd) == _static(want)
     assert all(v.reports == [] for v in st.views if v.view_class == "3D")
@@ -254,11 +296,20 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
 def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  # noqa: F811
     hold = Hold(tmp_path / "hold")
     p = write(tmp_path, LIVE_SWEEP)
-    proc, out, err = _start(["sweep", p, "--connect", "--url", viewer.url, "--workers", 1,
-                             "--out", tmp_path / "live.parquet", "--json"], tmp_path, hold)
-    obj = _close_viewer_midway(proc, hold, viewer,
-                               lambda: (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0,
-                               out, err, tmp_path / "live.rrd")
+    proc, out, err = _start(
+        ["sweep", p, "--connect", "--url", viewer.url, "--workers", 1, "--out", tmp_path / "live.parquet", "--json"],
+        tmp_path,
+        hold,
+    )
+    obj = _close_viewer_midway(
+        proc,
+        hold,
+        viewer,
+        lambda: (_atlas_end(viewer.get_state(), "live-sweep-atlas") or 0) > 0,
+        out,
+        err,
+        tmp_path / "live.rrd",
+    )
     assert obj["status"] == "ok" and obj["points"] == 40000
     assert pq.read_table(tmp_path / "live.parquet").num_rows == 40000
     spec = sweep.load_sweep(p)
@@ -302,12 +353,14 @@ def test_goal_mode_connect_moves_cycle_by_cycle(viewer, tmp_path):  # noqa: F811
     far = tmp_path / "far_goal.toml"
     far.write_text(text.replace("max_step = 0.05", "max_step = 0.04"))
     hold = Hold(tmp_path / "hold")
-    proc, out, err = _start(["translate", far, "--connect", "--url", viewer.url, "--out", tmp_path / "goal.rrd",
-                             "--json"], tmp_path, hold)
+    proc, out, err = _start(
+        ["translate", far, "--connect", "--url", viewer.url, "--out", tmp_path / "goal.rrd", "--json"], tmp_path, hold
+    )
     try:
         done, _ = _held_with_data(proc, hold)
-        mid = wait_for("the first cycle's motion in the viewer",
-                       lambda: _sim_time_end(viewer.get_state(), "translate-goal"))
+        mid = wait_for(
+            "the first cycle's motion in the viewer", lambda: _sim_time_end(viewer.get_state(), "translate-goal")
+        )
         assert proc.poll() is None
         hold.release()
     finally:

@@ -1,4 +1,4 @@
-"""The closed-form one-cycle maps (trident_cli.maps) against independent truths: the compiled right-hand
+"""The closed-form one-cycle maps (trident_cli.maps.joint_maps) against independent truths: the compiled right-hand
 side of the general model (the Riccati coefficients), the general integrator (simulate.one_cycle,
 simulate.simulate: cross ratios, per-cycle agreement, decoupling, long runs), Newton shooting
 (stability.exact_periodic_orbit), the first-order equilibria (stability.first_order_equilibria), and
@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import maps
-from trident_cli import stability as sb
-from trident_cli._kernels import rhs
-from trident_cli.gait import Gait, Kappa
-from trident_cli.geometry import VERTEX_ANGLES, Geometry
-from trident_cli.simulate import choose_steps, one_cycle, loop_min_margin, simulate
+from trident_cli.analysis import stability as sb
+from trident_cli.dynamics._kernels import rhs
+from trident_cli.dynamics.simulate import choose_steps, loop_min_margin, one_cycle, simulate
+from trident_cli.maps import joint_maps as maps
+from trident_cli.model.gait import Gait, Kappa
+from trident_cli.model.geometry import VERTEX_ANGLES, Geometry
 
 PAPER = Geometry()
 PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)
@@ -28,6 +28,8 @@ ULPS = {"as printed": 0.0, "ulps": 1e-14}
 def _moved(x: np.ndarray, start: str) -> np.ndarray:
     """x moved by a few ulps (1e-14 relative, 1e-14 where an entry is 0) for the "ulps" start."""
     return x + ULPS[start] * np.maximum(np.abs(x), 1.0) * np.resize([1, -2, 3, -1, 2, -3, 0, 0, 0], x.shape)
+
+
 ELLIPTIC_GEOM = Geometry(body_radius=1.0, link_length=2.0, wheel_offset=0.5)
 
 
@@ -62,7 +64,7 @@ def random_case2(rng, geom, min_margin=0.2):
 
 def test_hinge_and_root_coefficients_match_the_general_right_hand_side(rng):
     """(M1) for the Case-2 hinges, (M2) and (M1) for the Case-1 roots and hinges, against _kernels.rhs."""
-    from trident_cli import _maps_kernels as mk
+    from trident_cli.maps import _kernels as mk
 
     beta = np.stack([np.cos(VERTEX_ANGLES), np.sin(VERTEX_ANGLES)])
     for geom in (PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)):
@@ -136,8 +138,11 @@ def test_multipliers_are_reciprocal_and_matrices_unimodular(rng):
 # agreement with the general integrator, per cycle
 
 
-@pytest.mark.parametrize("geom", [PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6), Geometry(1.3, 1.1, 1.1)],
-                         ids=["paper", "L2_d05", "odd", "d_eq_L"])
+@pytest.mark.parametrize(
+    "geom",
+    [PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6), Geometry(1.3, 1.1, 1.1)],
+    ids=["paper", "L2_d05", "odd", "d_eq_L"],
+)
 def test_case2_maps_agree_with_the_general_integrator_per_cycle(geom, rng):
     for _ in range(3):
         gait, xi0 = random_case2(rng, geom)
@@ -169,7 +174,7 @@ def test_case1_maps_agree_with_the_general_integrator_per_cycle(rng):
 
 def test_step_doubling_of_the_maps_own_integration(rng):
     """The matrices and pose at the chosen step count against 256 steps (twice the ladder's top rung / 2)."""
-    from trident_cli import _maps_kernels as mk
+    from trident_cli.maps import _kernels as mk
 
     for geom in (PAPER, ELLIPTIC_GEOM):
         for _ in range(4):
@@ -177,9 +182,26 @@ def test_step_doubling_of_the_maps_own_integration(rng):
             an = maps.analyze_gait(geom, xi0, gait)
             n = 256
             Ys, poses = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
-            mk.case2_integrate(xi0[:3], gait.K1, gait.K2, gait.epsilon, gait.omega, geom.body_radius,
-                               geom.link_length, geom.wheel_offset, mk.BETA, mk.GL_C, mk.GL_A, mk.GL_B, n, Ys, poses,
-                               np.empty(n * 6), np.empty(n * 6), np.empty(n * 6))
+            mk.case2_integrate(
+                xi0[:3],
+                gait.K1,
+                gait.K2,
+                gait.epsilon,
+                gait.omega,
+                geom.body_radius,
+                geom.link_length,
+                geom.wheel_offset,
+                mk.BETA,
+                mk.GL_C,
+                mk.GL_A,
+                mk.GL_B,
+                n,
+                Ys,
+                poses,
+                np.empty(n * 6),
+                np.empty(n * 6),
+                np.empty(n * 6),
+            )
             for i, m in enumerate(an.branch_maps):
                 np.testing.assert_allclose(m.matrix, Ys[n, i], atol=1e-13 * max(1, np.abs(Ys[n, i]).max()))
             np.testing.assert_allclose(an.pose_step[:2, 2], poses[n, :2], atol=1e-13)
@@ -334,10 +356,17 @@ def _batch_points(rng, P):
 
 def _run_batch(pts, case):
     arr = lambda f: np.array([f(g, gait, x) for g, gait, x in pts])
-    return maps.analyze_batch(arr(lambda g, *_: g.body_radius), arr(lambda g, *_: g.link_length),
-                              arr(lambda g, *_: g.wheel_offset), arr(lambda g, gait, x: x),
-                              arr(lambda g, gait, x: gait.K1), arr(lambda g, gait, x: gait.K2),
-                              arr(lambda g, gait, x: gait.epsilon), arr(lambda g, gait, x: gait.omega), case=case)
+    return maps.analyze_batch(
+        arr(lambda g, *_: g.body_radius),
+        arr(lambda g, *_: g.link_length),
+        arr(lambda g, *_: g.wheel_offset),
+        arr(lambda g, gait, x: x),
+        arr(lambda g, gait, x: gait.K1),
+        arr(lambda g, gait, x: gait.K2),
+        arr(lambda g, gait, x: gait.epsilon),
+        arr(lambda g, gait, x: gait.omega),
+        case=case,
+    )
 
 
 def test_batch_case2_matches_analyze_gait_and_first_order_equilibria(rng):
@@ -373,8 +402,9 @@ def test_batch_case2_matches_analyze_gait_and_first_order_equilibria(rng):
 def test_batch_case1_matches_analyze_gait(rng):
     pts = [(PAPER, FIG5, np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0]))]
     for _ in range(4):
-        pts.append((ELLIPTIC_GEOM, Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.2, 1.0),
-                    rng.uniform(-np.pi, np.pi, 9)))
+        pts.append(
+            (ELLIPTIC_GEOM, Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.2, 1.0), rng.uniform(-np.pi, np.pi, 9))
+        )
     b = _run_batch(pts, 1)
     for p, (g, gait, x) in enumerate(pts):
         an = maps.analyze_gait(g, x, gait, case=1)
@@ -389,15 +419,23 @@ def test_batch_case1_matches_analyze_gait(rng):
     np.testing.assert_allclose(b.fold_distance[0], np.pi - np.abs(hinge_attr), atol=1e-14)
     assert b.fold_distance[0, 1] == pytest.approx(np.pi - 3.071, abs=5e-4) and b.fold_margin[0] == np.arcsin(0.2)
     assert np.all(b.folded[0])
-    narrow = maps.analyze_batch(*(np.array([v]) for v in (1.0, 2.0, 1.0)), pts[0][2][None], FIG5.K1[None],
-                                FIG5.K2[None], np.array([FIG5.epsilon]), np.array([FIG5.omega]), case=1, fold_margin=0.05)
+    narrow = maps.analyze_batch(
+        *(np.array([v]) for v in (1.0, 2.0, 1.0)),
+        pts[0][2][None],
+        FIG5.K1[None],
+        FIG5.K2[None],
+        np.array([FIG5.epsilon]),
+        np.array([FIG5.omega]),
+        case=1,
+        fold_margin=0.05,
+    )
     assert np.all(narrow.folded[0] == [True, False, True])
 
 
 def _singular_roots(geom):
     """Roots phi_.1 with phi_11, phi_21 fixed and phi_31 where the proximal determinant changes sign
     (kinematics.proximal_block, bisection): a singular posture."""
-    from trident_cli.kinematics import proximal_block
+    from trident_cli.model.kinematics import proximal_block
 
     det = lambda p3: np.linalg.det(proximal_block(geom, np.array([0.3, -0.4, p3, 0, 0, 0])))
     grid = np.linspace(-np.pi, np.pi, 721)
@@ -437,7 +475,7 @@ def test_n_not_two_is_unavailable():
 
 
 def test_closed_form_run_matches_simulate_per_cycle_and_over_the_run():
-    from trident_cli.closed_form import simulate_closed
+    from trident_cli.dynamics.closed_form import simulate_closed
 
     r = simulate_closed(PAPER, PAPER_XI0, PAPER_GAIT, 200, samples_per_cycle=1)
     assert r.status == "ok" and r.cycles == 200 and r.poincare.shape == (201, 9)
@@ -450,7 +488,7 @@ def test_closed_form_run_matches_simulate_per_cycle_and_over_the_run():
 
 
 def test_closed_form_trajectory_samples_match_simulate_at_common_times():
-    from trident_cli.closed_form import simulate_closed
+    from trident_cli.dynamics.closed_form import simulate_closed
 
     geom = Geometry(0.9, 1.7, 0.6)
     gait = Gait([0.3, -0.5, 0.2], [0.4, 0.1, -0.3], 0.25, 1.3)
@@ -467,7 +505,7 @@ def test_closed_form_trajectory_samples_match_simulate_at_common_times():
 
 def test_closed_form_hinge_angles_are_continuous_through_full_turns(rng):
     """An elliptic hinge keeps turning: the closed form's lifted angle equals the general integrator's."""
-    from trident_cli.closed_form import simulate_closed
+    from trident_cli.dynamics.closed_form import simulate_closed
 
     gait, xi0, an, i = _first_elliptic(rng, 0.02)
     K = int(np.ceil(1.5 / abs(an.branch_maps[i].rotation_number)))
@@ -478,7 +516,7 @@ def test_closed_form_hinge_angles_are_continuous_through_full_turns(rng):
 
 
 def test_closed_form_singular_loop_stops_at_the_first_hit_like_simulate():
-    from trident_cli.closed_form import simulate_closed
+    from trident_cli.dynamics.closed_form import simulate_closed
 
     gait = Gait([0.2, -0.1, 0.3], [0.1, 0.4, -0.2], 0.3, 1.0)
     xi0 = np.zeros(9)
@@ -530,7 +568,7 @@ def test_loop_margin_against_a_dense_scan(rng):
 def test_closed_form_lifted_angles_per_cycle_on_random_gaits(geom, rng):
     """Each Poincare sample, angles not wrapped, is one general-integrator cycle from the previous one:
     the lift (wrapped increment + the arc's integer turns) is right for every start it meets."""
-    from trident_cli.closed_form import simulate_closed
+    from trident_cli.dynamics.closed_form import simulate_closed
 
     for _ in range(3):
         gait, xi0 = random_case2(rng, geom)
@@ -546,7 +584,7 @@ def test_closed_form_lifted_angles_per_cycle_on_random_gaits(geom, rng):
 def test_collision_angle_is_where_a_wheel_touches_the_other_link():
     """geometry.collision_angle against the robot's own placement of links and wheels (body_points): at the
     fold angle alpha the nearer wheel is exactly w from the other link's axis, and further out it is clear."""
-    from trident_cli.geometry import body_points, collision_angle
+    from trident_cli.model.geometry import body_points, collision_angle
 
     def clearance(geom, delta):
         """Least distance of a wheel of one link from the other link's axis, branch 2 folded by delta."""
@@ -578,9 +616,26 @@ def _kernel_steps(geom, gait, xi0, n):
     s = k.GL_B.shape[0]
     Ys, pose = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
     nodes = np.empty((3, n * s))
-    k.case2_integrate(np.ascontiguousarray(xi0[:3]), gait.K1, gait.K2, gait.epsilon, gait.omega, geom.body_radius,
-                      geom.link_length, geom.wheel_offset, k.BETA, k.GL_C, k.GL_A, k.GL_B, n, Ys, pose, nodes[0],
-                      nodes[1], nodes[2])
+    k.case2_integrate(
+        np.ascontiguousarray(xi0[:3]),
+        gait.K1,
+        gait.K2,
+        gait.epsilon,
+        gait.omega,
+        geom.body_radius,
+        geom.link_length,
+        geom.wheel_offset,
+        k.BETA,
+        k.GL_C,
+        k.GL_A,
+        k.GL_B,
+        n,
+        Ys,
+        pose,
+        nodes[0],
+        nodes[1],
+        nodes[2],
+    )
     return Ys
 
 
@@ -595,15 +650,17 @@ def test_fold_functions_numpy_and_compiled_twins_agree(rng):
         Ys = _kernel_steps(geom, gait, PAPER_XI0, 24)
         for b in range(3):
             for phi in rng.uniform(-np.pi, np.pi, 4):
-                assert maps.fold_distance_along(Ys[:, b], phi) == pytest.approx(k.fold_min_along(Ys, b, phi),
-                                                                                abs=1e-14)
+                assert maps.fold_distance_along(Ys[:, b], phi) == pytest.approx(k.fold_min_along(Ys, b, phi), abs=1e-14)
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     for c, a in [(0.3, 0.2), (np.pi - 0.1, 0.3), (np.pi, 0.05), (0.1, 3.0), (2.0, 1.5)]:
         s = maps._wrap(c + a * np.sin(t) - np.pi)
         assert maps.fold_min_periodic(s) == pytest.approx(k.fold_min_periodic(s), abs=1e-15)
     assert maps.FOLD_STEPS == k.FOLD_STEPS == k.STEP_LADDER[k.FOLD_RUNG]
-    np.testing.assert_allclose(maps.fold_distance([np.pi, -np.pi, 0.0, 3.0, -7.0]),
-                               [0.0, 0.0, np.pi, np.pi - 3.0, np.pi - abs(wrap(-7.0))], atol=1e-15)
+    np.testing.assert_allclose(
+        maps.fold_distance([np.pi, -np.pi, 0.0, 3.0, -7.0]),
+        [0.0, 0.0, np.pi, np.pi - 3.0, np.pi - abs(wrap(-7.0))],
+        atol=1e-15,
+    )
 
 
 @pytest.mark.parametrize("L", [1.8, 2.05, 2.2])
@@ -611,7 +668,7 @@ def test_fold_distance_min_against_a_dense_integration(L):
     """The least fold distance along the attracting cycle, from the accepted integration's step ends (often
     only 12 per cycle; at least FOLD_STEPS = 96 are sampled) refined by a parabola, against 4,000 samples of an adaptive DOP853 run of the general
     model (simulate_input) from the attracting orbit: within 2e-5 rad (measured: 1.8e-3 at worst from 12 steps)."""
-    from trident_cli.simulate import simulate_input
+    from trident_cli.dynamics.simulate import simulate_input
 
     geom = Geometry(1.0, L, 1.0)
     kappas = [(0.338, -0.338, 0.0), (0.2, 0.3, -0.3), (-0.1, 0.4, 0.2), (0.3, 0.1, 0.35)]
@@ -623,8 +680,9 @@ def test_fold_distance_min_against_a_dense_integration(L):
             continue
         x = PAPER_XI0.copy()
         x[3:6] = a.attracting_cycle.hinge
-        r = simulate_input(geom, x, gait.input, (0.0, gait.period), 2, t_eval=np.linspace(0, gait.period, 4001),
-                           rtol=1e-12, atol=1e-13)
+        r = simulate_input(
+            geom, x, gait.input, (0.0, gait.period), 2, t_eval=np.linspace(0, gait.period, 4001), rtol=1e-12, atol=1e-13
+        )
         dense = np.min(np.pi - np.abs(wrap(r.xi[:, 3:6])), axis=0)
         np.testing.assert_allclose(a.fold_distance_min, dense, atol=2e-5)
         np.testing.assert_allclose(a.attracting_cycle.fold_distance_min, a.fold_distance_min, atol=0)
@@ -634,15 +692,16 @@ def test_fold_distance_min_against_a_dense_integration(L):
 
 
 def _kappa_sample(n):
-    from trident_cli.sweep import canonical_K_batch, fibonacci_sphere
+    from trident_cli.sweep.runner import canonical_K_batch, fibonacci_sphere
 
     return canonical_K_batch(fibonacci_sphere(n) * 0.478)
 
 
 def _batch_at(L, K1, K2, eps=0.1, **kw):
     P = K1.shape[0]
-    return maps.analyze_batch(np.ones(P), np.full(P, L), np.ones(P), np.tile(PAPER_XI0, (P, 1)), K1, K2,
-                              np.full(P, eps), np.ones(P), **kw)
+    return maps.analyze_batch(
+        np.ones(P), np.full(P, L), np.ones(P), np.tile(PAPER_XI0, (P, 1)), K1, K2, np.full(P, eps), np.ones(P), **kw
+    )
 
 
 def test_the_fold_is_exact_at_L_2d_and_continuous_in_L():
@@ -693,11 +752,16 @@ def test_analyze_json_reports_the_fold_per_branch_and_refuses_a_wide_link(tmp_pa
     import subprocess
     import sys
 
-    text = ('name = "w"\n[robot]\nlink_width = {w}\n[gait]\nepsilon = 0.2\n'
-            'kappa = {{ k12 = 0.338, k23 = -0.338, k31 = 0.0 }}\n')
-    code = "import sys; from trident_cli.cli import main; sys.argv[0] = 'trident'; sys.exit(main())"
-    run = lambda w: subprocess.run([sys.executable, "-c", code, "analyze", str(_write(tmp_path, text.format(w=w))),
-                                    "--json"], capture_output=True, text=True)
+    text = (
+        'name = "w"\n[robot]\nlink_width = {w}\n[gait]\nepsilon = 0.2\n'
+        "kappa = {{ k12 = 0.338, k23 = -0.338, k31 = 0.0 }}\n"
+    )
+    code = "import sys; from trident_cli.cli.commands import main; sys.argv[0] = 'trident'; sys.exit(main())"
+    run = lambda w: subprocess.run(
+        [sys.executable, "-c", code, "analyze", str(_write(tmp_path, text.format(w=w))), "--json"],
+        capture_output=True,
+        text=True,
+    )
     r = run(0.3)
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)

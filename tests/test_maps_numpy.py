@@ -6,21 +6,30 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import _maps_kernels as mk
-from trident_cli import _maps_numpy as mn
-from trident_cli import maps
-from trident_cli.closed_form import simulate_closed, simulate_span
-from trident_cli.gait import Gait, lead_in
-from trident_cli.geometry import Geometry, wrap
-from trident_cli.simulate import loop_min_margin, simulate, simulate_input
-from trident_cli.stability import exact_periodic_orbit, first_order_equilibria, maps_periodic_orbit, nearest_stable
+from trident_cli.analysis.stability import (
+    exact_periodic_orbit,
+    first_order_equilibria,
+    maps_periodic_orbit,
+    nearest_stable,
+)
+from trident_cli.dynamics.closed_form import simulate_closed, simulate_span
+from trident_cli.dynamics.simulate import loop_min_margin, simulate, simulate_input
+from trident_cli.maps import _kernels as mk
+from trident_cli.maps import _numpy as mn
+from trident_cli.maps import joint_maps as maps
+from trident_cli.model.gait import Gait, lead_in
+from trident_cli.model.geometry import Geometry, wrap
 
 PAPER = Geometry()
 FIG3 = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
 XI_FIG3 = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0.0])
 # angle-valued entries of the flat output (compared modulo 2 pi: a root at +-pi may come out on either side)
-_ANGLES = ([mn.O_FP + i for i in range(6)] + [mn.O_FOR + i for i in range(6)] + [mn.O_FOP + i for i in range(3)]
-           + [mn.O_CYC_H + i for i in range(24)])
+_ANGLES = (
+    [mn.O_FP + i for i in range(6)]
+    + [mn.O_FOR + i for i in range(6)]
+    + [mn.O_FOP + i for i in range(3)]
+    + [mn.O_CYC_H + i for i in range(24)]
+)
 
 
 def _random_case(rng, geom_lengths=True):
@@ -30,14 +39,22 @@ def _random_case(rng, geom_lengths=True):
     xi[6:] = rng.uniform(-2, 2, 3)
     L = rng.uniform(1.5, 3.0) if geom_lengths else 2.0
     geom = Geometry(body_radius=rng.uniform(0.7, 1.3), link_length=L, wheel_offset=rng.uniform(0.4, 0.9) * L)
-    gait = Gait(0.7 * rng.standard_normal(3), 0.7 * rng.standard_normal(3), rng.uniform(0.05, 0.3),
-                rng.uniform(0.5, 2.0))
+    gait = Gait(
+        0.7 * rng.standard_normal(3), 0.7 * rng.standard_normal(3), rng.uniform(0.05, 0.3), rng.uniform(0.5, 2.0)
+    )
     return geom, xi, gait
 
 
 def test_the_layout_and_the_method_constants_are_the_kernels():
     for name in [n for n in dir(mn) if n.startswith(("O_", "P_", "ST_", "CLS_", "SCAL_"))] + [
-            "N_OUT", "N_PAR", "N_SCAL", "MAX_STEPS", "UNRESOLVED_ERR", "UNRESOLVED_DET", "GL_STAGES"]:
+        "N_OUT",
+        "N_PAR",
+        "N_SCAL",
+        "MAX_STEPS",
+        "UNRESOLVED_ERR",
+        "UNRESOLVED_DET",
+        "GL_STAGES",
+    ]:
         assert getattr(mn, name) == getattr(mk, name), name
     assert tuple(mk.STEP_LADDER) == mn.STEP_LADDER
     for name in ("GL_C", "GL_A", "GL_B", "BETA"):
@@ -111,12 +128,13 @@ def _singular_roots() -> np.ndarray:
 
 
 def test_the_margin_equals_the_svd_of_the_proximal_block(rng):
-    from trident_cli.kinematics import singularity_margin
+    from trident_cli.model.kinematics import singularity_margin
 
     for _ in range(50):
         phi = rng.uniform(-np.pi, np.pi, 3)
-        assert mn.prox_margin(phi, 1.0, 1.0)[1] == pytest.approx(singularity_margin(PAPER, np.r_[phi, 0, 0, 0]),
-                                                                rel=1e-10, abs=1e-14)
+        assert mn.prox_margin(phi, 1.0, 1.0)[1] == pytest.approx(
+            singularity_margin(PAPER, np.r_[phi, 0, 0, 0]), rel=1e-10, abs=1e-14
+        )
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -192,7 +210,7 @@ def test_the_maps_orbit_is_newtons_orbit_to_1e9():
 
 
 def test_the_loop_margin_equals_a_dense_scan_of_the_svd(rng):
-    from trident_cli.kinematics import proximal_block, singularity_margin
+    from trident_cli.model.kinematics import proximal_block, singularity_margin
 
     for _ in range(5):
         geom, xi, gait = _random_case(rng)

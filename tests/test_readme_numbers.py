@@ -27,17 +27,19 @@ import pytest
 from conftest import GEOMETRIES, PAPER_XI0, draw_state, loglog_slope
 from scipy.integrate import solve_ivp
 
-from trident_cli import gait as gm
-from trident_cli import geometry as G
-from trident_cli import kinematics as K
-from trident_cli import lie, runs
-from trident_cli import simulate as S
-from trident_cli import stability as sb
+from trident_cli.analysis import stability as sb
+from trident_cli.app import runs
+from trident_cli.app.scenario import load_scenario, parse_scenario
 from trident_cli.control import reshape
 from trident_cli.control import translate as tr
-from trident_cli.gait import Gait
-from trident_cli.geometry import PAPER_GEOMETRY, Geometry, wrap
-from trident_cli.scenario import load_scenario, parse_scenario
+from trident_cli.dynamics import result as R
+from trident_cli.dynamics import simulate as S
+from trident_cli.model import gait as gm
+from trident_cli.model import geometry as G
+from trident_cli.model import kinematics as K
+from trident_cli.model import lie
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, wrap
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -88,7 +90,7 @@ def test_documented_defaults():
     g = Geometry()
     assert (g.body_radius, g.link_length, g.wheel_offset, g.links_per_branch) == (1.0, 2.0, 1.0, 2)
     assert (g.n_state, g.n_shape) == (9, 6)  # "a 9-state, 3-input nonholonomic system"
-    assert S.DEFAULT_THRESHOLD == 1e-3
+    assert R.DEFAULT_THRESHOLD == 1e-3
     tsc = parse_scenario({"translate": {"goal": [1.0, 0.0]}})
     assert tsc.robot.singularity_threshold == 1e-3
     assert tsc.gait.centered is False
@@ -155,6 +157,7 @@ def _fd_word(fields, word, h):
         def fg(x):
             fx, gx = f(x), g(x)
             return (g(x + h * fx) - g(x - h * fx)) / (2 * h) - (f(x + h * gx) - f(x - h * gx)) / (2 * h)
+
         return fg
 
     f = fields[int(word[0]) - 1]
@@ -200,8 +203,10 @@ def test_commutator_of_flows_slope_3_0(case):
     for a, b in ((0, 1), (1, 2), (2, 0)):
         ua, ub = np.eye(3)[a], np.eye(3)[b]
         br = lie.bracket_values(geom, xi, case, [f"{a + 1}{b + 1}"])[:, 0]
-        res = [np.linalg.norm(_flow(F, -ub, _flow(F, -ua, _flow(F, ub, _flow(F, ua, xi, s), s), s), s) - xi
-                              - s * s * br) for s in ss]
+        res = [
+            np.linalg.norm(_flow(F, -ub, _flow(F, -ua, _flow(F, ub, _flow(F, ua, xi, s), s), s), s) - xi - s * s * br)
+            for s in ss
+        ]
         assert_printed(loglog_slope(ss, res), "3.0")
 
 
@@ -287,8 +292,11 @@ def eps_rows(request):
         orb = sb.exact_periodic_orbit(PAPER_GEOMETRY, phi1, g, st.hinge)
         assert orb.converged
         diff = float(np.max(np.abs(wrap(orb.hinge - st.hinge))))
-        rows[eps] = (st, orb, (st.hinge[1], orb.hinge[1], diff, diff / eps, st.spectral_radius,
-                               float(np.max(np.abs(orb.multipliers)))))
+        rows[eps] = (
+            st,
+            orb,
+            (st.hinge[1], orb.hinge[1], diff, diff / eps, st.spectral_radius, float(np.max(np.abs(orb.multipliers)))),
+        )
     return rows
 
 
@@ -307,8 +315,9 @@ def test_eps_table_row(eps, eps_rows):
     """README, Limit cycles, the table "eps | first-order phi22* | exact phi22 | max difference | difference / eps |
     rho first order | max multiplier" (tests/test_stability.py checks only the slopes): every entry to its digits."""
     values = eps_rows[eps][2]
-    for name, v, p in zip(("phi22*", "exact phi22", "max difference", "difference/eps", "rho", "max multiplier"),
-                          values, EPS_TABLE[eps]):
+    for name, v, p in zip(
+        ("phi22*", "exact phi22", "max difference", "difference/eps", "rho", "max multiplier"), values, EPS_TABLE[eps]
+    ):
         assert abs(v - float(p)) <= half_unit(p) + 1e-15, (eps, name, v, p)
 
 
@@ -436,8 +445,9 @@ def test_centred_lead_in_and_prediction():
         assert_printed(v, p)
     j = cen.as_json()
     np.testing.assert_allclose(j["lead_in"]["displacement"], lead, atol=1e-12)
-    np.testing.assert_allclose(j["predicted_displacement_per_cycle"],
-                               gm.area_rule(PAPER_GEOMETRY, PAPER_XI0, PAPER, 2)[6:], atol=1e-12)
+    np.testing.assert_allclose(
+        j["predicted_displacement_per_cycle"], gm.area_rule(PAPER_GEOMETRY, PAPER_XI0, PAPER, 2)[6:], atol=1e-12
+    )
     stable = [e for e in cen.equilibria if e.stable]
     assert len(stable) == 1
     np.testing.assert_allclose(stable[0].hinge, [np.pi / 3, 0.0, -np.pi / 3], atol=1e-12)
@@ -546,8 +556,9 @@ FIRST_ORDER_ROWS = [(60, 60, "0.31"), (40, 80, "0.24"), (30, 90, "0.24"), (30, 1
 
 
 def _assert_first_order_row(xi0, k_a, k_b, printed) -> None:
-    r = reshape.procedure2(PAPER_GEOMETRY, xi0, np.zeros(6), -2.7, 0.1, 1.0, cycles=k_a + k_b, k_a=k_a,
-                           k_b=k_b, max_iter=0)
+    r = reshape.procedure2(
+        PAPER_GEOMETRY, xi0, np.zeros(6), -2.7, 0.1, 1.0, cycles=k_a + k_b, k_a=k_a, k_b=k_b, max_iter=0
+    )
     res = S.simulate(PAPER_GEOMETRY, xi0, r.schedule, case=1)
     err = float(np.max(np.abs(wrap(res.xi_end[:6]))))
     assert err == pytest.approx(r.plan["switch_residual_first_order_plan"], abs=1e-8)

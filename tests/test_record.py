@@ -1,4 +1,4 @@
-"""Tests of the Rerun recording (trident_cli.record): read-back, blueprint, atomic writes, the viewer."""
+"""Tests of the Rerun recording (trident_cli.viz.record): read-back, blueprint, atomic writes, the viewer."""
 
 from __future__ import annotations
 
@@ -10,19 +10,20 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import rerun as rr
-
 from env_helpers import PatientViewer, wait_for
-from env_helpers import free_port as _free_port, headless_viewer_missing as _headless_viewer_missing
-from trident_cli import record
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry, world_points
-from trident_cli.record import RecordingData, cycle_start_times, robot_frames, write_recording
-from trident_cli.simulate import simulate
+from env_helpers import free_port as _free_port
+from env_helpers import headless_viewer_missing as _headless_viewer_missing
+
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry, world_points
+from trident_cli.viz import record
+from trident_cli.viz.record import RecordingData, cycle_start_times, robot_frames, write_recording
 
 XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 GAIT = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
 
-#: colours of the robot view (must match trident_cli.record)
+#: colours of the robot view (must match trident_cli.viz.record)
 BRANCH_COLORS = record._BRANCH_COLORS
 BODY_COLOR = record._BODY_COLOR
 WHEEL_COLOR = record._WHEEL_COLOR
@@ -35,12 +36,23 @@ def _run(cycles: int = 6, **kw):
 def _data(res, **kw) -> RecordingData:
     P = res.poincare
     fields = dict(
-        name="test_translate", geometry=Geometry(), case=2, times=res.t, states=res.xi, inputs=res.u, poincare=P,
-        hinge_fixed_point=np.array([1.03, 0.28, -1.01]), contraction_rate=0.8,
-        predicted_displacement=np.array([-0.1005, 0.0, 0.0]), requested_displacement=np.array([-0.1, 0.0, 0.0]),
-        goal=np.array([-2.0, 1.0]), design_log="kappa = [-0.338, 0, 0.338]\n\n**warning**: none",
-        phases=[(0, "translate"), (3, "hold")], cycle_series={"distance/log10_M1": np.linspace(0, -1, len(P))},
-        status=res.status, message=res.message,
+        name="test_translate",
+        geometry=Geometry(),
+        case=2,
+        times=res.t,
+        states=res.xi,
+        inputs=res.u,
+        poincare=P,
+        hinge_fixed_point=np.array([1.03, 0.28, -1.01]),
+        contraction_rate=0.8,
+        predicted_displacement=np.array([-0.1005, 0.0, 0.0]),
+        requested_displacement=np.array([-0.1, 0.0, 0.0]),
+        goal=np.array([-2.0, 1.0]),
+        design_log="kappa = [-0.338, 0, 0.338]\n\n**warning**: none",
+        phases=[(0, "translate"), (3, "hold")],
+        cycle_series={"distance/log10_M1": np.linspace(0, -1, len(P))},
+        status=res.status,
+        message=res.message,
     )
     fields.update(kw)
     return RecordingData(**fields)
@@ -168,8 +180,10 @@ def test_cycle_data(rrd, sim):
 def test_a_run_shorter_than_planned(sim, tmp_path):
     K = len(sim.poincare) - 1
     planned = np.tile([-0.1, 0.0, 0.0], (K + 4, 1))  # predictions for cycles the run did not make
-    path = write_recording(tmp_path / "short.rrd", _data(sim, predicted_displacement=planned, status="singular",
-                                                         cycle_series={"extra/s": np.arange(K + 4.0)}))
+    path = write_recording(
+        tmp_path / "short.rrd",
+        _data(sim, predicted_displacement=planned, status="singular", cycle_series={"extra/s": np.arange(K + 4.0)}),
+    )
     k, _ = _entity_rows(path, "/cycles/displacement/dx/predicted", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(K))
     k, _ = _entity_rows(path, "/cycles/extra/s", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
@@ -230,8 +244,16 @@ def test_generic_links_per_branch(N, tmp_path):
     xi0 = np.zeros(geom.n_state)
     xi0[:3] = [np.pi / 2, 0, -np.pi / 2]
     res = simulate(geom, xi0, GAIT, 3, case=2)
-    data = RecordingData(name=f"n{N}", geometry=geom, case=2, times=res.t, states=res.xi, inputs=res.u,
-                         poincare=res.poincare, hinge_fixed_point=None if N == 1 else np.zeros(3 * (N - 1)))
+    data = RecordingData(
+        name=f"n{N}",
+        geometry=geom,
+        case=2,
+        times=res.t,
+        states=res.xi,
+        inputs=res.u,
+        poincare=res.poincare,
+        hinge_fixed_point=None if N == 1 else np.zeros(3 * (N - 1)),
+    )
     path = write_recording(tmp_path / "n.rrd", data)
     ents = {c.entity_path for c in rr.chunk.RrdReader(path).stream()}
     for i in range(1, 4):
@@ -275,8 +297,11 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
         if "CI" in os.environ:
             pytest.fail(f"CI is set, so the viewer test must run: {missing}")
         pytest.skip(missing)
-    viewer = PatientViewer(ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
-                                              executable_path=record.viewer_executable()))
+    viewer = PatientViewer(
+        ViewerClient.spawn(
+            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=record.viewer_executable()
+        )
+    )
     try:
         viewer.open(str(rrd))
         wait_for("the recording loaded in the viewer", lambda: not viewer.get_state().loading)

@@ -2,7 +2,7 @@
 
 Truths used, none of them the module's own bookkeeping:
 
-* the simulator (:func:`trident_cli.simulate.simulate`, its own step count) re-running every designed
+* the simulator (:func:`trident_cli.dynamics.simulate.simulate`, its own step count) re-running every designed
   gait or schedule from the same state;
 * invariants of Case 1: the input integrates to zero over a cycle, so the pose returns exactly; SE(2)
   symmetry (a rotated input at a rotated heading changes the shape identically);
@@ -26,14 +26,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from trident_cli.app import runs
+from trident_cli.app.scenario import load_scenario
 from trident_cli.control import reshape
-from trident_cli.gait import Gait, Kappa, kappa_of
-from trident_cli.geometry import PAPER_GEOMETRY, Geometry
-from trident_cli.kinematics import rotation3
-from trident_cli.scenario import load_scenario
-from trident_cli.simulate import simulate
-from trident_cli.geometry import wrap
-from trident_cli import runs
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait, Kappa, kappa_of
+from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, wrap
+from trident_cli.model.kinematics import rotation3
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -94,8 +93,9 @@ def test_hinge_rows_are_root_rows_scaled_per_branch(name, rng):
         c = G2[:, j] / G1[:, j]
         np.testing.assert_allclose(G2, c[:, None] * G1, rtol=0, atol=1e-12 * np.max(np.abs(G2)))
         # the scale in closed form: c_i = -(L/d)(1 + cos phi_i2) (it depends on the branch's hinge alone)
-        np.testing.assert_allclose(c, -(geom.link_length / geom.wheel_offset) * (1 + np.cos(xi[3:6])),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            c, -(geom.link_length / geom.wheel_offset) * (1 + np.cos(xi[3:6])), rtol=0, atol=1e-12
+        )
         c_all.append(c)
     # not a degenerate check: the hinge matrix really varies with phi
     assert np.ptp(np.array(c_all)) > 0.5
@@ -128,8 +128,16 @@ def _solver_states(rng) -> list[np.ndarray]:
     out = [XI0.copy()]
     for _ in range(2):
         # hinges away from -pi (there c_i -> 0 and the hinge rows lose rank)
-        out.append(np.concatenate([rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.0, 2.0, 3),
-                                   rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 1)]))
+        out.append(
+            np.concatenate(
+                [
+                    rng.uniform(-np.pi, np.pi, 3),
+                    rng.uniform(-2.0, 2.0, 3),
+                    rng.uniform(-2, 2, 2),
+                    rng.uniform(-np.pi, np.pi, 1),
+                ]
+            )
+        )
     return out
 
 
@@ -148,8 +156,9 @@ def test_solver_cycle_does_the_wanted_change(rows, rng):
         # the design's own prediction of the end state is the simulated one
         np.testing.assert_allclose(d.xi_next, res.xi_end, rtol=0, atol=1e-9)
         # the returned kappa is the body-frame kappa of the world gait it runs
-        np.testing.assert_allclose(kappa_of(*np.split(body_frame(d.gait, xi[8]), 2)).pairs, d.kappa.pairs,
-                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            kappa_of(*np.split(body_frame(d.gait, xi[8]), 2)).pairs, d.kappa.pairs, rtol=1e-9, atol=1e-12
+        )
 
 
 def test_world_gait_is_rotation_covariant(rng):
@@ -259,8 +268,18 @@ def _run_p2(xi0: np.ndarray):
     p2 = reshape.procedure2(geom, xi0, target, sc.reshape.hinge_vicinity, EPS, OMEGA, cycles=sc.gait.cycles)
     sched, phases, dist, warns, plan = p2.schedule, p2.phases, p2.distances, p2.warnings, p2.plan
     res = simulate(geom, xi0, sched, case=CASE1)
-    return types.SimpleNamespace(geom=geom, xi0=xi0, target=target, schedule=sched, phases=phases, dist=dist,
-                                 warnings=warns, plan=plan, res=res, k_a=k_a)
+    return types.SimpleNamespace(
+        geom=geom,
+        xi0=xi0,
+        target=target,
+        schedule=sched,
+        phases=phases,
+        dist=dist,
+        warnings=warns,
+        plan=plan,
+        res=res,
+        k_a=k_a,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -340,8 +359,13 @@ def test_procedure2_switch_jacobian_is_exact():
     r, plan, J = planner.residual(p0, np.zeros(3), sens=True)
     assert planner.exact(plan) and J.shape == (3, 6)
     h = 1e-5
-    Jc = np.stack([(planner.residual(p0 + h * e, np.zeros(3))[0] - planner.residual(p0 - h * e, np.zeros(3))[0])
-                   / (2 * h) for e in np.eye(6)], axis=1)
+    Jc = np.stack(
+        [
+            (planner.residual(p0 + h * e, np.zeros(3))[0] - planner.residual(p0 - h * e, np.zeros(3))[0]) / (2 * h)
+            for e in np.eye(6)
+        ],
+        axis=1,
+    )
     np.testing.assert_allclose(J, Jc, rtol=0, atol=1e-6 * np.max(np.abs(J)))
     # not a vacuous check: r does depend on p, on three independent directions
     assert np.linalg.svd(J, compute_uv=False)[-1] > 0.01

@@ -18,12 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from env_helpers import HANG_GUARD
 from typer.testing import CliRunner
 
-from env_helpers import HANG_GUARD
-from trident_cli import scenario as scn
-from trident_cli.cli import app
-from trident_cli.scenario import (
+from trident_cli.app import scenario as scn
+from trident_cli.app.scenario import (
     DEFAULT_TRANSLATE,
     ScenarioError,
     default_scenario_path,
@@ -32,6 +31,7 @@ from trident_cli.scenario import (
     parse_angle,
     parse_scenario,
 )
+from trident_cli.cli.commands import app
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,7 +46,7 @@ def _is_sweep_file(path: Path) -> bool:
 SHIPPED = sorted(p for p in (REPO / "scenarios").glob("*.toml") if not _is_sweep_file(p))
 
 #: A minimal runnable body: the paper's explicit gait (so that "nothing to run" is not the error).
-GAIT = '[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n'
+GAIT = "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\n"
 
 
 def rows(*items: tuple, id_col: int = 1) -> list:
@@ -110,8 +110,29 @@ def test_angle_expressions(text, value):
 
 @pytest.mark.parametrize(
     "text",
-    ["2pi", "pi**2", "__import__('os')", "2^3", "pi pi", "3 4", "", "   ", "(pi", "pi)", "2*", "1/0", "PI",
-     "sin(pi)", "1e", "0x10", "1_000", "os.system('true')", "[pi]", "lambda: 1", "pi;1"],
+    [
+        "2pi",
+        "pi**2",
+        "__import__('os')",
+        "2^3",
+        "pi pi",
+        "3 4",
+        "",
+        "   ",
+        "(pi",
+        "pi)",
+        "2*",
+        "1/0",
+        "PI",
+        "sin(pi)",
+        "1e",
+        "0x10",
+        "1_000",
+        "os.system('true')",
+        "[pi]",
+        "lambda: 1",
+        "pi;1",
+    ],
 )
 def test_bad_angle_expressions_are_errors(text):
     with pytest.raises(ValueError):
@@ -143,17 +164,21 @@ def test_2pi_message_quotes_what_was_written():
 
 
 def test_angle_strings_in_a_scenario(tmp_path):
-    p = write(tmp_path, """\
+    p = write(
+        tmp_path,
+        """\
         [initial]
         shape = ["pi/2", "-2*pi/3", "(1+pi)/2", "1e-3", 0.25, -1]
         pose = [0, 0, "pi/4"]
         [gait]
         K1 = [0, -0.69, 0]
         K2 = [0.49, 0, 0.49]
-        """)
+        """,
+    )
     sc = load_scenario(p)
-    np.testing.assert_allclose(sc.initial.shape, [math.pi / 2, -2 * math.pi / 3, (1 + math.pi) / 2, 1e-3, 0.25, -1],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        sc.initial.shape, [math.pi / 2, -2 * math.pi / 3, (1 + math.pi) / 2, 1e-3, 0.25, -1], rtol=1e-15
+    )
     assert sc.initial.pose[2] == pytest.approx(math.pi / 4)
 
 
@@ -198,7 +223,12 @@ def test_default_scenario_is_installed_with_the_package():
 def test_defaults_and_inferred_mode():
     sc = parse_scenario({"gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
     assert sc.mode == "translate" and sc.case == 2
-    assert (sc.robot.body_radius, sc.robot.link_length, sc.robot.wheel_offset, sc.robot.links_per_branch) == (1, 2, 1, 2)
+    assert (sc.robot.body_radius, sc.robot.link_length, sc.robot.wheel_offset, sc.robot.links_per_branch) == (
+        1,
+        2,
+        1,
+        2,
+    )
     sc = parse_scenario({"reshape": {}})
     assert sc.mode == "reshape" and sc.case == 1
     sc = parse_scenario({"translate": {"direction": [0.01, 0]}})
@@ -213,17 +243,17 @@ def test_defaults_and_inferred_mode():
     "text, where, suggestion",
     rows(
         ('nmae = "x"\n' + GAIT, "nmae", "name"),
-        ('[robot]\nlink_lenght = 2\n' + GAIT, "robot.link_lenght", "link_length"),
-        ('[robot]\nwheel_ofset = 1\n' + GAIT, "robot.wheel_ofset", "wheel_offset"),
-        ('[initial]\nshpae = [0, 0, 0, 0, 0, 0]\n' + GAIT, "initial.shpae", "shape"),
-        ('[initial]\nposes = [0, 0, 0]\n' + GAIT, "initial.poses", "pose"),
-        (GAIT + 'epsilom = 0.2\n', "gait.epsilom", "epsilon"),
-        (GAIT + 'cycle = 3\n', "gait.cycle", "cycles"),
-        ('[gait.kappa]\nk13 = 0.3\n', "gait.kappa.k13", "k31"),
-        ('[translate]\ndirection = [0.01, 0]\ntolerence = 1e-3\n', "translate.tolerence", "tolerance"),
-        ('[translate]\ndirecton = [0.01, 0]\n', "translate.directon", "direction"),
-        ('[reshape]\ntarget_shap = [0, 0, 0, 0, 0, 0]\n', "reshape.target_shap", "target_shape"),
-        ('[robto]\nlink_length = 2\n' + GAIT, "robto", "robot"),
+        ("[robot]\nlink_lenght = 2\n" + GAIT, "robot.link_lenght", "link_length"),
+        ("[robot]\nwheel_ofset = 1\n" + GAIT, "robot.wheel_ofset", "wheel_offset"),
+        ("[initial]\nshpae = [0, 0, 0, 0, 0, 0]\n" + GAIT, "initial.shpae", "shape"),
+        ("[initial]\nposes = [0, 0, 0]\n" + GAIT, "initial.poses", "pose"),
+        (GAIT + "epsilom = 0.2\n", "gait.epsilom", "epsilon"),
+        (GAIT + "cycle = 3\n", "gait.cycle", "cycles"),
+        ("[gait.kappa]\nk13 = 0.3\n", "gait.kappa.k13", "k31"),
+        ("[translate]\ndirection = [0.01, 0]\ntolerence = 1e-3\n", "translate.tolerence", "tolerance"),
+        ("[translate]\ndirecton = [0.01, 0]\n", "translate.directon", "direction"),
+        ("[reshape]\ntarget_shap = [0, 0, 0, 0, 0, 0]\n", "reshape.target_shap", "target_shape"),
+        ("[robto]\nlink_length = 2\n" + GAIT, "robto", "robot"),
     ),
 )
 def test_unknown_key_is_named_with_its_close_match(tmp_path, text, where, suggestion):
@@ -241,7 +271,7 @@ def test_unknown_key_without_close_match_lists_the_allowed_keys(tmp_path):
 
 
 def test_several_errors_in_one_paragraph(tmp_path):
-    msg = error_of(write(tmp_path, '[robot]\nwheel_offset = 5\n' + GAIT + 'epsilom = 3\n'))
+    msg = error_of(write(tmp_path, "[robot]\nwheel_offset = 5\n" + GAIT + "epsilom = 3\n"))
     assert "gait.epsilom" in msg and "wheel_offset" in msg
 
 
@@ -252,16 +282,16 @@ def test_several_errors_in_one_paragraph(tmp_path):
 @pytest.mark.parametrize(
     "text, field",
     rows(
-        ('[initial]\nshape = [0, 0, 0, 0, 0]\n' + GAIT, "initial.shape"),
-        ('[initial]\nshape = [0, 0, 0, 0, 0, 0, 0]\n' + GAIT, "initial.shape"),
-        ('[robot]\nlinks_per_branch = 1\n' + GAIT, "initial.shape"),  # the default 6 angles need N = 2
-        ('[initial]\npose = [0, 0]\n' + GAIT, "initial.pose"),
-        ('[initial]\npose = [0, 0, 0, 0]\n' + GAIT, "initial.pose"),
-        ('[gait]\nK1 = [0, -0.69]\nK2 = [0.49, 0, 0.49]\n', "gait.K1"),
-        ('[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49, 0]\n', "gait.K2"),
-        ('[translate]\ndirection = [0.01, 0, 0, 0]\n', "translate.direction"),
-        ('[translate]\ngoal = [1]\n', "translate.goal"),
-        ('[reshape]\ntarget_shape = [0, 0, 0, 0, 0]\n', "reshape.target_shape"),
+        ("[initial]\nshape = [0, 0, 0, 0, 0]\n" + GAIT, "initial.shape"),
+        ("[initial]\nshape = [0, 0, 0, 0, 0, 0, 0]\n" + GAIT, "initial.shape"),
+        ("[robot]\nlinks_per_branch = 1\n" + GAIT, "initial.shape"),  # the default 6 angles need N = 2
+        ("[initial]\npose = [0, 0]\n" + GAIT, "initial.pose"),
+        ("[initial]\npose = [0, 0, 0, 0]\n" + GAIT, "initial.pose"),
+        ("[gait]\nK1 = [0, -0.69]\nK2 = [0.49, 0, 0.49]\n", "gait.K1"),
+        ("[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49, 0]\n", "gait.K2"),
+        ("[translate]\ndirection = [0.01, 0, 0, 0]\n", "translate.direction"),
+        ("[translate]\ngoal = [1]\n", "translate.goal"),
+        ("[reshape]\ntarget_shape = [0, 0, 0, 0, 0]\n", "reshape.target_shape"),
         ('[initial]\nshape = "pi"\n' + GAIT, "initial.shape"),
     ),
 )
@@ -368,7 +398,23 @@ def test_a_boolean_is_not_a_number(tmp_path, text, field):
         ("", ["nothing to run"]),
         ("[robot]\nlink_length = 2\n[gait]\nepsilon = 0.2\n", ["nothing to run"]),
     ],
-    ids=["K1_without_K2", "K2_without_K1", "K_and_kappa", "direction_and_goal", "neither_direction_nor_goal", "zero_direction", "translate_with_explicit_K", "translate_with_kappa", "reshape_with_explicit_K", "translate_and_reshape", "mode_reshape_with_translate", "mode_translate_with_reshape", "nothing_to_run", "empty_file", "gait_without_K"],
+    ids=[
+        "K1_without_K2",
+        "K2_without_K1",
+        "K_and_kappa",
+        "direction_and_goal",
+        "neither_direction_nor_goal",
+        "zero_direction",
+        "translate_with_explicit_K",
+        "translate_with_kappa",
+        "reshape_with_explicit_K",
+        "translate_and_reshape",
+        "mode_reshape_with_translate",
+        "mode_translate_with_reshape",
+        "nothing_to_run",
+        "empty_file",
+        "gait_without_K",
+    ],
 )
 def test_inconsistent_combinations(tmp_path, text, words):
     msg = error_of(write(tmp_path, text))
@@ -386,7 +432,7 @@ def test_inconsistent_combinations(tmp_path, text, words):
         ('name = "x"\n[gait]\nepsilon = 0.2.3\n', 3),
         ('name = "x"\nname = "y"\n', 2),
         ('name = "x\n[gait]\n', 1),
-        ('[gait]\nepsilon = 0.2\n[gait]\n', 3),
+        ("[gait]\nepsilon = 0.2\n[gait]\n", 3),
         ('name = "x"\n\n\n[gait\n', 4),
     ),
 )
@@ -440,8 +486,16 @@ def cli_schema() -> dict:
 
 def test_schema_is_json_with_the_top_level_properties(cli_schema):
     assert cli_schema["type"] == "object"
-    assert set(cli_schema["properties"]) == {"name", "description", "mode", "robot", "initial", "gait",
-                                              "translate", "reshape"}
+    assert set(cli_schema["properties"]) == {
+        "name",
+        "description",
+        "mode",
+        "robot",
+        "initial",
+        "gait",
+        "translate",
+        "reshape",
+    }
     assert cli_schema["additionalProperties"] is False
     assert cli_schema == json.loads(json.dumps(json_schema()))
 
@@ -511,9 +565,11 @@ def no_hang():
 # 1. recursion: angle expressions and TOML nesting
 
 
-@pytest.mark.parametrize("text", ["(" * 330 + "1" + ")" * 330, "-" * 330 + "1", "+-" * 200 + "pi",
-                                  "(" * 5000 + "pi" + ")" * 5000],
-                         ids=["330_parentheses", "330_minus_signs", "400_signs", "5000_parentheses"])
+@pytest.mark.parametrize(
+    "text",
+    ["(" * 330 + "1" + ")" * 330, "-" * 330 + "1", "+-" * 200 + "pi", "(" * 5000 + "pi" + ")" * 5000],
+    ids=["330_parentheses", "330_minus_signs", "400_signs", "5000_parentheses"],
+)
 def test_deep_angle_expressions_are_errors_not_recursion(tmp_path, text):
     with pytest.raises(ValueError) as exc:
         parse_angle(text)
@@ -753,8 +809,15 @@ def _corner(scale: float, r_over_d: float, l_over_d: float) -> dict:
 #: The corners of the allowed region of (R/d, L/d) (d <= L, all ratios within MAX_LENGTH_RATIO), at the
 #: two ends of the absolute range that the ratios leave.
 _M = scn.MAX_LENGTH_RATIO
-CORNERS = [(scn.LENGTH_RANGE[0], 1.0, 1.0), (1.0, _M, 1.0), (scn.LENGTH_RANGE[0], _M, _M), (1.0, 1.0, _M),
-           (1.0, 1 / _M, 1.0), (scn.LENGTH_RANGE[1] / _M, _M, _M), (scn.LENGTH_RANGE[1], 1.0, 1.0)]
+CORNERS = [
+    (scn.LENGTH_RANGE[0], 1.0, 1.0),
+    (1.0, _M, 1.0),
+    (scn.LENGTH_RANGE[0], _M, _M),
+    (1.0, 1.0, _M),
+    (1.0, 1 / _M, 1.0),
+    (scn.LENGTH_RANGE[1] / _M, _M, _M),
+    (scn.LENGTH_RANGE[1], 1.0, 1.0),
+]
 
 
 @pytest.mark.parametrize("scale, r_over_d, l_over_d", CORNERS)
@@ -770,8 +833,8 @@ def test_corners_of_the_supported_range_load(scale, r_over_d, l_over_d):
 def test_the_hinge_analysis_works_at_the_corners_of_the_supported_range(r_over_d, l_over_d):
     """Why the bound is where it is: at every corner the first-order hinge analysis (the step that failed
     with 'not a low-degree trigonometric polynomial' for wider ratios) finds its roots."""
-    from trident_cli.gait import Gait
-    from trident_cli.stability import first_order_equilibria
+    from trident_cli.analysis.stability import first_order_equilibria
+    from trident_cli.model.gait import Gait
 
     robot = _corner(1.0, r_over_d, l_over_d)
     sc = parse_scenario({"robot": robot, "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
@@ -815,7 +878,7 @@ def test_huge_numbers_are_bounded(tmp_path, text, field):
 
 @pytest.mark.parametrize("scale, ok", [(0.99, True), (1.01, False)])
 def test_explicit_gait_loop_is_bounded_by_the_design_bound(scale, ok):
-    from trident_cli.gait import MAX_LOOP
+    from trident_cli.model.gait import MAX_LOOP
 
     eps = 0.2
     k = scale * MAX_LOOP / eps  # |K2| = k, |K1| < k: the loop eps max|K| is scale * MAX_LOOP
@@ -831,7 +894,7 @@ def test_explicit_gait_loop_is_bounded_by_the_design_bound(scale, ok):
 
 @pytest.mark.parametrize("scale, ok", [(0.99, True), (1.01, False)])
 def test_kappa_gait_loop_is_bounded(scale, ok):
-    from trident_cli.gait import MAX_LOOP
+    from trident_cli.model.gait import MAX_LOOP
 
     eps = 0.1
     k = (scale * MAX_LOOP / eps) ** 2  # canonical |K| = sqrt|kappa|
@@ -855,8 +918,12 @@ def test_the_shipped_gaits_are_far_inside_the_bounds():
 
 @pytest.mark.parametrize("value", [scn.MAX_ANGLE, -scn.MAX_ANGLE])
 def test_angles_up_to_the_bound_are_allowed(value):
-    sc = parse_scenario({"initial": {"shape": [value, 0, 0, 0, 0, 0], "pose": [scn.MAX_POSITION, 0, value]},
-                         "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}})
+    sc = parse_scenario(
+        {
+            "initial": {"shape": [value, 0, 0, 0, 0, 0], "pose": [scn.MAX_POSITION, 0, value]},
+            "gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]},
+        }
+    )
     assert sc.initial.shape[0] == value and sc.initial.pose[2] == value
 
 
@@ -875,18 +942,27 @@ def test_many_errors_are_capped(tmp_path):
 @pytest.mark.parametrize(
     "text",
     [
-        GAIT + "epsilon = " + "9" * 1000 + "\n",                              # an integer of 1000 digits
-        GAIT + "epsilon = " + "9" * 5000 + "\n",                              # beyond int()'s digit limit
-        GAIT + "epsilon = " + "9" * 1000 + ".5\n",                            # a float of 1000 digits (inf)
+        GAIT + "epsilon = " + "9" * 1000 + "\n",  # an integer of 1000 digits
+        GAIT + "epsilon = " + "9" * 5000 + "\n",  # beyond int()'s digit limit
+        GAIT + "epsilon = " + "9" * 1000 + ".5\n",  # a float of 1000 digits (inf)
         "[initial]\nshape = [" + ", ".join(["1e300"] * 3000) + "]\n" + GAIT,  # a long list of huge values
         'name = "' + "n" * 200_000 + '"\n' + GAIT,
-        "k" * 100_000 + " = 1\n" + GAIT,                                      # a huge unknown key
+        "k" * 100_000 + " = 1\n" + GAIT,  # a huge unknown key
         "[gait]\nK1 = [" + ", ".join(["0"] * 50_000) + "]\nK2 = [0.49, 0, 0.49]\n",
         '[initial]\nshape = ["' + "1" * 5000 + '", 0, 0, 0, 0, 0]\n' + GAIT,
         "[gait]\nK1 = [0, -0.69, 0]\nK2 = [0.49, 0, 0.49]\nepsilon = [" * 1 + "[" * 7 + "]" * 7 + "]\n",
     ],
-    ids=["int_1000_digits", "int_5000_digits", "float_1000_digits", "3000_huge_angles", "name_200k",
-         "key_100k", "K1_50000_entries", "angle_5000_digits", "nested_list_as_number"],
+    ids=[
+        "int_1000_digits",
+        "int_5000_digits",
+        "float_1000_digits",
+        "3000_huge_angles",
+        "name_200k",
+        "key_100k",
+        "K1_50000_entries",
+        "angle_5000_digits",
+        "nested_list_as_number",
+    ],
 )
 def test_messages_stay_readable(tmp_path, text):
     msg = error_of(write(tmp_path, text))
@@ -910,8 +986,9 @@ def test_short_repr_elides_long_and_deep_values():
 EXPLICIT = {"gait": {"K1": [0, -0.69, 0], "K2": [0.49, 0, 0.49]}}
 
 
-@pytest.mark.parametrize("command, mode", [(None, "translate"), ("analyze", "translate"), ("translate", "translate"),
-                                           ("reshape", "reshape")])
+@pytest.mark.parametrize(
+    "command, mode", [(None, "translate"), ("analyze", "translate"), ("translate", "translate"), ("reshape", "reshape")]
+)
 def test_a_file_without_a_mode_takes_the_commands(command, mode):
     sc = parse_scenario(EXPLICIT, command=command)
     assert sc.mode == mode and sc.case == (1 if mode == "reshape" else 2)
@@ -1015,8 +1092,8 @@ def test_a_threshold_that_makes_every_posture_singular_is_an_error(threshold):
 
 def test_no_posture_reaches_the_threshold_bound(rng):
     """The reason for the bound, checked on random postures of robots at the corners of the supported range."""
-    from trident_cli import kinematics
-    from trident_cli.geometry import Geometry
+    from trident_cli.model import kinematics
+    from trident_cli.model.geometry import Geometry
 
     for r, l, d in [(1.0, 2.0, 1.0), (1e3, 1e3, 1.0), (1e-3, 1.0, 1.0), (1.0, 1.0, 1e-3)]:
         geom = Geometry(r, l, d)

@@ -9,11 +9,12 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from trident_cli import geometry as G
-from trident_cli import kinematics as K
-from trident_cli import simulate as S
-from trident_cli.gait import Gait
-from trident_cli.geometry import Geometry
+from trident_cli.dynamics import result as R
+from trident_cli.dynamics import simulate as S
+from trident_cli.model import geometry as G
+from trident_cli.model import kinematics as K
+from trident_cli.model.gait import Gait
+from trident_cli.model.geometry import Geometry
 
 # 6th-order central difference of the first derivative
 _C6 = np.array([-1.0, 9.0, -45.0, 0.0, 45.0, -9.0, 1.0]) / 60.0
@@ -98,8 +99,15 @@ def test_slip_check_has_teeth(paper_geom, paper_xi0, paper_gait):
     sol = solve_ivp(wrong, (0.0, paper_gait.period), paper_xi0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=te)
     side, speed = wheel_slip(paper_geom, sol.t, sol.y.T)
     assert side > 0.1 * speed
-    r = S.simulate(Geometry(wheel_offset=1.001), paper_xi0, paper_gait, cycles=1, case=2,
-                   steps_per_cycle=SAMPLES, samples_per_cycle=SAMPLES)
+    r = S.simulate(
+        Geometry(wheel_offset=1.001),
+        paper_xi0,
+        paper_gait,
+        cycles=1,
+        case=2,
+        steps_per_cycle=SAMPLES,
+        samples_per_cycle=SAMPLES,
+    )
     side, speed = wheel_slip(paper_geom, r.t, r.xi)
     assert side > 1e-4 * speed
     res = []
@@ -131,8 +139,15 @@ def test_no_wheel_slips_under_any_input(paper_geom, case, rng, random_state):
 
 def _ivp_poincare(geom, xi0, gait, case, cycles, rtol=1e-12):
     T = gait.period
-    sol = solve_ivp(lambda t, y: K.xi_dot_matrix(geom, y, gait.input(t % T), case), (0.0, cycles * T), xi0,
-                    method="DOP853", rtol=rtol, atol=1e-14, dense_output=True)
+    sol = solve_ivp(
+        lambda t, y: K.xi_dot_matrix(geom, y, gait.input(t % T), case),
+        (0.0, cycles * T),
+        xi0,
+        method="DOP853",
+        rtol=rtol,
+        atol=1e-14,
+        dense_output=True,
+    )
     assert sol.status == 0
     return np.array([sol.sol(k * T) for k in range(cycles + 1)])
 
@@ -151,8 +166,16 @@ def test_agrees_with_scipy_on_the_matrix_route(paper_geom, paper_xi0, paper_gait
 
 def test_simulate_input_agrees_with_simulate(paper_geom, paper_xi0, paper_gait):
     r = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=3, case=2)
-    q = S.simulate_input(paper_geom, paper_xi0, paper_gait.input, (0.0, 3 * paper_gait.period), case=2,
-                         period=paper_gait.period, rtol=1e-12, atol=1e-13)
+    q = S.simulate_input(
+        paper_geom,
+        paper_xi0,
+        paper_gait.input,
+        (0.0, 3 * paper_gait.period),
+        case=2,
+        period=paper_gait.period,
+        rtol=1e-12,
+        atol=1e-13,
+    )
     assert q.status == "ok" and q.poincare.shape == (4, 9) and q.cycles == 3
     np.testing.assert_allclose(q.poincare, r.poincare, atol=1e-9)
 
@@ -160,8 +183,15 @@ def test_simulate_input_agrees_with_simulate(paper_geom, paper_xi0, paper_gait):
 def test_integrator_is_eighth_order(paper_geom, paper_xi0, paper_gait, slope):
     ref = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=2, case=2, steps_per_cycle=1024).poincare[-1]
     ns = np.array([8, 12, 16, 24])
-    errs = [np.max(np.abs(S.simulate(paper_geom, paper_xi0, paper_gait, cycles=2, case=2,
-                                     steps_per_cycle=int(n)).poincare[-1] - ref)) for n in ns]
+    errs = [
+        np.max(
+            np.abs(
+                S.simulate(paper_geom, paper_xi0, paper_gait, cycles=2, case=2, steps_per_cycle=int(n)).poincare[-1]
+                - ref
+            )
+        )
+        for n in ns
+    ]
     p = -slope(ns, errs)
     assert p > 6, (p, errs)
 
@@ -199,10 +229,10 @@ def test_max_samples_is_respected_exactly(paper_geom, paper_xi0, paper_gait, cyc
 
 
 def test_embedded_tableau_is_scipys_dop853():
-    """trident_cli._dop853 copies scipy's DOP853 weights (so that start-up need not import scipy.integrate)."""
+    """trident_cli.core.dop853 copies scipy's DOP853 weights (so that start-up need not import scipy.integrate)."""
     from scipy.integrate._ivp import dop853_coefficients as dc
 
-    from trident_cli import _dop853
+    from trident_cli.core import dop853 as _dop853
 
     s = dc.N_STAGES
     np.testing.assert_array_equal(_dop853.A, dc.A[:s, :s])
@@ -217,10 +247,12 @@ def test_trajectory_bookkeeping(paper_geom, paper_xi0, paper_gait):
     """Uniform sample times, the recorded input is the gait's, Poincare rows are the states at t = kT, and
     chunking does not change anything."""
     T = paper_gait.period
-    r = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8, chunk_cycles=3,
-                   route="general")
-    s = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8,
-                   steps_per_cycle=r.steps_per_cycle)
+    r = S.simulate(
+        paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8, chunk_cycles=3, route="general"
+    )
+    s = S.simulate(
+        paper_geom, paper_xi0, paper_gait, cycles=7, case=2, samples_per_cycle=8, steps_per_cycle=r.steps_per_cycle
+    )
     uniform_step(r.t)
     np.testing.assert_allclose(r.t[0], 0.0)
     np.testing.assert_allclose(r.t[-1], 7 * T, rtol=1e-12)
@@ -230,23 +262,32 @@ def test_trajectory_bookkeeping(paper_geom, paper_xi0, paper_gait):
     np.testing.assert_array_equal(r.t, s.t)
     np.testing.assert_array_equal(r.xi, s.xi)
     calls = []
-    S.simulate(paper_geom, paper_xi0, paper_gait, cycles=7, case=2, chunk_cycles=3, route="general",
-               progress=lambda d, n: calls.append((d, n)))
+    S.simulate(
+        paper_geom,
+        paper_xi0,
+        paper_gait,
+        cycles=7,
+        case=2,
+        chunk_cycles=3,
+        route="general",
+        progress=lambda d, n: calls.append((d, n)),
+    )
     assert calls == [(3, 7), (6, 7), (7, 7)]
 
 
 def test_concatenate_joins_consecutive_runs(paper_geom, paper_xi0, paper_gait):
     whole = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=5, case=2, steps_per_cycle=48, samples_per_cycle=8)
     a = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=2, case=2, steps_per_cycle=48, samples_per_cycle=8)
-    b = S.simulate(paper_geom, a.xi_end, paper_gait, cycles=3, case=2, steps_per_cycle=48, samples_per_cycle=8,
-                   t0=a.t_end)
-    c = S.concatenate([a, b])
+    b = S.simulate(
+        paper_geom, a.xi_end, paper_gait, cycles=3, case=2, steps_per_cycle=48, samples_per_cycle=8, t0=a.t_end
+    )
+    c = R.concatenate([a, b])
     assert c.cycles == 5 and c.status == "ok"
     np.testing.assert_allclose(c.t, whole.t, rtol=1e-13)
     np.testing.assert_allclose(c.xi, whole.xi, atol=1e-13)
     np.testing.assert_allclose(c.poincare, whole.poincare, atol=1e-13)
     with pytest.raises(ValueError):
-        S.concatenate([])
+        R.concatenate([])
 
 
 def test_schedule_equals_chained_runs(paper_geom, paper_xi0, rng):
@@ -298,8 +339,10 @@ def test_case2_pose_ignores_the_hinges_and_hinges_decouple(paper_geom, paper_xi0
         xp, xm = paper_xi0.copy(), paper_xi0.copy()
         xp[3 + j] += h
         xm[3 + j] -= h
-        M[:, j] = (S.simulate(paper_geom, xp, paper_gait, **kw).poincare[-1, 3:6]
-                   - S.simulate(paper_geom, xm, paper_gait, **kw).poincare[-1, 3:6]) / (2 * h)
+        M[:, j] = (
+            S.simulate(paper_geom, xp, paper_gait, **kw).poincare[-1, 3:6]
+            - S.simulate(paper_geom, xm, paper_gait, **kw).poincare[-1, 3:6]
+        ) / (2 * h)
     off = M - np.diag(np.diag(M))
     assert np.max(np.abs(off)) < 1e-8
     assert np.min(np.abs(np.diag(M))) > 0.1
@@ -321,6 +364,7 @@ def _singular_gait(eps=0.2):
 def _crossing_times(geom, threshold):
     """Independent prediction: in Case 2 the roots follow the input exactly, so the first time the margin of
     the proximal block falls to the threshold is a root-finding problem on the plain matrices."""
+
     def shape(t):
         return np.r_[PHI1 + REACH * np.sin(t) * DIRECTION, 0.0, 0.0, 0.0]
 
@@ -361,9 +405,8 @@ def test_simulate_never_steps_over_a_singular_surface(paper_geom, steps):
     (the determinant of the proximal block changes sign between step ends; an earlier version of the
     simulator did exactly that and reported "ok").  The run must stop, on the near side, within one step."""
     xi0 = np.r_[PHI1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    _, t_sing = _crossing_times(paper_geom, S.DEFAULT_THRESHOLD)
-    r = S.simulate(paper_geom, xi0, _singular_gait(), cycles=1, case=2, steps_per_cycle=steps,
-                   samples_per_cycle=steps)
+    _, t_sing = _crossing_times(paper_geom, R.DEFAULT_THRESHOLD)
+    r = S.simulate(paper_geom, xi0, _singular_gait(), cycles=1, case=2, steps_per_cycle=steps, samples_per_cycle=steps)
     assert r.status == "singular"
     assert r.cycles == 0 and r.poincare.shape == (1, 9)
     assert np.all(np.isfinite(r.xi)) and np.all(np.isfinite(r.xi_end))
@@ -377,22 +420,25 @@ def test_simulate_never_steps_over_a_singular_surface(paper_geom, steps):
 def test_simulate_input_stops_at_a_singular_posture(paper_geom):
     xi0 = np.r_[PHI1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     g = _singular_gait()
-    t_thr, _ = _crossing_times(paper_geom, S.DEFAULT_THRESHOLD)
+    t_thr, _ = _crossing_times(paper_geom, R.DEFAULT_THRESHOLD)
     r = S.simulate_input(paper_geom, xi0, g.input, (0.0, 3 * g.period), case=2, period=g.period)
     assert r.status == "singular"
     assert abs(r.t_end - t_thr) < 1e-6
     assert r.poincare.shape == (1, 9) and r.cycles == 0
     assert np.all(np.isfinite(r.xi)) and np.all(np.isfinite(r.xi_end))
-    np.testing.assert_allclose(r.margin_end, S.DEFAULT_THRESHOLD, rtol=1e-6)
+    np.testing.assert_allclose(r.margin_end, R.DEFAULT_THRESHOLD, rtol=1e-6)
 
 
-@pytest.mark.parametrize("phi1,kind", [((np.pi, np.pi, np.pi), "meet in one point"),
-                                       ((2 * np.pi / 3, 0.0, -2 * np.pi / 3), "parallel")])
+@pytest.mark.parametrize(
+    "phi1,kind", [((np.pi, np.pi, np.pi), "meet in one point"), ((2 * np.pi / 3, 0.0, -2 * np.pi / 3), "parallel")]
+)
 def test_singular_start_raises(paper_geom, paper_gait, phi1, kind):
     xi0 = np.r_[phi1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0]
     posture = ", ".join(f"{a:.4f}" for a in xi0[:6])
-    for run in (lambda: S.simulate(paper_geom, xi0, paper_gait, cycles=1, case=2),
-                lambda: S.simulate_input(paper_geom, xi0, paper_gait.input, (0.0, 1.0), case=2)):
+    for run in (
+        lambda: S.simulate(paper_geom, xi0, paper_gait, cycles=1, case=2),
+        lambda: S.simulate_input(paper_geom, xi0, paper_gait.input, (0.0, 1.0), case=2),
+    ):
         with pytest.raises(K.SingularPostureError) as info:
             run()
         assert f"phi = [{posture}]" in str(info.value)

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli import lie
-from trident_cli import stability as sb
-from trident_cli.gait import Gait, Kappa
-from trident_cli.geometry import Geometry
-from trident_cli.simulate import simulate
+from trident_cli.analysis import stability as sb
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model import lie
+from trident_cli.model.gait import Gait, Kappa
+from trident_cli.model.geometry import Geometry
 
 GEOM = Geometry()
 PHI1 = np.array([np.pi / 2, 0.0, -np.pi / 2])
@@ -54,9 +54,15 @@ def test_every_equilibrium_is_a_root(paper_eqs):
         assert e.residual < 1e-12
 
 
-@pytest.mark.parametrize("case,gait,phi1", [(2, PAPER, PHI1), (1, FIG5, np.zeros(3)),
-                                            (2, Gait([0.3, -0.2, 0.5], [0.1, 0.4, -0.3], 0.15, 1.0), PHI1),
-                                            (1, Gait([0.2, 0.5, -0.1], [-0.3, 0.1, 0.6], 0.1, 1.3), np.array([0.4, -0.3, 0.9]))])
+@pytest.mark.parametrize(
+    "case,gait,phi1",
+    [
+        (2, PAPER, PHI1),
+        (1, FIG5, np.zeros(3)),
+        (2, Gait([0.3, -0.2, 0.5], [0.1, 0.4, -0.3], 0.15, 1.0), PHI1),
+        (1, Gait([0.2, 0.5, -0.1], [-0.3, 0.1, 0.6], 0.1, 1.3), np.array([0.4, -0.3, 0.9])),
+    ],
+)
 def test_roots_are_complete(case, gait, phi1):
     """Each branch's simple roots equal the sign changes of Delta on a dense grid (an independent count)."""
     eqs = sb.first_order_equilibria(GEOM, phi1, gait, case)
@@ -75,8 +81,17 @@ def test_roots_are_complete(case, gait, phi1):
 def test_linearisation_against_finite_differences(paper_eqs):
     for e in paper_eqs:
         h = 1e-6
-        J = np.stack([(delta_direct(GEOM, PHI1, PAPER, 2, e.hinge + h * v) - delta_direct(GEOM, PHI1, PAPER, 2, e.hinge - h * v))
-                      / (2 * h) for v in np.eye(3)], axis=1)
+        J = np.stack(
+            [
+                (
+                    delta_direct(GEOM, PHI1, PAPER, 2, e.hinge + h * v)
+                    - delta_direct(GEOM, PHI1, PAPER, 2, e.hinge - h * v)
+                )
+                / (2 * h)
+                for v in np.eye(3)
+            ],
+            axis=1,
+        )
         rho_fd = np.max(np.abs(np.linalg.eigvals(np.eye(3) + J)))
         assert abs(rho_fd - e.spectral_radius) < 1e-7
         # the hinges decouple (Case 2): A is diagonal
@@ -141,9 +156,17 @@ def test_monodromy_against_finite_differences_of_the_map(paper_orbit):
     h0 = paper_orbit.hinge
     _, J, _ = sb.hinge_poincare_map(GEOM, PHI1, h0, PAPER, steps=32)
     h = 1e-6
-    Jfd = np.stack([(sb.hinge_poincare_map(GEOM, PHI1, h0 + h * e, PAPER, steps=32)[0]
-                     - sb.hinge_poincare_map(GEOM, PHI1, h0 - h * e, PAPER, steps=32)[0]) / (2 * h) for e in np.eye(3)],
-                   axis=1)
+    Jfd = np.stack(
+        [
+            (
+                sb.hinge_poincare_map(GEOM, PHI1, h0 + h * e, PAPER, steps=32)[0]
+                - sb.hinge_poincare_map(GEOM, PHI1, h0 - h * e, PAPER, steps=32)[0]
+            )
+            / (2 * h)
+            for e in np.eye(3)
+        ],
+        axis=1,
+    )
     np.testing.assert_allclose(J, Jfd, atol=1e-8)
 
 

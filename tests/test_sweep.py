@@ -3,9 +3,9 @@ determinism across workers, a real `dask scheduler` + `dask worker`), and the ta
 route.
 
 The plumbing tests run an injected evaluator, :func:`fake_evaluator` (a deterministic function of each
-point's inputs, built on :func:`trident_cli.sweep.table_from_analysis` like the real one), so that they test
+point's inputs, built on :func:`trident_cli.sweep.runner.table_from_analysis` like the real one), so that they test
 chunking and ordering, not the numerics; the real evaluator (the default) is tested end to end against
-:mod:`trident_cli.stability` and simulation on a few points once :mod:`trident_cli.maps` exists.
+:mod:`trident_cli.analysis.stability` and simulation on a few points once :mod:`trident_cli.maps.joint_maps` exists.
 """
 
 from __future__ import annotations
@@ -24,11 +24,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from env_helpers import free_port as _free_port  # noqa: E402
+from env_helpers import wait_for
 
-from trident_cli import sweep
-from trident_cli.gait import Kappa, canonical_K
-from trident_cli.scenario import ScenarioError
-from env_helpers import free_port as _free_port, wait_for  # noqa: E402
+from trident_cli.app.scenario import ScenarioError
+from trident_cli.model.gait import Kappa, canonical_K
+from trident_cli.sweep import runner as sweep
 
 REPO = Path(__file__).resolve().parents[1]
 ATLAS = REPO / "scenarios" / "atlas_paper_kappa.toml"
@@ -65,12 +66,19 @@ def fake_analyze(points: sweep.Points, valid: np.ndarray) -> SimpleNamespace:
     stable = s < 0.3
     mult = np.abs(np.stack([np.cos(K1[:, 1]), np.cos(K2[:, 2]), 0.5 + 0.1 * s], 1)) * 0.99
     return SimpleNamespace(
-        status=status, margin_min=np.abs(s) + 1e-3, displacement_per_cycle=np.stack([s, 2 * s, -s], 1) * eps[:, None],
-        branch_class=np.tile([0, 1, 2], (n, 1)), folded=np.stack([s > 0, s < -0.5, s > 0.5], 1),
-        stable=stable, unfolded_stable=stable & (s < -0.5), hinge_fixed_point=np.stack([s, -s, 0 * s], 1),
-        multipliers_abs=mult, converge_cycles=np.ceil(np.log(1e-6) / np.log(mult.max(1))),
+        status=status,
+        margin_min=np.abs(s) + 1e-3,
+        displacement_per_cycle=np.stack([s, 2 * s, -s], 1) * eps[:, None],
+        branch_class=np.tile([0, 1, 2], (n, 1)),
+        folded=np.stack([s > 0, s < -0.5, s > 0.5], 1),
+        stable=stable,
+        unfolded_stable=stable & (s < -0.5),
+        hinge_fixed_point=np.stack([s, -s, 0 * s], 1),
+        multipliers_abs=mult,
+        converge_cycles=np.ceil(np.log(1e-6) / np.log(mult.max(1))),
         first_order_hinge=np.where((s > 0)[:, None], np.stack([s, s, s], 1), np.nan),
-        first_order_rho=np.where(s > 0, 0.9, np.nan))
+        first_order_rho=np.where(s > 0, 0.9, np.nan),
+    )
 
 
 def fake_evaluator(points: sweep.Points) -> pa.Table:
@@ -125,7 +133,8 @@ def test_point_order_is_the_product_in_file_order(tmp_path):
         assert (ge, gL) == (e, L)
         np.testing.assert_array_equal(
             [pts.columns["gait.kappa.k12"][i], pts.columns["gait.kappa.k23"][i], pts.columns["gait.kappa.k31"][i]],
-            spec.axes[1].values[k])
+            spec.axes[1].values[k],
+        )
     # a chunk's points are those of the whole, in the same order
     part = spec.points(14, 21)
     np.testing.assert_array_equal(part.K1, pts.K1[14:21])
@@ -140,8 +149,9 @@ def test_each_point_runs_the_canonical_pair_of_its_kappa(tmp_path):
     spec = sweep.load_sweep(write(tmp_path, SMALL))
     pts = spec.points(0, 48)
     for i in range(48):
-        kap = Kappa(pts.columns["gait.kappa.k12"][i], pts.columns["gait.kappa.k23"][i],
-                    pts.columns["gait.kappa.k31"][i])
+        kap = Kappa(
+            pts.columns["gait.kappa.k12"][i], pts.columns["gait.kappa.k23"][i], pts.columns["gait.kappa.k31"][i]
+        )
         K1, K2 = canonical_K(kap)
         np.testing.assert_array_equal(pts.K1[i], K1)
         np.testing.assert_array_equal(pts.K2[i], K2)
@@ -163,9 +173,12 @@ def test_canonical_K_batch_is_canonical_K_bit_for_bit(rng):
 
 def test_combinations_are_checked_per_point(tmp_path):
     """Rules that tie two swept keys together make single points invalid, with the rule as their message."""
-    p = write(tmp_path, SMALL.replace('"robot.link_length" = [0.9, 2.0]',
-                                      '"robot.link_length" = [0.9, 2.0]\n"robot.body_radius" = [1.0, 0.0015]')
-              .replace('"gait.epsilon" = [0.1, 0.2]', '"gait.epsilon" = [0.1, 5.0]'))
+    p = write(
+        tmp_path,
+        SMALL.replace(
+            '"robot.link_length" = [0.9, 2.0]', '"robot.link_length" = [0.9, 2.0]\n"robot.body_radius" = [1.0, 0.0015]'
+        ).replace('"gait.epsilon" = [0.1, 0.2]', '"gait.epsilon" = [0.1, 5.0]'),
+    )
     spec = sweep.load_sweep(p)
     pts = spec.points(0, spec.n_points)
     msgs = {m for m in pts.invalid if m is not None}
@@ -178,7 +191,9 @@ def test_combinations_are_checked_per_point(tmp_path):
 
 
 def test_explicit_K_components_are_swept_as_given(tmp_path):
-    p = write(tmp_path, """
+    p = write(
+        tmp_path,
+        """
 name = "k"
 [gait]
 K1 = [0, -0.69, 0]
@@ -187,7 +202,8 @@ K2 = [0.49, 0, 0.49]
 [sweep.axes]
 "gait.K1.1" = [-0.5, -0.69]
 "gait.K2" = [[0.49, 0, 0.49], [0.1, 0.2, 0.3]]
-""")
+""",
+    )
     spec = sweep.load_sweep(p)
     pts = spec.points(0, spec.n_points)
     assert list(pts.columns) == ["gait.K1.1", "gait.K2.0", "gait.K2.1", "gait.K2.2"]
@@ -249,8 +265,7 @@ def test_random_points_are_in_range_and_do_not_depend_on_the_chunking(tmp_path):
     # another seed gives other points; the same file the same ones
     other = sweep.load_sweep(write(tmp_path, RANDOM.replace("seed = 42", "seed = 43"), "o.toml")).points(0, 10)
     assert not np.array_equal(other.columns["gait.epsilon"], e[:10])
-    np.testing.assert_array_equal(sweep.load_sweep(write(tmp_path, RANDOM, "r.toml")).points(0, 10).K1,
-                                  whole.K1[:10])
+    np.testing.assert_array_equal(sweep.load_sweep(write(tmp_path, RANDOM, "r.toml")).points(0, 10).K1, whole.K1[:10])
 
 
 BAD = [
@@ -292,24 +307,37 @@ def test_bad_sweep_files_name_the_key(tmp_path, axis, needles):
         assert needle in msg, (needle, msg)
 
 
-@pytest.mark.parametrize("text,needles", [
-    ("name = 'x'\n[gait]\nepsilon = 0.1\n", ["no [sweep] table"]),
-    (SMALL.replace("chunk = 7", "chunck = 7"), ["sweep.chunck", "Did you mean `chunk`"]),
-    (SMALL.replace("chunk = 7", "chunk = 0"), ["sweep.chunk", "greater than or equal to 1"]),
-    (SMALL + "[sweep.random]\nsamples = 3\n", ["exactly one of [sweep.axes]", "not both"]),
-    (SMALL + "[translate]\ndirection = [0.1, 0]\n", ["[translate]"]),
-    (SMALL.replace("[sweep]", "[sweep]\nmode = 'reshape'").replace('name = "small"', 'name = "small"\nmode = "translate"'),
-     ["disagree"]),
-    (SMALL.replace("[robot]", "").replace('"robot.link_length" = [0.9, 2.0]', '"robot.wheel_offset" = [3.0]'),
-     ["wheel_offset", "link_length"]),
-    (SMALL.replace("kappa = { k12 = 0.338, k23 = -0.338, k31 = 0.0 }", "").replace(
-        '"gait.kappa" = { sphere = 12, norm = 0.478 }', ""), ["nothing to run"]),
-    (SMALL.replace("[gait]", "[gait]\ncentered = true"), ["gait.centered"]),
-    (RANDOM.replace('["-pi/4", "pi/4"]', '["pi/4", "-pi/4"]'), ["initial.shape.1", "must not exceed"]),
-    (RANDOM.replace('sphere = "random"', "sphere = 5"), ["gait.kappa", 'sphere = "random"']),
-    (RANDOM.replace("samples = 10000", "samples = 0"), ["sweep.random.samples"]),
-    ("name = 'x'\n[sweep\n", ["TOML syntax error"]),
-])
+@pytest.mark.parametrize(
+    "text,needles",
+    [
+        ("name = 'x'\n[gait]\nepsilon = 0.1\n", ["no [sweep] table"]),
+        (SMALL.replace("chunk = 7", "chunck = 7"), ["sweep.chunck", "Did you mean `chunk`"]),
+        (SMALL.replace("chunk = 7", "chunk = 0"), ["sweep.chunk", "greater than or equal to 1"]),
+        (SMALL + "[sweep.random]\nsamples = 3\n", ["exactly one of [sweep.axes]", "not both"]),
+        (SMALL + "[translate]\ndirection = [0.1, 0]\n", ["[translate]"]),
+        (
+            SMALL.replace("[sweep]", "[sweep]\nmode = 'reshape'").replace(
+                'name = "small"', 'name = "small"\nmode = "translate"'
+            ),
+            ["disagree"],
+        ),
+        (
+            SMALL.replace("[robot]", "").replace('"robot.link_length" = [0.9, 2.0]', '"robot.wheel_offset" = [3.0]'),
+            ["wheel_offset", "link_length"],
+        ),
+        (
+            SMALL.replace("kappa = { k12 = 0.338, k23 = -0.338, k31 = 0.0 }", "").replace(
+                '"gait.kappa" = { sphere = 12, norm = 0.478 }', ""
+            ),
+            ["nothing to run"],
+        ),
+        (SMALL.replace("[gait]", "[gait]\ncentered = true"), ["gait.centered"]),
+        (RANDOM.replace('["-pi/4", "pi/4"]', '["pi/4", "-pi/4"]'), ["initial.shape.1", "must not exceed"]),
+        (RANDOM.replace('sphere = "random"', "sphere = 5"), ["gait.kappa", 'sphere = "random"']),
+        (RANDOM.replace("samples = 10000", "samples = 0"), ["sweep.random.samples"]),
+        ("name = 'x'\n[sweep\n", ["TOML syntax error"]),
+    ],
+)
 def test_bad_sweep_files(tmp_path, text, needles):
     p = write(tmp_path, text)
     with pytest.raises(ScenarioError) as e:
@@ -326,9 +354,14 @@ def test_missing_file(tmp_path):
 
 
 def test_more_than_a_billion_points_needs_force(tmp_path):
-    p = write(tmp_path, SMALL.replace('"robot.link_length" = [0.9, 2.0]',
-                                      '"robot.link_length" = { linspace = [1.0, 2.0, 100000] }\n'
-                                      '"initial.shape.1" = { linspace = [-1.0, 1.0, 1000] }'))
+    p = write(
+        tmp_path,
+        SMALL.replace(
+            '"robot.link_length" = [0.9, 2.0]',
+            '"robot.link_length" = { linspace = [1.0, 2.0, 100000] }\n'
+            '"initial.shape.1" = { linspace = [-1.0, 1.0, 1000] }',
+        ),
+    )
     spec = sweep.load_sweep(p)
     assert spec.n_points == 2 * 12 * 100000 * 1000
     with pytest.raises(ScenarioError) as e:
@@ -346,12 +379,35 @@ def test_table_columns_and_nulls(tmp_path):
     pts = spec.points(0, 48)
     t = fake_evaluator(pts)
     assert t.schema.equals(spec.schema(), check_metadata=False)
-    assert t.column_names[:6] == ["point", "gait.epsilon", "gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31",
-                                  "robot.link_length"]
-    assert t.column_names[6:] == ["status", "message", "K1", "K2", "margin_min", "displacement_per_cycle", "speed",
-                                  "branch_class", "folded", "stable", "unfolded_stable", "hinge_fixed_point",
-                                  "multipliers_abs", "converge_cycles", "first_order_hinge", "first_order_rho",
-                                  "fold_distance", "fold_distance_min", "fold_margin"]
+    assert t.column_names[:6] == [
+        "point",
+        "gait.epsilon",
+        "gait.kappa.k12",
+        "gait.kappa.k23",
+        "gait.kappa.k31",
+        "robot.link_length",
+    ]
+    assert t.column_names[6:] == [
+        "status",
+        "message",
+        "K1",
+        "K2",
+        "margin_min",
+        "displacement_per_cycle",
+        "speed",
+        "branch_class",
+        "folded",
+        "stable",
+        "unfolded_stable",
+        "hinge_fixed_point",
+        "multipliers_abs",
+        "converge_cycles",
+        "first_order_hinge",
+        "first_order_rho",
+        "fold_distance",
+        "fold_distance_min",
+        "fold_margin",
+    ]
     rows = t.to_pylist()
     assert {r["status"] for r in rows} <= {"ok", "singular", "invalid"}
     assert {r["status"] for r in rows} == {"ok", "singular", "invalid"}
@@ -388,8 +444,9 @@ def cluster():
 
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
-                      silence_logs=logging.ERROR) as c:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR
+    ) as c:
         yield c.scheduler_address
 
 
@@ -409,8 +466,23 @@ def test_run_writes_the_table_sorted_with_metadata(reference):
     assert md[b"trident.sweep"].decode() == p.read_text()
     assert md[b"trident.version"] == b"0.1.0"
     j = res.as_json()
-    assert list(j) == ["status", "message", "points", "computed", "reused", "ok", "singular", "invalid", "stable",
-                       "unfolded_stable", "output", "recording", "workers", "scheduler", "timing"]
+    assert list(j) == [
+        "status",
+        "message",
+        "points",
+        "computed",
+        "reused",
+        "ok",
+        "singular",
+        "invalid",
+        "stable",
+        "unfolded_stable",
+        "output",
+        "recording",
+        "workers",
+        "scheduler",
+        "timing",
+    ]
     assert list(j["timing"]) == ["total_s", "compute_s", "points_per_s"]
     assert j["status"] == "ok" and j["points"] == 48 and j["computed"] == 48 and j["reused"] == 0
     st = t.column("status").to_pylist()
@@ -471,8 +543,15 @@ def test_resume_after_cancel_computes_only_the_missing_chunks(tmp_path, cluster,
     # so that some chunks are left to resume however fast the machine is
     gate = tmp_path / "gate"
     try:
-        r = sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=gated_evaluator(gate, 6),
-                            progress=progress, cancel=lambda: len(seen) >= 3)
+        r = sweep.run_sweep(
+            p,
+            out=out,
+            scheduler=cluster,
+            record=False,
+            evaluator=gated_evaluator(gate, 6),
+            progress=progress,
+            cancel=lambda: len(seen) >= 3,
+        )
     finally:
         gate.touch()  # the chunks in flight finish (and write their parts) once the run has stopped
     assert r.status == "interrupted" and r.output is None and not out.exists()
@@ -501,8 +580,15 @@ def test_resumed_table_is_the_uninterrupted_one_byte_for_byte(tmp_path, cluster,
     p, ref, _ = reference
     out = tmp_path / "b.parquet"
     seen = []
-    sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator,
-                    progress=lambda d, t: seen.append(d), cancel=lambda: len(seen) >= 2)
+    sweep.run_sweep(
+        p,
+        out=out,
+        scheduler=cluster,
+        record=False,
+        evaluator=fake_evaluator,
+        progress=lambda d, t: seen.append(d),
+        cancel=lambda: len(seen) >= 2,
+    )
     wait_idle(cluster)
     sweep.run_sweep(p, out=out, scheduler=cluster, resume=True, record=False, evaluator=fake_evaluator)
     assert read(out).equals(ref, check_metadata=True)
@@ -532,8 +618,15 @@ def test_resume_refuses_a_changed_file_and_force_starts_again(tmp_path, cluster)
     p = write(tmp_path, SMALL)
     out = tmp_path / "c.parquet"
     seen = []
-    sweep.run_sweep(p, out=out, scheduler=cluster, record=False, evaluator=fake_evaluator,
-                    progress=lambda d, t: seen.append(d), cancel=lambda: len(seen) >= 2)
+    sweep.run_sweep(
+        p,
+        out=out,
+        scheduler=cluster,
+        record=False,
+        evaluator=fake_evaluator,
+        progress=lambda d, t: seen.append(d),
+        cancel=lambda: len(seen) >= 2,
+    )
     wait_idle(cluster)
     assert sweep.parts_dir(out).exists()
     p.write_text(SMALL.replace("[0.1, 0.2]", "[0.1, 0.3]"))
@@ -559,20 +652,54 @@ def test_a_real_dask_scheduler_and_workers_give_the_same_table(tmp_path, referen
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
     # the processes import the test double from this folder, as a cluster imports trident from its environment
-    env = dict(os.environ, **sweep.WORKER_ENV,
-               PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]))
+    env = dict(
+        os.environ,
+        **sweep.WORKER_ENV,
+        PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]),
+    )
     procs = []
     try:
-        procs.append(subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                       "--dashboard-address", "127.0.0.1:0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                      env=env))
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(dask),
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    str(port),
+                    "--dashboard-address",
+                    "127.0.0.1:0",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                env=env,
+            )
+        )
         wait_for("the dask scheduler listening", lambda: _listening(port) or procs[0].poll() is not None)
         assert procs[0].poll() is None, "the dask scheduler ended"
-        procs.append(subprocess.Popen([str(dask), "worker", addr, "--nworkers", "2", "--nthreads", "1",
-                                       "--no-dashboard", "--host", "127.0.0.1"], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL, env=env))
-        r = sweep.run_sweep(p, out=tmp_path / "d.parquet", scheduler=addr, workers=2, record=False,
-                            evaluator=fake_evaluator)
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(dask),
+                    "worker",
+                    addr,
+                    "--nworkers",
+                    "2",
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                env=env,
+            )
+        )
+        r = sweep.run_sweep(
+            p, out=tmp_path / "d.parquet", scheduler=addr, workers=2, record=False, evaluator=fake_evaluator
+        )
         assert r.scheduler == addr and r.workers == 2
         assert read(tmp_path / "d.parquet").equals(ref, check_metadata=True)
     finally:
@@ -590,8 +717,13 @@ def test_no_scheduler_there_is_bad_input(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1)
     p = write(tmp_path, SMALL)
     with pytest.raises(ScenarioError, match="cannot connect"):
-        sweep.run_sweep(p, out=tmp_path / "x.parquet", scheduler=f"tcp://127.0.0.1:{_free_port()}", record=False,
-                        evaluator=fake_evaluator)
+        sweep.run_sweep(
+            p,
+            out=tmp_path / "x.parquet",
+            scheduler=f"tcp://127.0.0.1:{_free_port()}",
+            record=False,
+            evaluator=fake_evaluator,
+        )
 
 
 def test_unwritable_output_is_bad_input(tmp_path):
@@ -604,7 +736,7 @@ def test_unwritable_output_is_bad_input(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# the real evaluator (trident_cli.maps) against the single-gait route and simulation
+# the real evaluator (trident_cli.maps.joint_maps) against the single-gait route and simulation
 
 REAL = """
 name = "real"
@@ -633,7 +765,7 @@ def real_table(tmp_path_factory, cluster):
 
 
 def _point_scenario(spec, row):
-    from trident_cli.scenario import parse_scenario
+    from trident_cli.app.scenario import parse_scenario
 
     data = tomllib.loads(spec.text)
     data.pop("sweep")
@@ -644,7 +776,8 @@ def _point_scenario(spec, row):
 
 
 def test_real_table_against_simulation_and_analyze(real_table):
-    from trident_cli import analysis, simulate
+    from trident_cli.app.runs import run_analyze
+    from trident_cli.dynamics import simulate
 
     spec, t, res = real_table
     assert res.status == "ok" and res.points == 16 and t.num_rows == 16
@@ -660,7 +793,7 @@ def test_real_table_against_simulation_and_analyze(real_table):
         sim = simulate.simulate(geom, xi0, gait, cycles=1, case=2, route="general")
         np.testing.assert_allclose(r["displacement_per_cycle"], sim.poincare[1, 6:] - xi0[6:], atol=1e-8)
         assert r["speed"] == pytest.approx(np.hypot(*r["displacement_per_cycle"][:2]) * gait.omega / (2 * np.pi))
-        rep = analysis.analyze(sc)
+        rep = run_analyze(sc)
         assert r["margin_min"] == pytest.approx(rep.loop_min_margin, rel=1e-3)
         if r["stable"]:
             h = np.array(r["hinge_fixed_point"])
@@ -686,13 +819,13 @@ def test_real_table_against_simulation_and_analyze(real_table):
 
 
 def test_real_table_first_order_matches_analyze_on_the_paper_gait(real_table):
-    from trident_cli import analysis
+    from trident_cli.app.runs import run_analyze
 
     spec, t, _ = real_table
     for r in t.to_pylist():
         if not (r["gait.kappa.k12"] == 0.3381 and r["robot.link_length"] == 2.0):
             continue
-        rep = analysis.analyze(_point_scenario(spec, r))
+        rep = run_analyze(_point_scenario(spec, r))
         stable = [e for e in rep.equilibria if e.stable]
         assert len(stable) == 1  # the paper's gait has exactly one stable first-order equilibrium
         np.testing.assert_allclose(r["first_order_hinge"], stable[0].hinge, atol=1e-8)
@@ -726,8 +859,9 @@ def dying_evaluator(marker: Path):
 def test_a_worker_killed_mid_chunk_loses_no_point(tmp_path, cluster, reference):
     p, ref, _ = reference
     marker = tmp_path / "died"
-    r = sweep.run_sweep(p, out=tmp_path / "w.parquet", scheduler=cluster, record=False,
-                        evaluator=dying_evaluator(marker))
+    r = sweep.run_sweep(
+        p, out=tmp_path / "w.parquet", scheduler=cluster, record=False, evaluator=dying_evaluator(marker)
+    )
     assert marker.exists()  # the worker did die
     assert r.status == "ok" and r.computed == 48 and sorted(r.chunks_computed) == list(range(7))
     assert read(tmp_path / "w.parquet").equals(ref, check_metadata=True)
@@ -769,8 +903,9 @@ def test_tasks_group_chunks_and_each_chunk_runs_once(tmp_path, cluster, referenc
     # chunks left alone (a 1/(2n) share), not how long a chunk took on this machine (the cap:
     # test_task_size_is_guided_self_scheduling)
     monkeypatch.setattr(sweep, "TASK_SECONDS", 1e9)
-    r = sweep.run_sweep(p, out=tmp_path / "g.parquet", scheduler=cluster, record=False,
-                        evaluator=counting_evaluator(log))
+    r = sweep.run_sweep(
+        p, out=tmp_path / "g.parquet", scheduler=cluster, record=False, evaluator=counting_evaluator(log)
+    )
     assert r.status == "ok" and sorted(r.chunks_computed) == list(range(48))
     assert sorted(int(x) for x in log.read_text().split()) == list(range(48))  # each chunk once
     assert r.tasks < 30  # grouped: 48 single-chunk tasks without it
@@ -818,11 +953,21 @@ def test_an_interrupted_local_run_says_how_many_points_are_kept(tmp_path):
 
     p = write(tmp_path, SMALL.replace("chunk = 7", "chunk = 2"))  # 24 chunks
     out, seen = tmp_path / "i.parquet", []
-    r = sweep.run_sweep(p, out=out, workers=1, record=False, evaluator=slow_evaluator(tmp_path / "ran.txt"),
-                        progress=lambda d, t: seen.append(d), cancel=lambda: len(seen) >= 3)
+    r = sweep.run_sweep(
+        p,
+        out=out,
+        workers=1,
+        record=False,
+        evaluator=slow_evaluator(tmp_path / "ran.txt"),
+        progress=lambda d, t: seen.append(d),
+        cancel=lambda: len(seen) >= 3,
+    )
     assert r.status == "interrupted"
-    kept = int(re.search(r"; ([\d,]+) points, with the chunks finished while it stopped, are kept in",
-                         r.message).group(1).replace(",", ""))
+    kept = int(
+        re.search(r"; ([\d,]+) points, with the chunks finished while it stopped, are kept in", r.message)
+        .group(1)
+        .replace(",", "")
+    )
     on_disk = disk_chunks(out)  # the local cluster is closed: nothing more is written
     assert kept == 2 * len(on_disk) and kept >= r.computed and set(r.chunks_computed) <= on_disk
     r2 = sweep.run_sweep(p, out=out, workers=1, resume=True, record=False, evaluator=fake_evaluator)
@@ -836,12 +981,23 @@ def test_reshape_mode_columns(tmp_path):
     assert pts.case == 1
     valid = np.array([m is None for m in pts.invalid])
     n = int(valid.sum())
-    an = SimpleNamespace(status=np.zeros(n, int), shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
-                         root_class=np.tile([2, 2, 0], (n, 1)), root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)))
+    an = SimpleNamespace(
+        status=np.zeros(n, int),
+        shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
+        root_class=np.tile([2, 2, 0], (n, 1)),
+        root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)),
+    )
     t = sweep.table_from_analysis(pts, an, valid)
     assert t.schema.equals(spec.schema(), check_metadata=False)
-    assert t.column_names[6:] == ["status", "message", "K1", "K2", "shape_change_per_cycle", "root_class",
-                                  "root_rotation_number"]
+    assert t.column_names[6:] == [
+        "status",
+        "message",
+        "K1",
+        "K2",
+        "shape_change_per_cycle",
+        "root_class",
+        "root_rotation_number",
+    ]
     row = t.to_pylist()[1]
     assert row["status"] == "ok" and row["root_class"] == ["elliptic", "elliptic", "hyperbolic"]
     assert row["shape_change_per_cycle"] == list(np.arange(6.0))
@@ -856,7 +1012,7 @@ def _entities(path: Path) -> set[str]:
 
 def test_atlas_recording_of_a_kappa_sweep_and_of_a_2d_grid(tmp_path):
     """write_atlas_recording on fake tables: kappa directions per epsilon, and heat maps for a 2-D grid."""
-    from trident_cli.record import write_atlas_recording
+    from trident_cli.viz.record import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, SMALL))
     table = fake_evaluator(spec.points(0, spec.n_points))
@@ -872,8 +1028,9 @@ def test_atlas_recording_of_a_kappa_sweep_and_of_a_2d_grid(tmp_path):
     assert {e.split("/")[-1] for e in ents if "/stability/" in e} >= {"paper", "axes", "invalid"}
     assert [q.name for q in tmp_path.iterdir() if q.suffix == ".tmp"] == []
 
-    grid = sweep.load_sweep(write(tmp_path, SMALL.replace('"gait.kappa" = { sphere = 12, norm = 0.478 }\n', ""),
-                                  "g.toml"))
+    grid = sweep.load_sweep(
+        write(tmp_path, SMALL.replace('"gait.kappa" = { sphere = 12, norm = 0.478 }\n', ""), "g.toml")
+    )
     t2 = fake_evaluator(grid.points(0, grid.n_points))
     info2 = sweep.spec_info(grid)
     info2["summary"] = sweep.atlas_summary(t2, info2)
@@ -882,14 +1039,18 @@ def test_atlas_recording_of_a_kappa_sweep_and_of_a_2d_grid(tmp_path):
 
 
 def test_atlas_recording_of_a_reshape_sweep(tmp_path):
-    from trident_cli.record import write_atlas_recording
+    from trident_cli.viz.record import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, SMALL.replace("[sweep]", '[sweep]\nmode = "reshape"')))
     pts = spec.points(0, 48)
     valid = np.array([m is None for m in pts.invalid])
     n = int(valid.sum())
-    an = SimpleNamespace(status=np.zeros(n, int), shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
-                         root_class=np.tile([2, 2, 0], (n, 1)), root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)))
+    an = SimpleNamespace(
+        status=np.zeros(n, int),
+        shape_change_per_cycle=np.tile(np.arange(6.0), (n, 1)),
+        root_class=np.tile([2, 2, 0], (n, 1)),
+        root_rotation_number=np.tile([0.1, 0.2, 0.0], (n, 1)),
+    )
     t = sweep.table_from_analysis(pts, an, valid)
     info = sweep.spec_info(spec)
     info["summary"] = sweep.atlas_summary(t, info)
@@ -918,9 +1079,8 @@ def test_link_width_axis_sets_the_fold_margin_and_nothing_else(tmp_path):
     """A sweep over robot.link_width: the margin column is geometry.collision_angle of each width (0, asin 0.2);
     the maps' numbers (fixed points, fold distances) do not depend on it; folded <=> fold_distance_min <= margin;
     a width beyond the link length is an invalid row that names the key."""
-    from trident_cli.geometry import collision_angle
-
-    from trident_cli.record import write_atlas_recording
+    from trident_cli.model.geometry import collision_angle
+    from trident_cli.viz.record import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, FOLD))
     table = sweep.evaluate_chunk(spec.points(0, spec.n_points))
@@ -934,8 +1094,9 @@ def test_link_width_axis_sets_the_fold_margin_and_nothing_else(tmp_path):
     st = np.array(t["status"])
     assert set(st[w == 2.5]) == {"invalid"} and all("link_width" in m for m in np.array(t["message"])[w == 2.5])
     ok = st == "ok"
-    np.testing.assert_allclose(np.array(t["fold_margin"], dtype=float)[ok], collision_angle(w[ok], 2.0, 1.0),
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        np.array(t["fold_margin"], dtype=float)[ok], collision_angle(w[ok], 2.0, 1.0), rtol=1e-15
+    )
     fdm = {v: [r for r, wi, o in zip(t["fold_distance_min"], w, ok) if wi == v and o] for v in (0.0, 0.2)}
     assert fdm[0.0] == fdm[0.2]  # the width moves the verdict, not the orbit
     for i in np.flatnonzero(ok & np.array([r is not None for r in t["fold_distance_min"]])):

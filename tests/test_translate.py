@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from trident_cli.control import translate as tr
-from trident_cli.gait import Gait, lead_in
-from trident_cli.geometry import Geometry
-from trident_cli.simulate import simulate
+from trident_cli.dynamics.simulate import simulate
+from trident_cli.model.gait import Gait, lead_in
+from trident_cli.model.geometry import Geometry
 
 GEOM = Geometry()
 XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -88,8 +88,9 @@ def test_design_respects_the_heading():
 
 def test_goal_mode_reaches_position_and_heading():
     goal = np.array([0.6, 0.4, 0.3])
-    run = tr.run_goal(GEOM, XI0, goal, 0.1, 1.0, 100, tolerance=1e-3, heading_tolerance=1e-3, max_step=0.05,
-                      max_turn=0.05)
+    run = tr.run_goal(
+        GEOM, XI0, goal, 0.1, 1.0, 100, tolerance=1e-3, heading_tolerance=1e-3, max_step=0.05, max_turn=0.05
+    )
     assert run.reached
     end = run.result.xi_end
     assert np.linalg.norm(end[6:8] - goal[:2]) <= 1e-3

@@ -49,12 +49,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import lie
-from ..errors import DesignError, check_cancel
-from ..gait import MAX_LOOP, Gait, Kappa
-from ..geometry import Geometry, wrap
-from ..kinematics import CASE_BASE, rotation3
-from ..simulate import choose_steps, flow_derivatives, one_cycle
+from trident_cli.core.errors import DesignError, check_cancel
+from trident_cli.dynamics.simulate import choose_steps, flow_derivatives, one_cycle
+from trident_cli.model import lie
+from trident_cli.model.gait import MAX_LOOP, Gait, Kappa
+from trident_cli.model.geometry import Geometry, wrap
+from trident_cli.model.kinematics import CASE_BASE, rotation3
 
 
 def world_gait(body: Gait, theta0: float) -> Gait:
@@ -110,7 +110,7 @@ class _Solver:
         return first_order_matrices(self.geom, xi, self.eps)[1]
 
     def _evaluate(self, xi: np.ndarray, kap: np.ndarray, sl: slice, jac: bool):
-        from ..gait import canonical_K_jacobian
+        from trident_cli.model.gait import canonical_K_jacobian
 
         n = self.geom.n_shape
         th = float(xi[n + 2])
@@ -128,8 +128,15 @@ class _Solver:
         nxt, JK = flow_derivatives(self.geom, xi, g, CASE_BASE, self.steps, np.zeros((self.geom.n_state, 6)), W)
         return g, nxt, JK[sl] @ canonical_K_jacobian(kappa)
 
-    def solve(self, xi: np.ndarray, want: np.ndarray, rows: str, tol: float = INNER_TOL, max_iter: int = 30,
-              guess: CycleDesign | None = None) -> CycleDesign:
+    def solve(
+        self,
+        xi: np.ndarray,
+        want: np.ndarray,
+        rows: str,
+        tol: float = INNER_TOL,
+        max_iter: int = 30,
+        guess: CycleDesign | None = None,
+    ) -> CycleDesign:
         """kappa whose exact cycle from ``xi`` changes ``rows`` ("roots" or "hinges") by ``want``.
 
         ``guess``: the previous cycle's design; its kappa and Jacobian start the iteration (the
@@ -195,15 +202,14 @@ class _Solver:
                 return again
         return d
 
-    def sensitivity(self, xi: np.ndarray, d: CycleDesign, S: np.ndarray, dwant: np.ndarray, rows: str
-                    ) -> np.ndarray:
+    def sensitivity(self, xi: np.ndarray, d: CycleDesign, S: np.ndarray, dwant: np.ndarray, rows: str) -> np.ndarray:
         """d(shape after the cycle)/dp, from S = d(shape before)/dp and dwant = d(want)/dp (3, m).
 
         The implicit function theorem at the solved kappa: rows(Phi(x, K(kappa))) - rows(x) = want(x, p)
         gives B dkappa = dwant - (A - S)[rows], with A = dPhi/dx S and B = dPhi/dK dK/dkappa, both exact
         (complex step through the integrator; the canonical map by forward-mode AD).  The pose returns
         after every Case-1 cycle whatever x and K, so only the shape carries sensitivities."""
-        from ..gait import canonical_K_jacobian
+        from trident_cli.model.gait import canonical_K_jacobian
 
         geom, n, m = self.geom, self.geom.n_shape, S.shape[1]
         sl = slice(0, 3) if rows == "roots" else slice(3, n)
@@ -269,8 +275,15 @@ class _Planner:
         self.solver, self.x0, self.k_a, self.k_b, self.phi2_ref = solver, x0, k_a, k_b, phi2_ref
         self.k1 = k_a // 2
 
-    def leg(self, state: np.ndarray, goal: np.ndarray, cycles: int, guess: CycleDesign | None,
-            S: np.ndarray | None = None, dgoal: np.ndarray | None = None):
+    def leg(
+        self,
+        state: np.ndarray,
+        goal: np.ndarray,
+        cycles: int,
+        guess: CycleDesign | None,
+        S: np.ndarray | None = None,
+        dgoal: np.ndarray | None = None,
+    ):
         out: list[CycleDesign] = []
         for i in range(cycles):
             d = self.solver.solve(state, (goal - state[:3]) / (cycles - i), "roots", guess=out[-1] if out else guess)
@@ -336,7 +349,7 @@ def procedure2(
     Step 3's solve (:func:`_solve_switch`): at most ``max_iter`` trial plans (0: the first-order plan alone),
     converged when the final root error is below ``tol``; ``plan["plan_converged"]`` says whether it was, and
     ``plan["plan_stop"]`` why it stopped.  ``cancel()`` is read at every planning iteration (True raises
-    :class:`~trident_cli.errors.Cancelled`).
+    :class:`~trident_cli.core.errors.Cancelled`).
     """
     if geom.N != 2:
         raise ValueError("Procedure 2 is defined for two links per branch (phi_.1 and phi_.2)")
@@ -352,22 +365,40 @@ def procedure2(
     M0 = p0[3:]
     warnings: list[str] = []
     if not sol.converged:
-        warnings.append(f"the switch onto M2 was solved only to {f:.1e} rad (the final root error; the planner "
-                        f"stopped: {sol.reason}): to first order each hinge is slaved to its root, so phi_.1^M "
-                        "steers the end only at O(eps^3)")
+        warnings.append(
+            f"the switch onto M2 was solved only to {f:.1e} rad (the final root error; the planner "
+            f"stopped: {sol.reason}): to first order each hinge is slaved to its root, so phi_.1^M "
+            "steers the end only at O(eps^3)"
+        )
     A, B, sw, end = best
     schedule, dist = _replay(geom, x0, A + B, k_a, p[3:], sharp, target, end, progress)
     far = float(np.max(np.abs(wrap(sw[3:n] - sharp))))
     if far > 0.3:
         warnings.append(f"the hinges were {far:.2f} rad from phi_.2^# at the switch to M2 (M1 not reached)")
-    plan = {"phi1_M_first_order": M0, "phi1_M": p[3:], "waypoint": p[:3], "switch_hinges": sw[3:n],
-            "switch_residual_first_order_plan": f_first, "switch_residual": f, "plan_converged": sol.converged,
-            "plan_stop": sol.reason, "plan_iterations": sol.iterations}
+    plan = {
+        "phi1_M_first_order": M0,
+        "phi1_M": p[3:],
+        "waypoint": p[:3],
+        "switch_hinges": sw[3:n],
+        "switch_residual_first_order_plan": f_first,
+        "switch_residual": f,
+        "plan_converged": sol.converged,
+        "plan_stop": sol.reason,
+        "plan_iterations": sol.iterations,
+    }
     return Procedure2Result(schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, plan)
 
 
-def _first_plan(geom: Geometry, x0: np.ndarray, target: np.ndarray, sharp: np.ndarray, epsilon: float, omega: float,
-                k_a: int, k_b: int) -> tuple[_Planner, np.ndarray]:
+def _first_plan(
+    geom: Geometry,
+    x0: np.ndarray,
+    target: np.ndarray,
+    sharp: np.ndarray,
+    epsilon: float,
+    omega: float,
+    k_a: int,
+    k_b: int,
+) -> tuple[_Planner, np.ndarray]:
     """The planner of Procedure 2 and its first guess p0 = [waypoint, phi_.1^M] (Steps 1-2 as the paper plans
     them, to first order; the waypoint half-way), with the step count that the transfer's first cycle needs."""
     n = geom.n_shape
@@ -404,8 +435,9 @@ def _lm_step(J: np.ndarray, r: np.ndarray, mu: float) -> np.ndarray:
     return -Vt[keep].T @ ((s[keep] / (s[keep] ** 2 + mu)) * (U[:, keep].T @ r))
 
 
-def _solve_switch(planner: _Planner, p: np.ndarray, phi1_ref: np.ndarray, tol: float, max_iter: int, progress,
-                  cancel) -> SwitchSolve:
+def _solve_switch(
+    planner: _Planner, p: np.ndarray, phi1_ref: np.ndarray, tol: float, max_iter: int, progress, cancel
+) -> SwitchSolve:
     """Step 3 on the exact map: phase A's waypoint and end point such that the switch state lies on M2, i.e.
     the transfer from it lands on phi_ref: r(p) = phi_.1^ref - end[:3] = 0, 3 equations in 6 unknowns.
 
@@ -459,8 +491,17 @@ def _stalled(history: list[float], mu: float, J: np.ndarray | None, r: np.ndarra
     return ""
 
 
-def _replay(geom: Geometry, x0: np.ndarray, designs: list[CycleDesign], k_a: int, M: np.ndarray, sharp: np.ndarray,
-            target: np.ndarray, end: np.ndarray, progress) -> tuple[list[Gait], dict[str, list[float]]]:
+def _replay(
+    geom: Geometry,
+    x0: np.ndarray,
+    designs: list[CycleDesign],
+    k_a: int,
+    M: np.ndarray,
+    sharp: np.ndarray,
+    target: np.ndarray,
+    end: np.ndarray,
+    progress,
+) -> tuple[list[Gait], dict[str, list[float]]]:
     """The schedule of the chosen plan and its per-cycle distances to M1, M2 and phi_ref.
 
     Phase A heads for M; in phase B, M2 is where the transfer's remaining displacement ends on phi_ref.
@@ -513,7 +554,7 @@ def exact_reshape(
 ) -> ExactReshapeResult:
     """Closed-loop multi-cycle shooting on the exact per-cycle map (see the module docstring).
 
-    ``cancel()`` is read before every block: True raises :class:`~trident_cli.errors.Cancelled` whose
+    ``cancel()`` is read before every block: True raises :class:`~trident_cli.core.errors.Cancelled` whose
     ``partial`` is the result so far (the blocks designed before it).
     """
     n = geom.n_shape
@@ -534,8 +575,10 @@ def exact_reshape(
         goal = x[:n] + scale * err
         p, xs, ok = _shoot(geom, x, goal, p[: 6 * m], epsilon, omega, m, steps, max_gain)
         if not np.all(np.isfinite(xs[-1])):
-            raise DesignError(f"the shooting block starting at cycle {len(schedule)} diverges (its loops are too "
-                              "large for this robot's dimensions at this epsilon); reduce gait.epsilon")
+            raise DesignError(
+                f"the shooting block starting at cycle {len(schedule)} diverges (its loops are too "
+                "large for this robot's dimensions at this epsilon); reduce gait.epsilon"
+            )
         if not ok:
             warnings.append(f"shooting did not converge in the block starting at cycle {len(schedule)}")
         th = float(x[n + 2])
@@ -566,8 +609,8 @@ def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_i
             V = np.zeros((geom.n_state, n + 6))
             V[:n, :n] = np.eye(n)
             W = np.zeros((6, n + 6))
-            W[:3, n:n + 3] = R
-            W[3:, n + 3:] = R
+            W[:3, n : n + 3] = R
+            W[3:, n + 3 :] = R
             xe, J = flow_derivatives(geom, xs[-1], g, CASE_BASE, steps, V, W)
             xs.append(xe)
             Js_state.append(J[:n, :n])
@@ -604,8 +647,9 @@ def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_i
     return p, xs, f < tol
 
 
-def first_order_plan(geom: Geometry, xi0: np.ndarray, target: np.ndarray, phi2_sharp, epsilon: float, k_a: int,
-                     k_b: int) -> tuple[np.ndarray, Kappa]:
+def first_order_plan(
+    geom: Geometry, xi0: np.ndarray, target: np.ndarray, phi2_sharp, epsilon: float, k_a: int, k_b: int
+) -> tuple[np.ndarray, Kappa]:
     """Procedure 2 as the paper plans it, to first order: phi_.1^M from D_k(phi_.2^ref, phi_.2^#) of eq. (33)
     with kappa[l] of eq. (34) along a straight hinge path, and the phase-A kappa of eq. (28).
 

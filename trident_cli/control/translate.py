@@ -22,22 +22,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import errors, lie
-from ..gait import MAX_LOOP, Gait, Kappa, area_rule, lead_in
-from ..geometry import Geometry, rotation, wrap
-from ..kinematics import CASE_ROOT
-from ..simulate import (
-    SimulationResult,
+from trident_cli.analysis.stability import Equilibrium, first_order_equilibria
+from trident_cli.core import errors
+from trident_cli.dynamics.result import SimulationResult, concatenate
+from trident_cli.dynamics.simulate import (
     accuracy_warning,
     choose_steps,
-    concatenate,
     loop_min_margin,
     one_cycle,
     simulate,
     simulate_input,
     step_choice,
 )
-from ..stability import Equilibrium, first_order_equilibria
+from trident_cli.model import lie
+from trident_cli.model.gait import MAX_LOOP, Gait, Kappa, area_rule, lead_in
+from trident_cli.model.geometry import Geometry, rotation, wrap
+from trident_cli.model.kinematics import CASE_ROOT
 
 
 def goal_request(goal: np.ndarray, xi: np.ndarray, n: int, max_step: float, max_turn: float) -> np.ndarray:
@@ -85,39 +85,42 @@ class CycleStart:
     lead_in: SimulationResult | None
 
 
-def start_of_cycles(geom: Geometry, xi: np.ndarray, gait: Gait, centered: bool, threshold: float,
-                    t0: float = 0.0) -> CycleStart:
-    """Run the lead-in of a centred gait (see :func:`trident_cli.gait.lead_in`), or nothing.
+def start_of_cycles(
+    geom: Geometry, xi: np.ndarray, gait: Gait, centered: bool, threshold: float, t0: float = 0.0
+) -> CycleStart:
+    """Run the lead-in of a centred gait (see :func:`trident_cli.model.gait.lead_in`), or nothing.
 
     The lead-in is the gait (K1' = -K1/2, K2' = 0) for half a cycle, a Case-2 problem with known coefficients:
     two links per branch, it comes from the same fundamental solutions as the cycles
-    (:func:`trident_cli.closed_form.simulate_span`, nothing to compile); otherwise, or where those are not
-    resolved, from adaptive DOP853 (:func:`trident_cli.simulate.simulate_input`)."""
+    (:func:`trident_cli.dynamics.closed_form.simulate_span`, nothing to compile); otherwise, or where those are not
+    resolved, from adaptive DOP853 (:func:`trident_cli.dynamics.simulate.simulate_input`)."""
     if not centered:
         return CycleStart(np.asarray(xi, dtype=float), None)
     g, duration = lead_in(gait)
     if geom.N == 2:
-        from .. import closed_form, maps
+        from trident_cli.dynamics import closed_form
+        from trident_cli.maps import joint_maps as maps
 
         try:
             res = closed_form.simulate_span(geom, xi, g, duration, threshold=threshold, t0=t0)
             return CycleStart(res.xi_end, res)
         except maps.MapsUnavailable:
             pass
-    res = simulate_input(geom, xi, lambda t: g.input(t - t0), (t0, t0 + duration), CASE_ROOT, threshold=threshold,
-                         rtol=1e-12, atol=1e-13)
+    res = simulate_input(
+        geom, xi, lambda t: g.input(t - t0), (t0, t0 + duration), CASE_ROOT, threshold=threshold, rtol=1e-12, atol=1e-13
+    )
     return CycleStart(res.xi_end, res)
 
 
 def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | None = None) -> np.ndarray:
     """World-frame [dx, dy, dtheta0] of one cycle of ``gait`` from ``xi`` (the exact flow).
 
-    Two links per branch: from the closed-form SE(2) step of :mod:`trident_cli.maps` (one integration of the
+    Two links per branch: from the closed-form SE(2) step of :mod:`trident_cli.maps.joint_maps` (one integration of the
     body twist, which depends on phi_.1 alone); otherwise, or when ``steps`` is given, or where the maps are
     not resolved (a loop at a singular posture), one cycle of the general integrator."""
     xi = np.asarray(xi, dtype=float)
     if geom.N == 2 and steps is None:
-        from .. import maps
+        from trident_cli.maps import joint_maps as maps
 
         a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=0.0)
         if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
@@ -125,13 +128,14 @@ def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | 
     return (one_cycle(geom, xi, gait, CASE_ROOT, steps) - xi)[geom.n_shape :]
 
 
-def _checked_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, threshold: float, steps: int | None
-                          ) -> np.ndarray | None:
+def _checked_displacement(
+    geom: Geometry, xi: np.ndarray, gait: Gait, threshold: float, steps: int | None
+) -> np.ndarray | None:
     """The exact world displacement of one cycle, or None when the cycle's root loop reaches a singular posture
     (margin at or below ``threshold``).  Two links per branch: one compiled call of the closed-form maps settles
     both (the margin over the loop and the SE(2) step); otherwise a scan of the loop and one integrated cycle."""
     if geom.N == 2 and steps is None:
-        from .. import maps
+        from trident_cli.maps import joint_maps as maps
 
         a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=threshold)
         if a.status == "singular" or not a.margin_min > threshold:
@@ -218,11 +222,15 @@ def design(
                 start = start_of_cycles(geom, xi, gait, centered, threshold)
                 M = eq24_matrix(geom, start.xi[:3], epsilon)
         if best is None:
-            warnings.append("the first-order design already reaches a singular posture or needs too large a loop: "
-                            "the request is too large for one cycle (ask less per cycle, or a larger epsilon)")
+            warnings.append(
+                "the first-order design already reaches a singular posture or needs too large a loop: "
+                "the request is too large for one cycle (ask less per cycle, or a larger epsilon)"
+            )
         elif not converged:
-            warnings.append(f"the exact correction stopped at a displacement error of {best[0]:.2e} (a singular "
-                            "posture, too large a loop or divergence ahead); the best iterate is used")
+            warnings.append(
+                f"the exact correction stopped at a displacement error of {best[0]:.2e} (a singular "
+                "posture, too large a loop or divergence ahead); the best iterate is used"
+            )
         if best is not None and best[1] is not kap:
             kap = best[1]
             gait = Gait.from_kappa(kap, epsilon, omega)
@@ -233,8 +241,9 @@ def design(
     predicted = area_rule(geom, centre, gait, CASE_ROOT)[n:]
     exact_d = exact_displacement(geom, start.xi, gait, steps)
     eqs = first_order_equilibria(geom, centre[:3], gait, CASE_ROOT) if with_equilibria else []
-    return TranslateDesign(req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings,
-                           start.lead_in)
+    return TranslateDesign(
+        req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings, start.lead_in
+    )
 
 
 @dataclass
@@ -278,9 +287,9 @@ def run_goal(
     within ``tolerance`` (and ``heading_tolerance`` when the goal has a heading).  ``cancel()`` is
     read before every cycle: True ends the run there (status "interrupted"), keeping the cycles run.
 
-    ``on_chunk(first, t, xi, u, k0, poincare)``: as :func:`~trident_cli.simulate.simulate`'s, with the rows
+    ``on_chunk(first, t, xi, u, k0, poincare)``: as :func:`~trident_cli.dynamics.simulate.simulate`'s, with the rows
     and Poincare samples of the merged result (row 0 of a later cycle repeats the previous cycle's end and
-    is left out, as :func:`~trident_cli.simulate.concatenate` drops it); called as every cycle's simulation
+    is left out, as :func:`~trident_cli.dynamics.result.concatenate` drops it); called as every cycle's simulation
     goes, then with the cycle's end (a row the chunks did not have, e.g. a singular stop)."""
     goal = np.asarray(goal, dtype=float)
     n = geom.n_shape
@@ -303,11 +312,19 @@ def run_goal(
         if cancel is not None and cancel():
             interrupted = True
             break
-        d = design(geom, xi, goal_request(goal, xi, n, max_step, max_turn), epsilon, omega, threshold=threshold,
-                   with_equilibria=(k == 0))
+        d = design(
+            geom,
+            xi,
+            goal_request(goal, xi, n, max_step, max_turn),
+            epsilon,
+            omega,
+            threshold=threshold,
+            with_equilibria=(k == 0),
+        )
         feed = None if on_chunk is None else _GoalFeed(on_chunk, rows, cycles_done, bool(parts))
-        part, steps = _goal_cycle(geom, xi, d.gait, steps, samples_per_cycle, threshold,
-                                  parts[-1].t_end if parts else 0.0, feed)
+        part, steps = _goal_cycle(
+            geom, xi, d.gait, steps, samples_per_cycle, threshold, parts[-1].t_end if parts else 0.0, feed
+        )
         if feed is not None:
             feed.end(part)
         rows += len(part.t) - (1 if parts else 0)
@@ -320,14 +337,20 @@ def run_goal(
         xi = part.xi_end
         if progress is not None:
             progress(k + 1, max_cycles)
-    merged = concatenate(parts) if parts else simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0,
-                                                       CASE_ROOT)
+    merged = (
+        concatenate(parts)
+        if parts
+        else simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0, CASE_ROOT)
+    )
     if interrupted:
         merged.status, merged.message = errors.INTERRUPTED, f"interrupted after {merged.cycles} cycles"
     elif not stopped:
         merged.status = errors.OK
-        merged.message = (f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})" if reached else
-                          f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})")
+        merged.message = (
+            f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})"
+            if reached
+            else f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})"
+        )
     schedule = [d.gait for d in designs[: merged.cycles]]
     return GoalRun(merged, schedule, designs, reached, np.array(errs), np.array(herrs))
 
@@ -358,23 +381,51 @@ class _GoalFeed:
             self.on_chunk(self.row0 + a, part.t[a:], part.xi[a:], part.u[a:], self.k00 + ka, part.poincare[ka:])
 
 
-def _goal_cycle(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int, samples_per_cycle: int, threshold: float,
-                t0: float, on_chunk: Callable[..., None] | None = None) -> tuple[SimulationResult, int]:
+def _goal_cycle(
+    geom: Geometry,
+    xi: np.ndarray,
+    gait: Gait,
+    steps: int,
+    samples_per_cycle: int,
+    threshold: float,
+    t0: float,
+    on_chunk: Callable[..., None] | None = None,
+) -> tuple[SimulationResult, int]:
     """One cycle of the goal mode: one closed-form integration of its gait (two links per branch), or with the
     general integrator a step count of its own, never fewer than before (so that the trajectory's sampling
     stays at least as fine)."""
     if geom.N == 2:
-        from ..maps import MapsUnavailable
+        from trident_cli.maps.joint_maps import MapsUnavailable
 
         try:
-            return simulate(geom, xi, gait, 1, CASE_ROOT, samples_per_cycle=samples_per_cycle, threshold=threshold,
-                            t0=t0, on_chunk=on_chunk, route="closed"), steps
+            return simulate(
+                geom,
+                xi,
+                gait,
+                1,
+                CASE_ROOT,
+                samples_per_cycle=samples_per_cycle,
+                threshold=threshold,
+                t0=t0,
+                on_chunk=on_chunk,
+                route="closed",
+            ), steps
         except MapsUnavailable:
             pass  # a loop so near a singular posture that the maps are not resolved: integrate it
     choice = step_choice(geom, xi, gait, CASE_ROOT)
     steps = max(steps, choice.steps)
-    part = simulate(geom, xi, gait, 1, CASE_ROOT, steps_per_cycle=steps, samples_per_cycle=samples_per_cycle,
-                    threshold=threshold, t0=t0, on_chunk=on_chunk)
+    part = simulate(
+        geom,
+        xi,
+        gait,
+        1,
+        CASE_ROOT,
+        steps_per_cycle=steps,
+        samples_per_cycle=samples_per_cycle,
+        threshold=threshold,
+        t0=t0,
+        on_chunk=on_chunk,
+    )
     if not choice.met:
         part.warnings.append(accuracy_warning(choice))
     part.cycle_error = choice.error

@@ -1,0 +1,1 @@
+"""The application layer: scenario files in, named runs out; output checks, environment checks, JSON."""
