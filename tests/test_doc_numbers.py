@@ -137,7 +137,7 @@ def test_rerun_pinned_to_0_41_0():
     """docs/install.md, Dependencies: "rerun-sdk — pinned to 0.41.0"."""
     assert_doc_says("install.md", "pinned to **0.41.0**")
     assert metadata.version("rerun-sdk") == "0.41.0"
-    requires = metadata.requires("trident") or []
+    requires = metadata.requires("trident-snake") or []
     assert any(req.replace(" ", "").startswith("rerun-sdk==0.41.0") for req in requires), requires
 
 
