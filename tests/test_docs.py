@@ -88,6 +88,20 @@ def test_every_page_of_docs_is_linked_from_the_front_page():
         assert page.resolve() in linked, page.name
 
 
+def test_every_test_the_validation_page_names_exists():
+    """docs/validation.md names, for each claim, the test that holds it (``tests/test_x.py::test_name``, or
+    ``::test_name`` for another test of the same file): each is a test function of that file."""
+    text = (DOCS / "validation.md").read_text(encoding="utf-8")
+    refs, current = [], None
+    for file, name in re.findall(r"`(tests/\w+\.py)?::(\w+)`", text):
+        current = file or current
+        refs.append((current, name))
+    assert len(refs) >= 40
+    for file, name in refs:
+        assert file is not None, name
+        assert re.search(rf"^def {name}\(", (REPO / file).read_text(encoding="utf-8"), re.M), (file, name)
+
+
 def _dotted_names() -> list[str]:
     names = re.findall(r"\btrident_cli(?:\.[A-Za-z_]\w*)+", (DOCS / "api.md").read_text(encoding="utf-8"))
     return sorted(set(names))
