@@ -97,6 +97,8 @@ def test_every_test_the_validation_page_names_exists():
         current = file or current
         refs.append((current, name))
     assert len(refs) >= 40
+    for file in set(re.findall(r"`(tests/\w+\.py)", text)):
+        assert (REPO / file).is_file(), file
     for file, name in refs:
         assert file is not None, name
         assert re.search(rf"^def {name}\(", (REPO / file).read_text(encoding="utf-8"), re.M), (file, name)
