@@ -299,7 +299,7 @@ HEADER = [
 def profile(args, avail, repeats: int) -> None:
     """Where the time goes: steps, RHS evaluations and cost per evaluation, trident against numbalsoda
     (200 cycles, Poincare samples only; the runs interleaved as in the tables)."""
-    from trident_cli.dynamics.simulate import choose_steps
+    from trident_cli.dynamics.general import choose_steps
 
     cyc = 200
     for N in (2, 3):

@@ -42,7 +42,8 @@ import numpy as np
 from _baseline import BASELINE_TOL, EPS, GEOM, K1, K2, OMEGA, REFERENCE_TOL, XI0, T, solve_matrix
 from _report import fmt_t, table  # noqa: E402
 
-from trident_cli.dynamics.simulate import choose_steps, simulate
+from trident_cli.dynamics.general import choose_steps
+from trident_cli.dynamics.simulate import simulate
 
 # Only the light modules here: trident_cli.dynamics.simulate imports numba (and scipy's DOP853 tableau)
 # lazily, at the first simulation, which is what the "first call" row measures.  scipy.integrate

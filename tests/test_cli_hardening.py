@@ -13,7 +13,8 @@ import pytest
 from cli_helpers import assert_clean, assert_failure, invoke, json_of, scenario_file
 
 from trident_cli.app import runs
-from trident_cli.dynamics.simulate import MAX_STEPS, simulate
+from trident_cli.dynamics.general import MAX_STEPS
+from trident_cli.dynamics.simulate import simulate
 from trident_cli.model.gait import Gait
 from trident_cli.model.geometry import PAPER_GEOMETRY
 

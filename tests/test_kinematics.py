@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trident_cli.dynamics import simulate as S
+from trident_cli.dynamics import general
 from trident_cli.model import autodiff as ad
 from trident_cli.model import geometry as G
 from trident_cli.model import kinematics as K
@@ -112,7 +112,7 @@ def test_case1_regular_even_at_case2_singular_postures(paper_geom, rng):
 def test_three_routes_agree(any_geom, case, rng, random_state):
     """Matrix route (A, B, np.linalg.solve) = component route (forward substitution, Cramer) = compiled route."""
     g = any_geom
-    f = S.rhs_function(g, case)
+    f = general.rhs_function(g, case)
     for _ in range(6):
         xi = random_state(g, rng, case)
         u = rng.normal(size=3)
@@ -223,7 +223,7 @@ def test_full_case2_determinant_is_the_proximal_one(any_geom, rng):
         P = K.proximal_block(g, xi[:n])
         np.testing.assert_allclose(abs(np.linalg.det(M)), abs(np.linalg.det(P)) * g.wheel_offset ** (n - 3), rtol=1e-9)
         np.testing.assert_allclose(K.singularity_margin(g, xi[:n]), np.linalg.svd(P, compute_uv=False)[-1])
-        np.testing.assert_allclose(S.margin(g, xi), K.singularity_margin(g, xi[:n]), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(general.margin(g, xi), K.singularity_margin(g, xi[:n]), rtol=1e-12, atol=1e-15)
 
 
 def concurrent_posture(geom: Geometry, q: np.ndarray, sign: int = 1) -> np.ndarray:

@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from trident_cli.dynamics import simulate as S
+from trident_cli.dynamics import general
 from trident_cli.model import kinematics as K
 from trident_cli.model import lie
 from trident_cli.model.geometry import VERTEX_ANGLES, Geometry
@@ -124,7 +124,7 @@ def _flow(F, u, x, s):
 @pytest.mark.parametrize("case", CASES)
 def test_brackets_against_the_commutator_of_flows(paper_geom, case, rng, random_state, slope):
     """phi_{-g,s} phi_{-f,s} phi_{g,s} phi_{f,s}(xi) = xi + s^2 [f, g] + O(s^3): the residual has slope 3."""
-    F = S.rhs_function(paper_geom, case)
+    F = general.rhs_function(paper_geom, case)
     xi = random_state(paper_geom, rng, case, min_margin=0.4)
     ss = np.array([0.08, 0.04, 0.02, 0.01])
     for a, b in ((0, 1), (1, 2), (2, 0)):

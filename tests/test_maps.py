@@ -12,7 +12,8 @@ import pytest
 
 from trident_cli.analysis import stability as sb
 from trident_cli.dynamics._kernels import rhs
-from trident_cli.dynamics.simulate import choose_steps, loop_min_margin, one_cycle, simulate
+from trident_cli.dynamics.general import choose_steps, one_cycle
+from trident_cli.dynamics.simulate import loop_min_margin, simulate
 from trident_cli.maps import joint_maps as maps
 from trident_cli.model.gait import Gait, Kappa
 from trident_cli.model.geometry import VERTEX_ANGLES, Geometry
@@ -668,7 +669,7 @@ def test_fold_distance_min_against_a_dense_integration(L):
     """The least fold distance along the attracting cycle, from the accepted integration's step ends (often
     only 12 per cycle; at least FOLD_STEPS = 96 are sampled) refined by a parabola, against 4,000 samples of an adaptive DOP853 run of the general
     model (simulate_input) from the attracting orbit: within 2e-5 rad (measured: 1.8e-3 at worst from 12 steps)."""
-    from trident_cli.dynamics.simulate import simulate_input
+    from trident_cli.dynamics.general import simulate_input
 
     geom = Geometry(1.0, L, 1.0)
     kappas = [(0.338, -0.338, 0.0), (0.2, 0.3, -0.3), (-0.1, 0.4, 0.2), (0.3, 0.1, 0.35)]

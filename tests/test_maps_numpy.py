@@ -13,7 +13,8 @@ from trident_cli.analysis.stability import (
     nearest_stable,
 )
 from trident_cli.dynamics.closed_form import simulate_closed, simulate_span
-from trident_cli.dynamics.simulate import loop_min_margin, simulate, simulate_input
+from trident_cli.dynamics.general import simulate_input
+from trident_cli.dynamics.simulate import loop_min_margin, simulate
 from trident_cli.maps import _kernels as mk
 from trident_cli.maps import _numpy as mn
 from trident_cli.maps import joint_maps as maps

@@ -32,6 +32,7 @@ from trident_cli.app import runs
 from trident_cli.app.scenario import load_scenario, parse_scenario
 from trident_cli.control import reshape
 from trident_cli.control import translate as tr
+from trident_cli.dynamics import general
 from trident_cli.dynamics import result as R
 from trident_cli.dynamics import simulate as S
 from trident_cli.model import gait as gm
@@ -197,7 +198,7 @@ def test_commutator_of_flows_slope_3_0(case):
     """README, Brackets: "the commutator of flows along f, g, -f, -g moves xi by s^2 [f, g] + O(s^3) (fitted slope
     3.0)": every pair, both cases, the slope rounds to 3.0."""
     geom = PAPER_GEOMETRY
-    F = S.rhs_function(geom, case)
+    F = general.rhs_function(geom, case)
     xi = draw_state(geom, np.random.default_rng(SEED), case, min_margin=0.4)
     ss = np.array([0.08, 0.04, 0.02, 0.01])
     for a, b in ((0, 1), (1, 2), (2, 0)):

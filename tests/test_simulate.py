@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from trident_cli.dynamics import general
 from trident_cli.dynamics import result as R
 from trident_cli.dynamics import simulate as S
 from trident_cli.model import geometry as G
@@ -88,7 +89,7 @@ def test_slip_check_has_teeth(paper_geom, paper_xi0, paper_gait):
     """The same check on deliberately wrong models: theta0dot with the wrong sign (O(1) slip) and the wheel
     offset 0.1 % off (~1e-3 slip); and the residual of the right model is finite-difference truncation,
     shrinking ~h^6."""
-    F = S.rhs_function(paper_geom, 2)
+    F = general.rhs_function(paper_geom, 2)
 
     def wrong(t, y):
         out = F(y, paper_gait.input(t))
@@ -129,7 +130,7 @@ def test_no_wheel_slips_under_any_input(paper_geom, case, rng, random_state):
         return a * np.sin(t) + b * np.cos(2.0 * t) + c * np.sin(0.5 * t) ** 2
 
     te = np.linspace(0.0, 4.0, 257)
-    r = S.simulate_input(paper_geom, xi0, u, (0.0, 4.0), case=case, t_eval=te, rtol=1e-12, atol=1e-13)
+    r = general.simulate_input(paper_geom, xi0, u, (0.0, 4.0), case=case, t_eval=te, rtol=1e-12, atol=1e-13)
     if case == 2 and r.status == "singular":  # pragma: no cover - the seed keeps it away; say so if not
         pytest.skip("random input reached a singular posture")
     assert r.status == "ok"
@@ -166,7 +167,7 @@ def test_agrees_with_scipy_on_the_matrix_route(paper_geom, paper_xi0, paper_gait
 
 def test_simulate_input_agrees_with_simulate(paper_geom, paper_xi0, paper_gait):
     r = S.simulate(paper_geom, paper_xi0, paper_gait, cycles=3, case=2)
-    q = S.simulate_input(
+    q = general.simulate_input(
         paper_geom,
         paper_xi0,
         paper_gait.input,
@@ -421,7 +422,7 @@ def test_simulate_input_stops_at_a_singular_posture(paper_geom):
     xi0 = np.r_[PHI1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     g = _singular_gait()
     t_thr, _ = _crossing_times(paper_geom, R.DEFAULT_THRESHOLD)
-    r = S.simulate_input(paper_geom, xi0, g.input, (0.0, 3 * g.period), case=2, period=g.period)
+    r = general.simulate_input(paper_geom, xi0, g.input, (0.0, 3 * g.period), case=2, period=g.period)
     assert r.status == "singular"
     assert abs(r.t_end - t_thr) < 1e-6
     assert r.poincare.shape == (1, 9) and r.cycles == 0
@@ -437,7 +438,7 @@ def test_singular_start_raises(paper_geom, paper_gait, phi1, kind):
     posture = ", ".join(f"{a:.4f}" for a in xi0[:6])
     for run in (
         lambda: S.simulate(paper_geom, xi0, paper_gait, cycles=1, case=2),
-        lambda: S.simulate_input(paper_geom, xi0, paper_gait.input, (0.0, 1.0), case=2),
+        lambda: general.simulate_input(paper_geom, xi0, paper_gait.input, (0.0, 1.0), case=2),
     ):
         with pytest.raises(K.SingularPostureError) as info:
             run()
