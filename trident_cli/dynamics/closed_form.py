@@ -128,7 +128,19 @@ def simulate_closed(
     msg = f"completed {K} cycles (closed form)"
     m_end = float(k.prox_margin(X[-1, :3], geom.body_radius, geom.wheel_offset)[1])
     return SimulationResult(
-        Tt, X, U, P, K, "ok", msg, X[-1].copy(), float(Tt[-1]), 2, int(info[k.N_SCAL]), m_end, t_int
+        t=Tt,
+        xi=X,
+        u=U,
+        poincare=P,
+        cycles=K,
+        status="ok",
+        message=msg,
+        xi_end=X[-1].copy(),
+        t_end=float(Tt[-1]),
+        case=2,
+        steps_per_cycle=int(info[k.N_SCAL]),
+        margin_end=m_end,
+        integrate_s=t_int,
     )
 
 
@@ -175,19 +187,19 @@ def _singular(geom, xi0, gait, K, S, threshold, t0, t_int) -> SimulationResult:
         f"(threshold {threshold:.1e}). " + explain_singularity(geom, xi_end[: geom.n_shape]).message
     )
     return SimulationResult(
-        t0 + np.array(taus),
-        xs,
-        us,
-        xi0[None].copy(),
-        0,
-        "singular",
-        msg,
-        xi_end.copy(),
-        float(t0 + hit),
-        2,
-        0,
-        m_end,
-        t_int,
+        t=t0 + np.array(taus),
+        xi=xs,
+        u=us,
+        poincare=xi0[None].copy(),
+        cycles=0,
+        status="singular",
+        message=msg,
+        xi_end=xi_end.copy(),
+        t_end=float(t0 + hit),
+        case=2,
+        steps_per_cycle=0,
+        margin_end=m_end,
+        integrate_s=t_int,
     )
 
 
@@ -247,19 +259,19 @@ def simulate_span(
         status, msg = "ok", "completed"
     # steps_per_cycle 0, as simulate_input reports it: a span is not a cycle (its n steps are the samples)
     return SimulationResult(
-        t0 + tk,
-        X,
-        gait.input(tk),
-        xi0[None].copy(),
-        0,
-        status,
-        msg,
-        X[-1].copy(),
-        float(t0 + t_end),
-        2,
-        0,
-        m_end,
-        t_int,
+        t=t0 + tk,
+        xi=X,
+        u=gait.input(tk),
+        poincare=xi0[None].copy(),
+        cycles=0,
+        status=status,
+        message=msg,
+        xi_end=X[-1].copy(),
+        t_end=float(t0 + t_end),
+        case=2,
+        steps_per_cycle=0,
+        margin_end=m_end,
+        integrate_s=t_int,
     )
 
 
