@@ -25,6 +25,7 @@ from env_helpers import HANG_GUARD
 
 pytest.importorskip("matplotlib", reason='matplotlib is not installed: pip install ".[figures]"')
 
+from trident_cli.app.paper_figures import PAPER_FIGURES, write_paper_figures
 from trident_cli.dynamics.simulate import simulate
 from trident_cli.model.gait import Gait, Kappa
 from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, world_points
@@ -120,8 +121,8 @@ def _not_blank(png: bytes) -> None:
 
 @pytest.mark.parametrize("fmt", figures.FORMATS)
 def test_every_paper_figure_in_every_format(runs, tmp_path, fmt):
-    paths = figures.write_paper_figures(runs, tmp_path / "out", fmt, marks=MARKS, dpi=60)
-    assert [p.name for p in paths] == [f"{f}.{fmt}" for f in figures.PAPER_FIGURES]
+    paths = write_paper_figures(runs, tmp_path / "out", fmt, marks=MARKS, dpi=60)
+    assert [p.name for p in paths] == [f"{f}.{fmt}" for f in PAPER_FIGURES]
     for p in paths:
         raw = p.read_bytes()
         if fmt == "png":
@@ -151,30 +152,30 @@ def test_every_paper_figure_in_every_format(runs, tmp_path, fmt):
 
 
 def test_only_and_bad_requests(runs, tmp_path):
-    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only=["fig8", "fig5"], dpi=40)] == [
+    assert [p.name for p in write_paper_figures(runs, tmp_path, "png", only=["fig8", "fig5"], dpi=40)] == [
         "fig5.png",
         "fig8.png",
     ]
-    assert [p.name for p in figures.write_paper_figures(runs, tmp_path, "png", only="fig5, fig3", dpi=40)] == [
+    assert [p.name for p in write_paper_figures(runs, tmp_path, "png", only="fig5, fig3", dpi=40)] == [
         "fig3.png",
         "fig5.png",
     ]
     with pytest.raises(ValueError, match="fig9"):
-        figures.write_paper_figures(runs, tmp_path, "png", only=["fig9"])
+        write_paper_figures(runs, tmp_path, "png", only=["fig9"])
     with pytest.raises(ValueError, match="no figures"):
-        figures.write_paper_figures(runs, tmp_path, "png", only=[])
+        write_paper_figures(runs, tmp_path, "png", only=[])
     with pytest.raises(ValueError, match="format"):
-        figures.write_paper_figures(runs, tmp_path, "jpeg")
+        write_paper_figures(runs, tmp_path, "jpeg")
     # a missing run is named with its scenario, before anything is written
     out = tmp_path / "none"
     with pytest.raises(ValueError, match=r"fig6_paper.*paper_fig6_8_reshape\.toml"):
-        figures.write_paper_figures({"fig3": runs["fig3"]}, out, "png")
+        write_paper_figures({"fig3": runs["fig3"]}, out, "png")
     assert not out.exists()
     with pytest.raises(ValueError, match="unknown marks"):
-        figures.write_paper_figures(runs, tmp_path, "png", only=["fig3"], marks={"fig3": {"equilibria": 1}})
+        write_paper_figures(runs, tmp_path, "png", only=["fig3"], marks={"fig3": {"equilibria": 1}})
     # the optional comparison runs may be left out: the figure is drawn without that column
     lone = {"fig3": runs["fig3"], "fig6_paper": runs["fig6_paper"]}
-    assert len(figures.write_paper_figures(lone, tmp_path / "lone", "png", only="fig3,fig6", dpi=40)) == 2
+    assert len(write_paper_figures(lone, tmp_path / "lone", "png", only="fig3,fig6", dpi=40)) == 2
 
 
 def test_save_is_atomic(runs, tmp_path):
@@ -395,7 +396,7 @@ def test_missing_matplotlib_is_a_clear_error(runs, monkeypatch):
     for call in (
         lambda: figures.draw_translation(runs["fig3"]),
         lambda: figures.draw_postures(runs["fig6_paper"]),
-        lambda: figures.write_paper_figures(runs, "/nonexistent/never", "png"),
+        lambda: write_paper_figures(runs, "/nonexistent/never", "png"),
     ):
         with pytest.raises(figures.FiguresUnavailable, match=r"pip install 'trident\[figures\]'"):
             call()

@@ -2,9 +2,9 @@
 
 Pure functions: data in, a :class:`matplotlib.figure.Figure` out (never pyplot, so no figure leaks into
 a global registry and nothing here changes matplotlib's global state); :func:`save_figure` writes one
-file atomically and :func:`write_paper_figures` writes the paper's set.  matplotlib is an optional extra
-(``pip install "trident[figures]"``): it is imported inside the functions, and when it is missing every
-function raises :class:`FiguresUnavailable` with the command that installs it.
+file atomically (the paper's set: :func:`trident_cli.app.paper_figures.write_paper_figures`).  matplotlib
+is an optional extra (``pip install "trident[figures]"``): it is imported inside the functions, and when it
+is missing every function raises :class:`FiguresUnavailable` with the command that installs it.
 
 Every drawing function takes any run (a :class:`trident_cli.viz.record.RecordingData`), so the same code
 draws the paper's scenarios and a user's own (``trident translate --figure out.png``)::
@@ -14,21 +14,6 @@ draws the paper's scenarios and a user's own (``trident translate --figure out.p
     draw_hinges(data, reference=-np.pi)                         # Fig. 5: hinges against t, distance to -pi per cycle
     draw_reshape(paper, exact, phase=0)                         # Figs. 6-7: Procedure 2's Step 3 / Step 4, exact beside
     draw_postures(data, target=...)                             # Fig. 8: initial and final posture to scale
-
-What each paper figure is drawn from (the keys of ``runs`` in :func:`write_paper_figures`; the caller runs
-the shipped scenarios of ``scenarios/``, see :data:`PAPER_SCENARIOS` and :data:`FIGURE_RUNS`):
-
-=======  ==========================================  ==========================================================
-figure   runs (required; optional)                   marks used (:class:`Marks`, keyed like ``runs``)
-=======  ==========================================  ==========================================================
-fig3     ``fig3``; ``fig3_literal`` (right column)   ``equilibrium`` (phi_.2*, eq. (25)); ``exact_hinge``
-                                                     (default ``data.hinge_fixed_point``)
-fig4     ``fig4``, else ``fig3``                     --
-fig5     ``fig5``                                    ``reference`` (default -pi, the folded hinge)
-fig6     ``fig6_paper``; ``fig6_exact`` (beside)     ``hinge_vicinity`` (phi_.2^#, eq. (30)), ``target``
-fig7     ``fig6_paper``; ``fig6_exact`` (beside)     ``target`` (phi^ref, eq. (27))
-fig8     ``fig8``, else ``fig6_paper``               ``target`` (dashed outline in the final posture)
-=======  ==========================================  ==========================================================
 
 Units: lengths are in the geometry's unit (the paper's: the body's circumradius is 1), angles in radians,
 time in seconds (the gait's omega is in rad/s).  Series are named as in the paper (phi_11, ..., theta_0),
@@ -56,10 +41,9 @@ if TYPE_CHECKING:  # pragma: no cover - only for the annotations
     from matplotlib.figure import Figure
 
 __all__ = [
-    "FIGURE_RUNS",
     "FORMATS",
-    "PAPER_FIGURES",
-    "PAPER_SCENARIOS",
+    "PNG_DPI",
+    "FigureWriteError",
     "FiguresUnavailable",
     "Marks",
     "TranslationColumn",
@@ -70,34 +54,16 @@ __all__ = [
     "draw_top_view",
     "draw_translation",
     "draw_translation_columns",
+    "check_format",
+    "require_matplotlib",
     "save_figure",
-    "write_paper_figures",
 ]
 
 #: Output formats (matplotlib's names; also the file suffixes).
 FORMATS = ("png", "svg", "pdf")
-#: The paper's figures, in order.
-PAPER_FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")
-#: The shipped scenario (in ``scenarios/``) whose run each key of ``runs`` holds.
-PAPER_SCENARIOS = {
-    "fig3": "paper_fig3_translation.toml",  # the paper's gait, centred on the initial posture (lead-in)
-    "fig3_literal": "paper_fig3_literal.toml",  # the same gait as printed, not centred
-    "fig5": "paper_fig5_hinge_convergence.toml",
-    "fig6_paper": "paper_fig6_8_reshape.toml",  # Procedure 2 (phases "M1 approach", "M2 transfer")
-    "fig6_exact": "reshape_exact.toml",
-}
-#: figure -> (keys it needs, keys it uses when present).  ``"fig4|fig3"`` means ``fig4``, else ``fig3``.
-FIGURE_RUNS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "fig3": (("fig3",), ("fig3_literal",)),
-    "fig4": (("fig4|fig3",), ()),
-    "fig5": (("fig5",), ()),
-    "fig6": (("fig6_paper",), ("fig6_exact",)),
-    "fig7": (("fig6_paper",), ("fig6_exact",)),
-    "fig8": (("fig8|fig6_paper",), ()),
-}
-
 LENGTH_UNIT = "length unit"  #: the geometry's unit of length (the paper's body radius is 1)
-_PNG_DPI = 200
+#: The resolution of PNG output (dots per inch).
+PNG_DPI = 200
 
 # colours (the recordings' palette, record.py): branch 1 red, 2 green, 3 blue
 _BRANCH = ("#e6554b", "#3fa34d", "#468ceb")
@@ -127,6 +93,11 @@ def _mpl():
             f"figures need matplotlib, which is not installed ({e}); install the extra: pip install 'trident[figures]'"
         ) from None
     return {"Figure": Figure, "Canvas": FigureCanvasAgg, "Line2D": Line2D, "Polygon": Polygon}
+
+
+def require_matplotlib() -> None:
+    """Raise :class:`FiguresUnavailable` now if matplotlib is missing (before anything is run or drawn)."""
+    _mpl()
 
 
 def _new_figure(width: float, height: float, layout: str = "constrained") -> Figure:
@@ -324,19 +295,28 @@ def _translation_column(axes, col: TranslationColumn, tag: str, *, first: bool) 
     """Draw one run into a column of axes; returns each row's legend handles."""
     data = col.data
     geom, t, X, P = _arrays(data)
-    n, ix = geom.n_shape, geom.ix
     ct = _cycle_times(data)
-    has_hinges = geom.N >= 2 and len(axes) > 3
-    exact = (
-        _hinge_vector(geom, col.exact_hinge if col.exact_hinge is not None else data.hinge_fixed_point, "exact_hinge")
-        if has_hinges
-        else None
-    )
-    eq = _hinge_vector(geom, col.equilibrium, "equilibrium") if has_hinges else None
-    Line2D = _mpl()["Line2D"]
     axes[0].set_title((col.title or data.name) + _status_note(data), fontsize="medium")
+    legends = _pose_rows(axes, data, geom, t, X, tag, first=first)
+    # (b) roots, (c) hinges (and outer joints), one colour per branch
+    for r, ax in enumerate(axes[2:], start=2):
+        joints = [0] if r == 2 else list(range(1, geom.N))
+        handles = _joint_row(ax, geom, t, X, joints, tag, first=first)
+        if r == 3:
+            handles += _hinge_marks(ax, col, geom, ct, P, tag)
+        legends.append(handles)
+    for r, ax in enumerate(axes):
+        _shade_lead_in(ax, t, ct, f"{tag}-lead-in-{r}")
+        ax.grid(True, lw=0.4, alpha=0.5)
+        ax.margins(x=0.01)
+    axes[-1].set_xlabel(r"time $t$ [s]")
+    return legends
 
-    # (a) configuration: the position (a length) and the heading (an angle) on their own axes
+
+def _pose_rows(axes, data: RecordingData, geom: Geometry, t, X, tag: str, *, first: bool) -> list[list]:
+    """Fig. 3 (a), the configuration: the position (a length) and the heading (an angle) on their own axes,
+    a goal run's goal dashed in each coordinate's colour; returns the two rows' legend handles."""
+    ix = geom.ix
     for k in range(3):
         lab, gid = _POSE_NAMES[k]
         axes[0 if k < 2 else 1].plot(t, X[:, ix + k], color=_POSE[k], lw=1.1, label=lab, gid=f"{tag}-{gid}")
@@ -345,7 +325,7 @@ def _translation_column(axes, col: TranslationColumn, tag: str, *, first: bool) 
         axes[1].set_ylabel(r"$\theta_0$ [rad]")
     legends = [axes[0].get_legend_handles_labels()[0], axes[1].get_legend_handles_labels()[0]]
     if data.goal is not None:
-        # a goal run: the goal's coordinates, each in its coordinate's colour
+        Line2D = _mpl()["Line2D"]
         goal = np.asarray(data.goal, dtype=float)
         for k, v in enumerate(goal):
             axes[0 if k < 2 else 1].axhline(
@@ -353,64 +333,59 @@ def _translation_column(axes, col: TranslationColumn, tag: str, *, first: bool) 
             )
         for r in range(1 if goal.size == 2 else 2):
             legends[r].append(Line2D([], [], color=_MARK, ls="--", lw=1.0, label="goal"))
-
-    # (b) roots, (c) hinges (and outer joints), one colour per branch
-    for r, ax in enumerate(axes[2:], start=2):
-        joints = [0] if r == 2 else list(range(1, geom.N))
-        styles = ["-", "--", ":"]
-        for jj, j in enumerate(joints):
-            for i in range(3):
-                k = 3 * j + i
-                lab, gid = _joint_name(geom, k)
-                ax.plot(t, X[:, k], color=_BRANCH[i], lw=1.1, ls=styles[jj % 3], label=lab, gid=f"{tag}-{gid}")
-        if first:
-            ax.set_ylabel(", ".join(_group(j) for j in joints) + " [rad]")
-        handles, _ = ax.get_legend_handles_labels()
-        if r == 3:
-            if ct is not None and len(ct) == len(P):
-                for i in range(3, n):
-                    ax.plot(
-                        ct,
-                        P[:, i],
-                        ls="none",
-                        marker="o",
-                        ms=2.4,
-                        mfc=_BRANCH[i % 3],
-                        mec="#212121",
-                        mew=0.4,
-                        zorder=4,
-                        gid=f"{tag}-poincare-{_joint_name(geom, i)[1]}",
-                    )
-                handles.append(
-                    Line2D(
-                        [],
-                        [],
-                        ls="none",
-                        marker="o",
-                        ms=3,
-                        mfc=_MARK,
-                        mec="#212121",
-                        mew=0.4,
-                        label=r"samples at $t = kT$",
-                    )
-                )
-            if eq is not None:
-                for h, v in enumerate(eq):
-                    ax.axhline(v, color=_BRANCH[h % 3], ls="--", lw=1.0, zorder=3, gid=f"{tag}-equilibrium-{h}")
-                handles.append(
-                    Line2D([], [], color=_MARK, ls="--", lw=1.0, label=r"$\varphi_{\cdot 2}^{*}$ (first order)")
-                )
-            if exact is not None:
-                for h, v in enumerate(exact):
-                    ax.axhline(v, color=_BRANCH[h % 3], ls=":", lw=1.6, zorder=3, gid=f"{tag}-exact-{h}")
-                handles.append(Line2D([], [], color=_MARK, ls=":", lw=1.6, label="exact orbit at $t = kT$"))
-        legends.append(handles)
-    for r, ax in enumerate(axes):
-        _shade_lead_in(ax, t, ct, f"{tag}-lead-in-{r}")
-        ax.grid(True, lw=0.4, alpha=0.5)
-        ax.margins(x=0.01)
-    axes[-1].set_xlabel(r"time $t$ [s]")
     return legends
+
+
+def _joint_row(ax: Axes, geom: Geometry, t, X, joints: list[int], tag: str, *, first: bool) -> list:
+    """Fig. 3 (b) or (c): the joint groups ``joints`` against time (one colour per branch, one line style
+    per group); returns the row's legend handles."""
+    styles = ["-", "--", ":"]
+    for jj, j in enumerate(joints):
+        for i in range(3):
+            k = 3 * j + i
+            lab, gid = _joint_name(geom, k)
+            ax.plot(t, X[:, k], color=_BRANCH[i], lw=1.1, ls=styles[jj % 3], label=lab, gid=f"{tag}-{gid}")
+    if first:
+        ax.set_ylabel(", ".join(_group(j) for j in joints) + " [rad]")
+    handles, _ = ax.get_legend_handles_labels()
+    return handles
+
+
+def _hinge_marks(ax: Axes, col: TranslationColumn, geom: Geometry, ct, P, tag: str) -> list:
+    """The hinge panel's marks: the Poincare samples xi(kT) as dots, the first-order equilibrium phi_.2*
+    (eq. (25)) dashed, the exact orbit's hinge at t = kT dotted; returns their legend handles."""
+    Line2D = _mpl()["Line2D"]
+    has_hinges = geom.N >= 2
+    exact_hinge = col.exact_hinge if col.exact_hinge is not None else col.data.hinge_fixed_point
+    exact = _hinge_vector(geom, exact_hinge, "exact_hinge") if has_hinges else None
+    eq = _hinge_vector(geom, col.equilibrium, "equilibrium") if has_hinges else None
+    handles = []
+    if ct is not None and len(ct) == len(P):
+        for i in range(3, geom.n_shape):
+            ax.plot(
+                ct,
+                P[:, i],
+                ls="none",
+                marker="o",
+                ms=2.4,
+                mfc=_BRANCH[i % 3],
+                mec="#212121",
+                mew=0.4,
+                zorder=4,
+                gid=f"{tag}-poincare-{_joint_name(geom, i)[1]}",
+            )
+        handles.append(
+            Line2D([], [], ls="none", marker="o", ms=3, mfc=_MARK, mec="#212121", mew=0.4, label=r"samples at $t = kT$")
+        )
+    if eq is not None:
+        for h, v in enumerate(eq):
+            ax.axhline(v, color=_BRANCH[h % 3], ls="--", lw=1.0, zorder=3, gid=f"{tag}-equilibrium-{h}")
+        handles.append(Line2D([], [], color=_MARK, ls="--", lw=1.0, label=r"$\varphi_{\cdot 2}^{*}$ (first order)"))
+    if exact is not None:
+        for h, v in enumerate(exact):
+            ax.axhline(v, color=_BRANCH[h % 3], ls=":", lw=1.6, zorder=3, gid=f"{tag}-exact-{h}")
+        handles.append(Line2D([], [], color=_MARK, ls=":", lw=1.6, label="exact orbit at $t = kT$"))
+    return handles
 
 
 def _shade_lead_in(ax: Axes, t: np.ndarray, ct: np.ndarray | None, gid: str) -> None:
@@ -540,19 +515,8 @@ def draw_top_view(data: RecordingData, *, every: int | None = None, title: str |
     geom, _, X, P = _arrays(data)
     _mpl()
     ix = geom.ix
-    K = len(P) - 1
-    if every is None:
-        every = max(1, round(K / 6))
-    if int(every) != every or every < 1:
-        raise ValueError(f"every must be a whole number >= 1, got {every!r}")
-    every = int(every)
-    ks = list(range(0, K + 1, every))
-    drawn = [P[k] for k in ks]
-    labels = [f"$k = {k}$" for k in ks]
-    if not np.array_equal(X[-1], P[ks[-1]]):
-        # the end: the last sample when ``every`` does not divide K, or where a run stopped early
-        drawn.append(X[-1])
-        labels.append(f"$k = {K}$" if np.array_equal(X[-1], P[-1]) else "end")
+    every = _every(every, len(P) - 1)
+    drawn, labels = _top_view_postures(X, P, every)
     ext = list(_robot_extent(geom, drawn + [X[0]]))
     if data.goal is not None:
         g = np.asarray(data.goal, dtype=float)
@@ -565,38 +529,7 @@ def draw_top_view(data: RecordingData, *, every: int | None = None, title: str |
         a = 0.25 + 0.75 * (c / max(1, len(drawn) - 1))
         _draw_robot(ax, geom, xi, alpha=a, gid=f"robot{c}", zorder=2.0 + 0.5 * c)
     path = ax.plot(X[:, ix], X[:, ix + 1], color=_PATH, lw=0.8, zorder=20, label="path of P", gid="path")[0]
-    # labels below P, on a light box (the path of P oscillates across P's own height); where the robots
-    # stand close together only some are labelled, always the first and the last, so that none overlap
-    gap = 0.06 * max(ext[1] - ext[0], ext[3] - ext[2])
-
-    def far(c: int, d: int) -> bool:
-        return bool(np.linalg.norm(drawn[c][ix : ix + 2] - drawn[d][ix : ix + 2]) >= gap)
-
-    last = len(drawn) - 1
-    keep = [last]
-    for c in range(last - 1, 0, -1):
-        if far(c, keep[-1]):
-            keep.append(c)
-    if last > 0:
-        if far(0, keep[-1]):
-            keep.append(0)
-        elif len(keep) > 1:
-            keep[-1] = 0  # the first rather than the one next to it
-        else:
-            labels[last] = f"{labels[0]}, {labels[last]}"  # the robot barely moved: one label for both
-    for c in sorted(keep):
-        ax.annotate(
-            labels[c],
-            drawn[c][ix : ix + 2],
-            xytext=(0, -9),
-            textcoords="offset points",
-            fontsize="x-small",
-            ha="center",
-            va="top",
-            zorder=21,
-            color="#212121",
-            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75},
-        )
+    _label_postures(ax, [xi[ix : ix + 2] for xi in drawn], labels, 0.06 * max(ext[1] - ext[0], ext[3] - ext[2]))
     extra = [path]
     if data.goal is not None:
         g = np.asarray(data.goal, dtype=float)
@@ -612,6 +545,63 @@ def draw_top_view(data: RecordingData, *, every: int | None = None, title: str |
     )
     _branch_legend(ax, geom, extra)
     return fig
+
+
+def _every(every, K: int) -> int:
+    """The cycles between two drawn postures: ``every`` checked, default about a sixth of the K cycles."""
+    if every is None:
+        every = max(1, round(K / 6))
+    if int(every) != every or every < 1:
+        raise ValueError(f"every must be a whole number >= 1, got {every!r}")
+    return int(every)
+
+
+def _top_view_postures(X: np.ndarray, P: np.ndarray, every: int) -> tuple[list[np.ndarray], list[str]]:
+    """The states drawn from above, xi(kT) for k = 0, every, ..., and the end, with their labels."""
+    K = len(P) - 1
+    ks = list(range(0, K + 1, every))
+    drawn = [P[k] for k in ks]
+    labels = [f"$k = {k}$" for k in ks]
+    if not np.array_equal(X[-1], P[ks[-1]]):
+        # the end: the last sample when ``every`` does not divide K, or where a run stopped early
+        drawn.append(X[-1])
+        labels.append(f"$k = {K}$" if np.array_equal(X[-1], P[-1]) else "end")
+    return drawn, labels
+
+
+def _label_postures(ax: Axes, centres: list[np.ndarray], labels: list[str], gap: float) -> None:
+    """Labels below P, on a light box (the path of P oscillates across P's own height).  Where the robots
+    stand closer than ``gap`` only some are labelled, always the first and the last, so that none overlap."""
+
+    def far(c: int, d: int) -> bool:
+        return bool(np.linalg.norm(centres[c] - centres[d]) >= gap)
+
+    labels = list(labels)
+    last = len(centres) - 1
+    keep = [last]
+    for c in range(last - 1, 0, -1):
+        if far(c, keep[-1]):
+            keep.append(c)
+    if last > 0:
+        if far(0, keep[-1]):
+            keep.append(0)
+        elif len(keep) > 1:
+            keep[-1] = 0  # the first rather than the one next to it
+        else:
+            labels[last] = f"{labels[0]}, {labels[last]}"  # the robot barely moved: one label for both
+    for c in sorted(keep):
+        ax.annotate(
+            labels[c],
+            centres[c],
+            xytext=(0, -9),
+            textcoords="offset points",
+            fontsize="x-small",
+            ha="center",
+            va="top",
+            zorder=21,
+            color="#212121",
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75},
+        )
 
 
 def draw_postures(data: RecordingData, *, target: np.ndarray | None = None, title: str | None = None) -> Figure:
@@ -799,95 +789,104 @@ def draw_reshape(
     geom, t, _, P = _arrays(paper_data)
     if geom.N < 2:
         raise ValueError(f"{paper_data.name}: draw_reshape needs hinges (two or more links per branch)")
-    n = geom.n_shape
-    ct = _cycle_times(paper_data)
-    windows = _phase_windows(paper_data, ct, t)
-    if phase is None:
-        sel = None
-        lo, hi = float(t[0]), float(t[-1])
-    else:
-        names = [w[0] for w in windows]
-        if isinstance(phase, str):
-            if phase not in names:
-                raise ValueError(f"{paper_data.name}: no phase {phase!r}; phases: {names}")
-            sel = names.index(phase)
-        else:
-            if not 0 <= int(phase) < len(windows):
-                raise ValueError(f"{paper_data.name}: phase index {phase} out of range; phases: {names}")
-            sel = int(phase)
-        lo, hi = windows[sel][2], windows[sel][3]
-    tgt = _target_vector(geom, target)
-    sharp = _hinge_vector(geom, hinge_vicinity, "hinge_vicinity")
-    cols = [("a", paper_data, (lo, hi), tgt, sharp)]
+    windows = _phase_windows(paper_data, _cycle_times(paper_data), t)
+    sel, lo, hi = _phase_window(paper_data, windows, phase, t)
+    cols = [
+        ("a", paper_data, (lo, hi), _target_vector(geom, target), _hinge_vector(geom, hinge_vicinity, "hinge_vicinity"))
+    ]
     if exact_data is not None:
         eg, et, _, _ = _arrays(exact_data)
-        if eg.n_shape != n:
+        if eg.n_shape != geom.n_shape:
             raise ValueError("the exact run's robot has a different number of joints")
         etgt = _target_vector(eg, exact_target if exact_target is not None else target)
         cols.append(("b", exact_data, (float(et[0]), float(et[-1])), etgt, None))
-    Line2D = _mpl()["Line2D"]
     fig = _new_figure(3.7 * len(cols) + 1.6, 5.6)
     axes = fig.subplots(2, len(cols), sharey="row", squeeze=False)
-    styles = ["-", "--", ":"]
     row_handles: list[dict[str, Any]] = [{}, {}]  # one legend per row, naming what any column draws
     for c, (tag, data, (a, b), tg, sh) in enumerate(cols):
-        g_, tt, XX, _ = _arrays(data)
-        cct = _cycle_times(data)
-        mask = (tt >= a) & (tt <= b)
         for r in range(2):
-            ax = axes[r, c]
-            joints = [0] if r == 0 else list(range(1, g_.N))
-            for jj, j in enumerate(joints):
-                for i in range(3):
-                    k = 3 * j + i
-                    lab, gid = _joint_name(g_, k)
-                    ax.plot(
-                        tt[mask],
-                        XX[mask, k],
-                        color=_BRANCH[i],
-                        ls=styles[jj % 3],
-                        lw=1.1,
-                        label=lab,
-                        gid=f"{tag}-{gid}",
-                    )
-            handles, _ = ax.get_legend_handles_labels()
-            if tg is not None:
-                ks = list(range(3)) if r == 0 else list(range(3, g_.n_shape))
-                _hlines(ax, tg[ks], ks, "--", f"{tag}-target")
-                handles.append(Line2D([], [], color=_MARK, ls="--", lw=1.0, label=r"$\varphi^{\mathrm{ref}}$"))
-            if r == 1 and sh is not None:
-                _hlines(ax, sh, list(range(3, g_.n_shape)), "-.", f"{tag}-vicinity")
-                handles.append(
-                    Line2D([], [], color=_MARK, ls="-.", lw=1.0, label=r"$\varphi_{\cdot 2}^{\#}$ (set $M_1$)")
-                )
+            handles = _reshape_panel(axes[r, c], r, tag, data, (a, b), tg, sh)
             if c == 0:
-                sw = _mark_switches(ax, windows, a, b, ("roots", "hinges")[r], label=(r == 0))
+                sw = _mark_switches(axes[r, c], windows, a, b, ("roots", "hinges")[r], label=(r == 0))
                 if sw is not None:
                     handles.append(sw)
             for h in handles:
                 row_handles[r].setdefault(h.get_label(), h)
-            ax.set_ylabel((", ".join(_group(j) for j in joints) + " [rad]") if c == 0 else "")
-            ax.grid(True, lw=0.4, alpha=0.5)
-            # a small margin, so that a switch on the window's edge is not hidden by the spine
-            span = max(b - a, 1e-9)
-            ax.set_xlim(a - 0.03 * span, b + 0.03 * span)
-            _shade_lead_in(ax, tt, cct, f"{tag}-lead-in-{r}")
+            axes[r, c].set_ylabel((", ".join(_group(j) for j in _reshape_groups(data, r)) + " [rad]") if c == 0 else "")
+            _finish_reshape_panel(axes[r, c], data, (a, b), f"{tag}-lead-in-{r}")
         axes[1, c].set_xlabel(r"time $t$ [s]")
-        if c == 0:
-            if sel is None:
-                head = data.name
-            else:
-                nm, c0, _, _ = windows[sel]
-                c1 = windows[sel + 1][1] if sel + 1 < len(windows) else len(P) - 1
-                head = f"{nm}: cycles {c0}–{c1}"
-        else:
-            head = f"{data.name}: {len(np.asarray(data.poincare)) - 1} cycles"
-        axes[0, c].set_title(head + _status_note(data), fontsize="medium")
+        axes[0, c].set_title(_reshape_head(data, c, sel, windows, len(P) - 1) + _status_note(data), fontsize="medium")
     for r in range(2):
         _legend(axes[r, -1], list(row_handles[r].values()))
     if title:
         fig.suptitle(title, fontsize="medium")
     return fig
+
+
+def _phase_window(data: RecordingData, windows, phase: int | str | None, t) -> tuple[int | None, float, float]:
+    """(index of the phase drawn or None for the whole run, its start and end times)."""
+    if phase is None:
+        return None, float(t[0]), float(t[-1])
+    names = [w[0] for w in windows]
+    if isinstance(phase, str):
+        if phase not in names:
+            raise ValueError(f"{data.name}: no phase {phase!r}; phases: {names}")
+        sel = names.index(phase)
+    else:
+        if not 0 <= int(phase) < len(windows):
+            raise ValueError(f"{data.name}: phase index {phase} out of range; phases: {names}")
+        sel = int(phase)
+    return sel, windows[sel][2], windows[sel][3]
+
+
+def _reshape_groups(data: RecordingData, r: int) -> list[int]:
+    """The joint groups of row r: the roots (row 0), the hinges and outer joints (row 1)."""
+    return [0] if r == 0 else list(range(1, data.geometry.N))
+
+
+def _reshape_panel(ax: Axes, r: int, tag: str, data: RecordingData, window, tg, sh) -> list:
+    """Row r of one column of Figs. 6-7: the joints in the time window, the target phi^ref dashed, phi_.2^#
+    (eq. (30)) dash-dot on the hinges; returns the panel's legend handles."""
+    Line2D = _mpl()["Line2D"]
+    g_, tt, XX, _ = _arrays(data)
+    a, b = window
+    mask = (tt >= a) & (tt <= b)
+    styles = ["-", "--", ":"]
+    for jj, j in enumerate(_reshape_groups(data, r)):
+        for i in range(3):
+            k = 3 * j + i
+            lab, gid = _joint_name(g_, k)
+            ax.plot(tt[mask], XX[mask, k], color=_BRANCH[i], ls=styles[jj % 3], lw=1.1, label=lab, gid=f"{tag}-{gid}")
+    handles, _ = ax.get_legend_handles_labels()
+    if tg is not None:
+        ks = list(range(3)) if r == 0 else list(range(3, g_.n_shape))
+        _hlines(ax, tg[ks], ks, "--", f"{tag}-target")
+        handles.append(Line2D([], [], color=_MARK, ls="--", lw=1.0, label=r"$\varphi^{\mathrm{ref}}$"))
+    if r == 1 and sh is not None:
+        _hlines(ax, sh, list(range(3, g_.n_shape)), "-.", f"{tag}-vicinity")
+        handles.append(Line2D([], [], color=_MARK, ls="-.", lw=1.0, label=r"$\varphi_{\cdot 2}^{\#}$ (set $M_1$)"))
+    return handles
+
+
+def _finish_reshape_panel(ax: Axes, data: RecordingData, window, gid: str) -> None:
+    """Grid, the time window's limits, the lead-in shaded."""
+    a, b = window
+    ax.grid(True, lw=0.4, alpha=0.5)
+    # a small margin, so that a switch on the window's edge is not hidden by the spine
+    span = max(b - a, 1e-9)
+    ax.set_xlim(a - 0.03 * span, b + 0.03 * span)
+    _shade_lead_in(ax, np.asarray(data.times, dtype=float), _cycle_times(data), gid)
+
+
+def _reshape_head(data: RecordingData, c: int, sel: int | None, windows, K: int) -> str:
+    """A column's title: the phase drawn and its cycles (left), the whole exact run (right)."""
+    if c != 0:
+        return f"{data.name}: {len(np.asarray(data.poincare)) - 1} cycles"
+    if sel is None:
+        return data.name
+    nm, c0, _, _ = windows[sel]
+    c1 = windows[sel + 1][1] if sel + 1 < len(windows) else K
+    return f"{nm}: cycles {c0}–{c1}"
 
 
 def _hlines(ax: Axes, values: np.ndarray, joints: list[int], ls: str, gid: str) -> None:
@@ -955,14 +954,15 @@ class FigureWriteError(OSError):
         self.path, self.written = path, list(written)
 
 
-def _check_format(fmt: str) -> str:
+def check_format(fmt: str) -> str:
+    """The format name of ``fmt`` (png, svg, pdf; any case, a leading dot allowed), or ValueError."""
     f = str(fmt).lower().lstrip(".")
     if f not in FORMATS:
         raise ValueError(f"unknown figure format {fmt!r}; use one of {', '.join(FORMATS)}")
     return f
 
 
-def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None, *, dpi: int = _PNG_DPI) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None, *, dpi: int = PNG_DPI) -> Path:
     """Write ``fig`` to ``path`` atomically and return the path.
 
     ``fmt`` (png, svg, pdf) defaults to the path's suffix.  The file is written next to ``path`` under a
@@ -971,7 +971,7 @@ def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None, *,
     creation date in the metadata, fixed SVG id salt).
     """
     path = Path(path)
-    f = _check_format(fmt if fmt is not None else (path.suffix or "."))
+    f = check_format(fmt if fmt is not None else (path.suffix or "."))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     meta = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[f]
@@ -988,116 +988,3 @@ def save_figure(fig: Figure, path: str | os.PathLike, fmt: str | None = None, *,
         tmp.unlink(missing_ok=True)
         raise
     return path
-
-
-def _pick(runs: Mapping[str, RecordingData], spec: str) -> RecordingData | None:
-    for key in spec.split("|"):
-        if runs.get(key) is not None:
-            return runs[key]
-    return None
-
-
-def write_paper_figures(
-    runs: Mapping[str, RecordingData],
-    out_dir: str | os.PathLike,
-    fmt: str = "png",
-    only: Iterable[str] | None = None,
-    *,
-    marks: Mapping[str, Marks | Mapping[str, Any]] | None = None,
-    dpi: int = _PNG_DPI,
-    targets: Mapping[str, str | os.PathLike] | None = None,
-) -> list[Path]:
-    """Draw the paper's Figs. 3-8 from ``runs`` and write ``<out_dir>/fig3.<fmt>`` ... ``fig8.<fmt>``.
-
-    ``runs`` maps keys to runs (see the module docstring, :data:`FIGURE_RUNS` and :data:`PAPER_SCENARIOS`):
-    ``fig3`` (the centred translation), ``fig3_literal`` (as printed), ``fig5``, ``fig6_paper`` (Procedure 2),
-    ``fig6_exact`` (the exact reshape), optionally ``fig4``/``fig8`` to draw those from other runs.
-    ``marks`` maps the same keys to :class:`Marks` (or dicts of its fields): ``fig3``/``fig3_literal``:
-    ``equilibrium`` (phi_.2*), ``exact_hinge``; ``fig6_paper``: ``target``, ``hinge_vicinity``;
-    ``fig6_exact``: ``target``; ``fig5``: ``reference`` (default -pi).  ``only``: a subset of
-    :data:`PAPER_FIGURES` (or a comma-separated string).  ``targets`` maps a figure to the path to write
-    instead of ``<out_dir>/<name>.<fmt>`` (e.g. the file a symlink there points to).  Everything is checked
-    before anything is drawn; returns the written paths in figure order.  Each figure is written atomically
-    (:func:`save_figure`); a figure that cannot be written raises :class:`FigureWriteError`, which names the
-    figures written before it.
-    """
-    f = _check_format(fmt)
-    _mpl()  # fail before anything is made when the extra is missing
-    if isinstance(only, str):
-        only = only.split(",")  # "fig3,fig5", as --only takes it
-    want = list(PAPER_FIGURES) if only is None else [str(s).strip() for s in only]
-    unknown = [s for s in want if s not in PAPER_FIGURES]
-    if unknown or not want:
-        raise ValueError(
-            f"unknown figure(s) {unknown}; choose from {', '.join(PAPER_FIGURES)}"
-            if unknown
-            else f"no figures requested; choose from {', '.join(PAPER_FIGURES)}"
-        )
-    want = [s for s in PAPER_FIGURES if s in want]  # paper order, no duplicates
-    missing = [(fig, spec) for fig in want for spec in FIGURE_RUNS[fig][0] if _pick(runs, spec) is None]
-    if missing:
-        raise ValueError(
-            "missing runs: "
-            + "; ".join(
-                f"{fig} needs {' or '.join(repr(k) for k in spec.split('|'))} (scenario "
-                f"{PAPER_SCENARIOS.get(spec.split('|')[-1], '?')})"
-                for fig, spec in missing
-            )
-        )
-    mk = {k: Marks.of(v) for k, v in (marks or {}).items()}
-
-    def m(key: str) -> Marks:
-        return mk.get(key, Marks())
-
-    out_dir = Path(out_dir)
-    written: list[Path] = []
-    for name in want:
-        if name == "fig3":
-            cols = [
-                TranslationColumn(
-                    runs["fig3"], m("fig3").equilibrium, m("fig3").exact_hinge, "centred on the initial posture"
-                )
-            ]
-            if runs.get("fig3_literal") is not None:
-                lit = m("fig3_literal")
-                cols.append(
-                    TranslationColumn(
-                        runs["fig3_literal"], lit.equilibrium, lit.exact_hinge, "as printed (not centred)"
-                    )
-                )
-            fig = draw_translation_columns(cols, suptitle="Fig. 3: translation, time responses")
-        elif name == "fig4":
-            fig = draw_top_view(_pick(runs, "fig4|fig3"), title="Fig. 4: translation seen from above")
-        elif name == "fig5":
-            ref = m("fig5").reference
-            fig = draw_hinges(
-                runs["fig5"],
-                reference=-np.pi if ref is None else ref,
-                reference_label=r"$-\pi$ (folded)" if ref is None else None,
-                title=r"Fig. 5: hinge joint angles under $\kappa_{12} = 0.5$",
-            )
-        elif name in ("fig6", "fig7"):
-            p = m("fig6_paper")
-            step = "Step 3 (approach, $M_1$)" if name == "fig6" else "Step 4 (transfer, $M_2$)"
-            fig = draw_reshape(
-                runs["fig6_paper"],
-                runs.get("fig6_exact"),
-                phase=0 if name == "fig6" else 1,
-                target=p.target,
-                hinge_vicinity=p.hinge_vicinity if name == "fig6" else None,
-                exact_target=m("fig6_exact").target,
-                title=f"Fig. {name[-1]}: shape control, Procedure 2 {step}, exact reshape beside",
-            )
-        else:  # fig8
-            key = "fig8" if runs.get("fig8") is not None else "fig6_paper"
-            fig = draw_postures(
-                _pick(runs, "fig8|fig6_paper"),
-                target=m(key).target,
-                title="Fig. 8: shape control, initial and final posture",
-            )
-        target = Path((targets or {}).get(name, out_dir / f"{name}.{f}"))
-        try:
-            written.append(save_figure(fig, target, f, dpi=dpi))
-        except OSError as e:
-            raise FigureWriteError(target, e, written) from None
-    return written
