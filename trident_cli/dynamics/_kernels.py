@@ -230,6 +230,50 @@ def flow_jvp(xi0, V, W, K1, K2, eps, om, case, N, rb, L, d, beta, steps, tab_a, 
                 J[q, col] = xc[q].imag / COMPLEX_STEP
 
 
+@njit(cache=True, inline="always")
+def _record(traj_t, traj_x, traj_u, nt, t, xi, K1, K2, eps, om, tau, u):
+    """Trajectory sample ``nt``: time t, state xi and the gait's input at cycle-local time tau (eq. (11), (14));
+    returns the next sample's index."""
+    gait_input(K1, K2, eps, om, tau, u)
+    traj_t[nt] = t
+    traj_x[nt] = xi
+    traj_u[nt] = u
+    return nt + 1
+
+
+@njit(cache=True, inline="always")
+def _gait_cycle(xi, K1, K2, eps, om, h, tc, count, nt, case, geo, steps, sample_every, threshold, tab, scratch, traj):
+    """One cycle of ``steps`` steps of length h in place on ``xi``, from time tc; ``count`` steps and ``nt``
+    samples so far.  Returns (stopped, count, nt, time reached): stopped when a step reached or crossed a
+    singular posture (Case 2 with ``threshold > 0``), xi then back at the state before that step."""
+    N, rb, L, d, beta = geo
+    tab_a, tab_b, tab_c = tab
+    y, y0, k_st, u, du, work = scratch
+    traj_t, traj_x, traj_u = traj
+    n = xi.shape[0]
+    cap = traj_t.shape[0]
+    for step in range(steps):
+        tau = step * h
+        for q in range(n):
+            y0[q] = xi[q]
+        crossed = rk_step(
+            xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du, work
+        )
+        count += 1
+        tnow = tau + h
+        if case == 2 and threshold > 0.0 and (crossed or is_singular(xi, N, rb, L, d, beta, threshold)):
+            # keep the state before the step, for the caller to find where within the step the margin first
+            # falls to the threshold
+            for q in range(n):
+                xi[q] = y0[q]
+            if nt < cap and (count - 1) % sample_every != 0:
+                nt = _record(traj_t, traj_x, traj_u, nt, tc + tau, xi, K1, K2, eps, om, tau, u)
+            return True, count, nt, tc + tau
+        if count % sample_every == 0 and nt < cap:
+            nt = _record(traj_t, traj_x, traj_u, nt, tc + tnow, xi, K1, K2, eps, om, tnow, u)
+    return False, count, nt, tc
+
+
 @njit(cache=True)
 def integrate_gait(
     xi0,
@@ -267,58 +311,37 @@ def integrate_gait(
     Returns (status, cycles completed, trajectory samples written, time reached).
     """
     n = xi0.shape[0]
-    ncyc = K1s.shape[0]
-    k_st = np.empty((tab_b.shape[0], n))
-    work = np.empty((4, 3, N))
+    scratch = (np.empty(n), np.empty(n), np.empty((tab_b.shape[0], n)), np.empty(3), np.empty(n), np.empty((4, 3, N)))
+    traj = (traj_t, traj_x, traj_u)
     xi = xi0.copy()
-    y = np.empty(n)
-    y0 = np.empty(n)
-    u = np.empty(3)
-    du = np.empty(n)
     nt = 0
-    cap = traj_t.shape[0]
-    if cap > 0:
-        traj_t[0] = t0
-        traj_x[0] = xi
-        gait_input(K1s[0], K2s[0], epss[0], omegas[0], 0.0, u)
-        traj_u[0] = u
-        nt = 1
+    if traj_t.shape[0] > 0:
+        nt = _record(traj_t, traj_x, traj_u, 0, t0, xi, K1s[0], K2s[0], epss[0], omegas[0], 0.0, scratch[3])
     count = 0
     tc = t0
-    for cyc in range(ncyc):
-        K1 = K1s[cyc]
-        K2 = K2s[cyc]
-        eps = epss[cyc]
-        om = omegas[cyc]
-        T = 2.0 * np.pi / om
-        h = T / steps
-        for step in range(steps):
-            tau = step * h
-            for q in range(n):
-                y0[q] = xi[q]
-            crossed = rk_step(
-                xi, tau, h, K1, K2, eps, om, case, N, rb, L, d, beta, tab_a, tab_b, tab_c, y, k_st, u, du, work
-            )
-            count += 1
-            tnow = tau + h
-            if case == 2 and threshold > 0.0 and (crossed or is_singular(xi, N, rb, L, d, beta, threshold)):
-                # the step reached or passed a singular posture: keep the state before it, for the caller
-                # to find where within the step the margin first falls to the threshold
-                for q in range(n):
-                    xi[q] = y0[q]
-                if nt < cap and (count - 1) % sample_every != 0:
-                    traj_t[nt] = tc + tau
-                    traj_x[nt] = xi
-                    gait_input(K1, K2, eps, om, tau, u)
-                    traj_u[nt] = u
-                    nt += 1
-                return STATUS_SINGULAR, cyc, nt, tc + tau
-            if count % sample_every == 0 and nt < cap:
-                gait_input(K1, K2, eps, om, tnow, u)
-                traj_t[nt] = tc + tnow
-                traj_x[nt] = xi
-                traj_u[nt] = u
-                nt += 1
+    for cyc in range(K1s.shape[0]):
+        T = 2.0 * np.pi / omegas[cyc]
+        stopped, count, nt, t_end = _gait_cycle(
+            xi,
+            K1s[cyc],
+            K2s[cyc],
+            epss[cyc],
+            omegas[cyc],
+            T / steps,
+            tc,
+            count,
+            nt,
+            case,
+            (N, rb, L, d, beta),
+            steps,
+            sample_every,
+            threshold,
+            (tab_a, tab_b, tab_c),
+            scratch,
+            traj,
+        )
+        if stopped:
+            return STATUS_SINGULAR, cyc, nt, t_end
         poincare[cyc + 1] = xi
         tc += T
-    return STATUS_OK, ncyc, nt, tc
+    return STATUS_OK, K1s.shape[0], nt, tc
