@@ -224,7 +224,7 @@ def simulate_span(
 
     The step count comes from the ladder (the first whose end state moves by its error estimate below ``tol``
     when refined); the samples are the step ends.  A margin at or below ``threshold`` on the way stops the
-    run there (status "singular"), as :func:`trident_cli.dynamics.simulate.simulate_input` does.  Raises
+    run there (status "singular"), as :func:`trident_cli.dynamics.general.simulate_input` does.  Raises
     :class:`~trident_cli.maps.joint_maps.MapsUnavailable` for N != 2 or a span the ladder does not resolve, and
     :class:`~trident_cli.model.kinematics.SingularPostureError` for a start at or below ``threshold``.
     """
@@ -291,5 +291,5 @@ def _span_ladder(geom: Geometry, xi0: np.ndarray, gait: Gait, t_end: float, tol:
         na, Ya, pa = nb, Yb, pb
     raise maps.MapsUnavailable(
         f"the span of {t_end:.6g} s is not resolved within {na} steps (a loop very near a "
-        "singular posture); use trident_cli.dynamics.simulate.simulate_input"
+        "singular posture); use trident_cli.dynamics.general.simulate_input"
     )
