@@ -154,16 +154,9 @@ def _draw(name: str, runs: Mapping[str, RecordingData], mk: Mapping[str, Marks])
         return mk.get(key, Marks())
 
     if name == "fig3":
-        cols = [
-            TranslationColumn(
-                runs["fig3"], m("fig3").equilibrium, m("fig3").exact_hinge, "centred on the initial posture"
-            )
-        ]
+        cols = [_column(runs["fig3"], m("fig3"), "centred on the initial posture")]
         if runs.get("fig3_literal") is not None:
-            lit = m("fig3_literal")
-            cols.append(
-                TranslationColumn(runs["fig3_literal"], lit.equilibrium, lit.exact_hinge, "as printed (not centred)")
-            )
+            cols.append(_column(runs["fig3_literal"], m("fig3_literal"), "as printed (not centred)"))
         return draw_translation_columns(cols, suptitle="Fig. 3: translation, time responses")
     if name == "fig4":
         return draw_top_view(_pick(runs, "fig4|fig3"), title="Fig. 4: translation seen from above")
@@ -191,3 +184,8 @@ def _draw(name: str, runs: Mapping[str, RecordingData], mk: Mapping[str, Marks])
     return draw_postures(
         _pick(runs, "fig8|fig6_paper"), target=m(key).target, title="Fig. 8: shape control, initial and final posture"
     )
+
+
+def _column(data: RecordingData, marks: Marks, title: str) -> TranslationColumn:
+    """A column of Fig. 3: a run with its first-order equilibrium and exact orbit marked."""
+    return TranslationColumn(data=data, equilibrium=marks.equilibrium, exact_hinge=marks.exact_hinge, title=title)

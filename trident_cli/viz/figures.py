@@ -261,7 +261,9 @@ def draw_translation(
     section t = kT dotted (``exact_hinge``, default ``data.hinge_fixed_point``), the Poincare samples
     xi(kT) as dots.  A centring lead-in before cycle 0 is shaded.  Works for any run (Case 1 or 2).
     """
-    return draw_translation_columns([TranslationColumn(data, equilibrium, exact_hinge, title)])
+    return draw_translation_columns(
+        [TranslationColumn(data=data, equilibrium=equilibrium, exact_hinge=exact_hinge, title=title)]
+    )
 
 
 def draw_translation_columns(columns: Sequence[TranslationColumn], *, suptitle: str | None = None) -> Figure:
