@@ -1,4 +1,4 @@
-"""Benchmark of writing a long run's recording (``trident_cli.viz.record.write_recording``).
+"""Benchmark of writing a long run's recording (``trident_cli.viz.rrd.write_recording``).
 
 Run by hand, not by pytest::
 
@@ -37,7 +37,7 @@ def _data(cycles: int):
     from trident_cli.dynamics.simulate import simulate
     from trident_cli.model.gait import Gait
     from trident_cli.model.geometry import Geometry
-    from trident_cli.viz.record import RecordingData
+    from trident_cli.viz.trace import RecordingData
 
     xi0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     res = simulate(Geometry(), xi0, Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0), cycles, case=2, steps_per_cycle=32)
@@ -71,7 +71,7 @@ def main() -> None:
         f"{platform.machine()} {platform.processor() or ''}, {os.cpu_count()} CPUs; load average "
         f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}"
     )
-    from trident_cli.viz.record import write_recording
+    from trident_cli.viz.rrd import write_recording
 
     res, data = _data(args.cycles)
     with tempfile.TemporaryDirectory() as tmp:

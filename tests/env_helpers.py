@@ -58,9 +58,9 @@ def headless_viewer_missing() -> str | None:
     """Why the headless viewer tests cannot run here (only a missing Vulkan driver: genuinely optional, a skip
     that says what to install), or None.  The viewer executable itself comes with rerun-sdk, a hard
     dependency: without it the install is broken, and the test fails."""
-    from trident_cli.viz import record
+    from trident_cli.viz.viewer import viewer_executable
 
-    if record.viewer_executable() is None:
+    if viewer_executable() is None:
         raise AssertionError(
             "the Rerun viewer executable `rerun` (part of rerun-sdk) is found neither next to this "
             "Python nor on PATH: the install is broken, reinstall rerun-sdk"

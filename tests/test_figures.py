@@ -29,7 +29,7 @@ from trident_cli.dynamics.simulate import simulate
 from trident_cli.model.gait import Gait, Kappa
 from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, world_points
 from trident_cli.viz import figures
-from trident_cli.viz.record import RecordingData, cycle_start_times
+from trident_cli.viz.trace import RecordingData, cycle_start_times
 
 PAPER_XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 PAPER_GAIT = Gait([0.0, -0.69, 0.0], [0.49, 0.0, 0.49], 0.2, 1.0)  # eq. (26) with the eps of (14)

@@ -35,10 +35,13 @@ rr = pytest.importorskip("rerun")
 
 from env_helpers import free_port  # noqa: E402
 
-from trident_cli.viz import record  # noqa: E402
+from trident_cli.viz.atlas import write_atlas_recording  # noqa: E402
+from trident_cli.viz.rrd import RecordingNotWritten, write_recording  # noqa: E402
+from trident_cli.viz.trace import RecordingData  # noqa: E402
+from trident_cli.viz.viewer import handshake, viewer_executable  # noqa: E402
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
-RERUN = record.viewer_executable()
+RERUN = viewer_executable()
 HANG_GUARD = 120  # seconds: only to fail instead of hanging
 
 #: Three links per branch: the general integrator, in chunks (slow enough to be signalled mid-run).
@@ -229,7 +232,7 @@ def test_the_atlas_recording_does_not_fit(tmp_path):
     assert proc.returncode == 0, proc.stderr
     table, info = sweep.atlas_inputs(spec, table_path)
     assert pq.read_table(table_path).num_rows == table.num_rows
-    whole = record.write_atlas_recording(tmp_path / "a.rrd", table, info)
+    whole = write_atlas_recording(tmp_path / "a.rrd", table, info)
     assert _verify(whole).returncode == 0
     with Room(tmp_path, 32 << 10) as r:
         if not r.mounted:
@@ -238,7 +241,7 @@ def test_the_atlas_recording_does_not_fit(tmp_path):
         old = r.dir / "a.rrd"
         old.write_bytes(b"old atlas")
         with pytest.raises(OSError):
-            record.write_atlas_recording(old, table, info)
+            write_atlas_recording(old, table, info)
         assert old.read_bytes() == b"old atlas"
         assert sorted(p.name for p in r.dir.iterdir()) == ["a.rrd"]
 
@@ -253,7 +256,7 @@ def test_other_failures_to_write_are_one_error_and_leave_nothing(obstacle, tmp_p
     from trident_cli.model.geometry import Geometry
 
     n = Geometry().n_state
-    data = record.RecordingData(
+    data = RecordingData(
         name="x",
         geometry=Geometry(),
         case=2,
@@ -283,8 +286,8 @@ def test_other_failures_to_write_are_one_error_and_leave_nothing(obstacle, tmp_p
             stack.callback(subprocess.run, ["umount", "-l", str(ro)], capture_output=True, timeout=30)
             target = ro / "x.rrd"
         before = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
-        with pytest.raises(record.RecordingNotWritten) as info:
-            record.write_recording(target, data)
+        with pytest.raises(RecordingNotWritten) as info:
+            write_recording(target, data)
         assert isinstance(info.value, OSError) and isinstance(info.value, errors.InvalidInput)
         assert str(target) in str(info.value) and "\n" not in str(info.value)
         assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == before
@@ -479,7 +482,7 @@ def test_the_handshake_accepts_a_real_grpc_server():
     port = free_port()
     server.serve_grpc(grpc_port=port)
     try:
-        assert record._handshake("127.0.0.1", port, 10.0) is None
+        assert handshake("127.0.0.1", port, 10.0) is None
     finally:
         server.disconnect()
 

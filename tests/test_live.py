@@ -30,7 +30,10 @@ from env_helpers import free_port as _free_port
 from env_helpers import headless_viewer_missing as _headless_viewer_missing
 
 from trident_cli.app import runs
-from trident_cli.viz import record
+from trident_cli.viz.live import LiveRecording
+from trident_cli.viz.rrd import write_recording
+from trident_cli.viz.scene import CYCLE_TIMELINE, TIMELINE
+from trident_cli.viz.viewer import viewer_executable
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
 
@@ -77,7 +80,7 @@ def viewer():
         pytest.skip(missing)
     v = PatientViewer(
         ViewerClient.spawn(
-            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=record.viewer_executable()
+            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=viewer_executable()
         )
     )
     try:
@@ -134,7 +137,7 @@ def _sim_time_end(state, name: str) -> int | None:
     for r in state.recordings:
         if name in str(r.store_id):
             for tl in r.timelines:
-                if tl.name == record.TIMELINE:
+                if tl.name == TIMELINE:
                     return tl.end
     return None
 
@@ -184,14 +187,14 @@ def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path)
 
     path = n3 if scenario == "n3" else None if scenario is None else default_scenario_path(scenario)
     sc = runs.load(path, mode)
-    live = record.LiveRecording(sc.name, tmp_path / "live.rrd")
+    live = LiveRecording(sc.name, tmp_path / "live.rrd")
     run = (runs.run_translate if mode == "translate" else runs.run_reshape)(sc, cycles=cycles, live=live)
     assert live.known[0] > 1
     data = run.recording_data()
     assert live.finish(data) == tmp_path / "live.rrd"
     live.close()
     assert live.warnings == []
-    record.write_recording(tmp_path / "batch.rrd", data)
+    write_recording(tmp_path / "batch.rrd", data)
     a, b = _content(tmp_path / "live.rrd"), _content(tmp_path / "batch.rrd")
     assert set(a) - set(b) <= {("/log/planning", False)}
     assert set(b) <= set(a)
@@ -210,7 +213,7 @@ def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path)
 def test_live_without_a_finish_leaves_no_file(tmp_path):
     target = tmp_path / "run.rrd"
     target.write_bytes(b"old recording")
-    with record.LiveRecording("x", target):
+    with LiveRecording("x", target):
         pass
     assert target.read_bytes() == b"old recording"
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
@@ -362,7 +365,7 @@ def test_a_viewer_closing_mid_run_does_not_stop_the_run(viewer, n3, tmp_path):
     k = []
     for ch in rr.chunk.RrdReader(path).stream():
         if ch.entity_path == "/world/path/cycle_starts" and not ch.is_static:
-            k.extend(ch.to_record_batch().column(record.CYCLE_TIMELINE).to_pylist())
+            k.extend(ch.to_record_batch().column(CYCLE_TIMELINE).to_pylist())
     assert sorted(k) == list(range(2001))
 
 

@@ -2,9 +2,9 @@
 (the robot moves cycle by cycle), tested the way a user sees it: a headless viewer, the command in a subprocess,
 ``get_state()`` looked at while the command is held at a progress report (the test-only ``TRIDENT_TEST_HOLD``,
 tests/cli_helpers.py ``Hold``), so that nothing depends on the machine's speed.  The live atlas file holds the
-finished atlas exactly as :func:`~trident_cli.viz.record.write_atlas_recording` writes it (the provisional
+finished atlas exactly as :func:`~trident_cli.viz.atlas.write_atlas_recording` writes it (the provisional
 per-chunk rows aside), and its final blueprint; the live goal run's file equals
-:func:`~trident_cli.viz.record.write_recording`'s.
+:func:`~trident_cli.viz.rrd.write_recording`'s.
 """
 
 from __future__ import annotations
@@ -39,7 +39,10 @@ from test_sweep import SMALL, fake_evaluator, write
 from trident_cli.app import runs
 from trident_cli.app.scenario import default_scenario_path
 from trident_cli.sweep import runner as sweep
-from trident_cli.viz import record
+from trident_cli.viz.atlas import ATLAS_TIMELINE, write_atlas_recording
+from trident_cli.viz.live import LiveRecording
+from trident_cli.viz.live_atlas import LiveAtlas
+from trident_cli.viz.rrd import write_recording
 
 #: 2 x 20,000 kappa directions in 40 chunks: about three seconds of computing on one worker.
 LIVE_SWEEP = """\
@@ -80,7 +83,7 @@ def _atlas_end(state, name: str) -> int | None:
     for r in state.recordings:
         if name in str(r.store_id):
             for tl in r.timelines:
-                if tl.name == record.ATLAS_TIMELINE:
+                if tl.name == ATLAS_TIMELINE:
                     return tl.end
     return None
 
@@ -117,7 +120,7 @@ def test_live_atlas_file_holds_the_written_atlas(variant, tmp_path):
     info["summary"] = sweep.atlas_summary(table, info)
     groups = sweep.atlas_groups(spec)
     assert groups == [{"label": g["label"], "values": g["values"]} for g in info["summary"]["groups"]]
-    live = record.LiveAtlas(f"{spec.name}-atlas", tmp_path / "live.rrd")
+    live = LiveAtlas(f"{spec.name}-atlas", tmp_path / "live.rrd")
     start_info = dict(sweep.spec_info(spec), groups=groups)
     live.start(start_info)
     order = list(range(spec.n_chunks))
@@ -128,7 +131,7 @@ def test_live_atlas_file_holds_the_written_atlas(variant, tmp_path):
     assert live.finish(table, info) == tmp_path / "live.rrd"
     live.close()
     assert live.warnings == []
-    batch = record.write_atlas_recording(tmp_path / "batch.rrd", table, info)
+    batch = write_atlas_recording(tmp_path / "batch.rrd", table, info)
     assert _static(tmp_path / "live.rrd") == _static(batch)
     assert not any(not k[1] for k in _content(batch))  # the written atlas is static only
     provisional = {k[0] for k in _content(tmp_path / "live.rrd") if not k[1]}
@@ -267,7 +270,7 @@ def test_sweep_connect_fills_the_atlas_while_it_goes(viewer, tmp_path):  # noqa:
     # the finished state: the atlas' entities and the file's final blueprint
     spec = sweep.load_sweep(p)
     table, info = sweep.atlas_inputs(spec, tmp_path / "live.parquet")
-    want = record.write_atlas_recording(tmp_path / "batch.rrd", table, info)
+    want = write_atlas_recording(tmp_path / "batch.rrd", table, info)
     (final,) = _blueprints(want)
     assert final in _blueprints(rrd)
 
@@ -314,7 +317,7 @@ def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  
     assert pq.read_table(tmp_path / "live.parquet").num_rows == 40000
     spec = sweep.load_sweep(p)
     table, info = sweep.atlas_inputs(spec, tmp_path / "live.parquet")
-    assert _static(tmp_path / "live.rrd") == _static(record.write_atlas_recording(tmp_path / "b.rrd", table, info))
+    assert _static(tmp_path / "live.rrd") == _static(write_atlas_recording(tmp_path / "b.rrd", table, info))
 
 
 # --- the goal mode streams its motion -------------------------------------------------------------------------
@@ -322,7 +325,7 @@ def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  
 
 def test_goal_mode_live_file_equals_the_written_file(tmp_path):
     sc = runs.load(default_scenario_path("translate_goal.toml"), "translate")
-    live = record.LiveRecording(sc.name, tmp_path / "live.rrd")
+    live = LiveRecording(sc.name, tmp_path / "live.rrd")
     rows: list[int] = []
     add = live.add
 
@@ -338,7 +341,7 @@ def test_goal_mode_live_file_equals_the_written_file(tmp_path):
     live.finish(data)
     live.close()
     assert live.warnings == []
-    record.write_recording(tmp_path / "batch.rrd", data)
+    write_recording(tmp_path / "batch.rrd", data)
     a, b = _content(tmp_path / "live.rrd"), _content(tmp_path / "batch.rrd")
     assert set(a) - set(b) <= {("/log/planning", False)} and set(b) <= set(a)
     for key in b:

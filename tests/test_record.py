@@ -1,4 +1,4 @@
-"""Tests of the Rerun recording (trident_cli.viz.record): read-back, blueprint, atomic writes, the viewer."""
+"""Tests of the Rerun recording (trident_cli.viz.rrd and its scene): read-back, blueprint, atomic writes, the viewer."""
 
 from __future__ import annotations
 
@@ -17,16 +17,20 @@ from env_helpers import headless_viewer_missing as _headless_viewer_missing
 from trident_cli.dynamics.simulate import simulate
 from trident_cli.model.gait import Gait
 from trident_cli.model.geometry import Geometry, world_points
-from trident_cli.viz import record
-from trident_cli.viz.record import RecordingData, cycle_start_times, robot_frames, write_recording
+from trident_cli.viz import rrd as rrd_module
+from trident_cli.viz import scene
+from trident_cli.viz.rrd import write_recording
+from trident_cli.viz.scene import CYCLE_TIMELINE, TIMELINE, WHEEL_LENGTH
+from trident_cli.viz.trace import RecordingData, cycle_start_times, robot_frames
+from trident_cli.viz.viewer import viewer_executable
 
 XI0 = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 GAIT = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
 
-#: colours of the robot view (must match trident_cli.viz.record)
-BRANCH_COLORS = record._BRANCH_COLORS
-BODY_COLOR = record._BODY_COLOR
-WHEEL_COLOR = record._WHEEL_COLOR
+#: colours of the robot view (must match trident_cli.viz.scene)
+BRANCH_COLORS = scene.BRANCH_COLORS
+BODY_COLOR = scene.BODY_COLOR
+WHEEL_COLOR = scene.WHEEL_COLOR
 
 
 def _run(cycles: int = 6, **kw):
@@ -68,7 +72,7 @@ def rrd(sim, tmp_path_factory) -> Path:
     return write_recording(tmp_path_factory.mktemp("rec") / "run.rrd", _data(sim))
 
 
-def _entity_rows(path: Path, entity: str, column: str, timeline: str = record.TIMELINE):
+def _entity_rows(path: Path, entity: str, column: str, timeline: str = TIMELINE):
     """(times, values) of an entity's temporal rows, from the file (all chunks, sorted by time)."""
     reader = rr.chunk.RrdReader(path)
     ts, vs = [], []
@@ -149,7 +153,7 @@ def test_robot_geometry_read_back(rrd, sim):
         np.testing.assert_allclose(np.array(strips[m][0]), w["joints"][1, 1:3], atol=1e-5)  # float32
     _, wheels = _entity_rows(rrd, "/world/robot/branch1/wheel1", "LineStrips2D:strips")
     seg = np.array(wheels[0][0])
-    assert np.linalg.norm(seg[1] - seg[0]) == pytest.approx(record.WHEEL_LENGTH, abs=1e-5)
+    assert np.linalg.norm(seg[1] - seg[0]) == pytest.approx(WHEEL_LENGTH, abs=1e-5)
     np.testing.assert_allclose(seg.mean(axis=0), world_points(geom, sim.xi[0])["wheels"][0, 0], atol=1e-5)
     # y up: the world is mirrored in y for Rerun's y-down 2D view, the data themselves are not
     scale = _static_rows(rrd, "/world")["Transform3D:scale"]
@@ -158,17 +162,17 @@ def test_robot_geometry_read_back(rrd, sim):
 
 def test_cycle_data(rrd, sim):
     K = len(sim.poincare) - 1
-    k, v = _entity_rows(rrd, "/cycles/displacement/dx/measured", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(rrd, "/cycles/displacement/dx/measured", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(K))
     np.testing.assert_allclose([x[0] for x in v], np.diff(sim.poincare[:, 6]), rtol=0, atol=0)
-    k, v = _entity_rows(rrd, "/cycles/hinge/phi_22", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(rrd, "/cycles/hinge/phi_22", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     np.testing.assert_array_equal([x[0] for x in v], sim.poincare[:, 4])
-    k, v = _entity_rows(rrd, "/cycles/distance/log10_predicted", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(rrd, "/cycles/distance/log10_predicted", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     d0 = np.linalg.norm(sim.poincare[0, 3:6] - np.array([1.03, 0.28, -1.01]))
     np.testing.assert_allclose([x[0] for x in v], np.log10(d0) + np.arange(K + 1) * np.log10(0.8), atol=1e-12)
-    k, v = _entity_rows(rrd, "/cycles/phase", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(rrd, "/cycles/phase", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     assert [x[0] for x in v] == [0, 0, 0, 1, 1, 1, 1]
-    k, v = _entity_rows(rrd, "/cycles/distance/log10_M1", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(rrd, "/cycles/distance/log10_M1", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     assert len(v) == K + 1
     # the per-cycle data are also on sim_time, at the cycle start times
     t, _ = _entity_rows(rrd, "/cycles/hinge/phi_22", "Scalars:scalars")
@@ -184,9 +188,9 @@ def test_a_run_shorter_than_planned(sim, tmp_path):
         tmp_path / "short.rrd",
         _data(sim, predicted_displacement=planned, status="singular", cycle_series={"extra/s": np.arange(K + 4.0)}),
     )
-    k, _ = _entity_rows(path, "/cycles/displacement/dx/predicted", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, _ = _entity_rows(path, "/cycles/displacement/dx/predicted", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(K))
-    k, _ = _entity_rows(path, "/cycles/extra/s", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, _ = _entity_rows(path, "/cycles/extra/s", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(K + 1))
     _, v = _entity_rows(path, "/log/status", "TextLog:text")
     assert v[-1] == [f"status singular: {sim.message}"] and "completed 6 cycles" in sim.message
@@ -221,7 +225,7 @@ def test_failure_mid_write_keeps_the_old_file(sim, tmp_path, monkeypatch):
     def boom(ctx):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(record, "_log_cycles", boom)  # after the robot and the time series were sent
+    monkeypatch.setattr(rrd_module, "log_cycles", boom)  # after the robot and the time series were sent
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_recording(target, _data(sim))
     assert target.read_bytes() == b"old recording"
@@ -274,7 +278,7 @@ def test_thousand_cycles_write_every_sample(tmp_path):
     t, v = _entity_rows(path, "/joints/root/phi_31", "Scalars:scalars")
     np.testing.assert_allclose(t * 1e-9, res.t, rtol=0, atol=1e-9)
     np.testing.assert_array_equal([x[0] for x in v], res.xi[:, 2])
-    k, v = _entity_rows(path, "/cycles/hinge/phi_12", "Scalars:scalars", timeline=record.CYCLE_TIMELINE)
+    k, v = _entity_rows(path, "/cycles/hinge/phi_12", "Scalars:scalars", timeline=CYCLE_TIMELINE)
     np.testing.assert_array_equal(k, np.arange(1001))
     np.testing.assert_array_equal([x[0] for x in v], res.poincare[:, 3])
 
@@ -299,13 +303,13 @@ def test_headless_viewer_draws_the_robot(rrd, tmp_path):
         pytest.skip(missing)
     viewer = PatientViewer(
         ViewerClient.spawn(
-            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=record.viewer_executable()
+            headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=viewer_executable()
         )
     )
     try:
         viewer.open(str(rrd))
         wait_for("the recording loaded in the viewer", lambda: not viewer.get_state().loading)
-        viewer.set_time(record.TIMELINE, duration=0.0, play_state="paused")
+        viewer.set_time(TIMELINE, duration=0.0, play_state="paused")
         (view,) = [v for v in viewer.get_state().views if v.view_class == "2D"]
         assert view.reports == []
 

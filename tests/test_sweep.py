@@ -1012,7 +1012,7 @@ def _entities(path: Path) -> set[str]:
 
 def test_atlas_recording_of_a_kappa_sweep_and_of_a_2d_grid(tmp_path):
     """write_atlas_recording on fake tables: kappa directions per epsilon, and heat maps for a 2-D grid."""
-    from trident_cli.viz.record import write_atlas_recording
+    from trident_cli.viz.atlas import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, SMALL))
     table = fake_evaluator(spec.points(0, spec.n_points))
@@ -1039,7 +1039,7 @@ def test_atlas_recording_of_a_kappa_sweep_and_of_a_2d_grid(tmp_path):
 
 
 def test_atlas_recording_of_a_reshape_sweep(tmp_path):
-    from trident_cli.viz.record import write_atlas_recording
+    from trident_cli.viz.atlas import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, SMALL.replace("[sweep]", '[sweep]\nmode = "reshape"')))
     pts = spec.points(0, 48)
@@ -1080,7 +1080,7 @@ def test_link_width_axis_sets_the_fold_margin_and_nothing_else(tmp_path):
     the maps' numbers (fixed points, fold distances) do not depend on it; folded <=> fold_distance_min <= margin;
     a width beyond the link length is an invalid row that names the key."""
     from trident_cli.model.geometry import collision_angle
-    from trident_cli.viz.record import write_atlas_recording
+    from trident_cli.viz.atlas import write_atlas_recording
 
     spec = sweep.load_sweep(write(tmp_path, FOLD))
     table = sweep.evaluate_chunk(spec.points(0, spec.n_points))

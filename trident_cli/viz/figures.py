@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from trident_cli.model.geometry import Geometry, world_points
-from trident_cli.viz.record import RecordingData, cycle_start_times
+from trident_cli.viz.trace import RecordingData, cycle_start_times
 
 if TYPE_CHECKING:  # pragma: no cover - only for the annotations
     from matplotlib.axes import Axes
