@@ -18,7 +18,7 @@ from trident_cli.viz.blueprint import run_blueprint
 from trident_cli.viz.cycles import log_cycles
 from trident_cli.viz.rrd import save_rrd
 from trident_cli.viz.scene import TIMELINE, Scene, log_robot, log_static, log_text, log_time_series, log_transform
-from trident_cli.viz.trace import RecordingData, check, cycle_start_times
+from trident_cli.viz.trace import RecordingData, check_data, cycle_start_times
 from trident_cli.viz.viewer import (
     LIVE_CLOSE_S,
     LIVE_FLUSH_S,
@@ -393,7 +393,7 @@ class LiveRecording:
         import rerun as rr
         from rerun.error_utils import catch_and_log_exceptions
 
-        check(data)
+        check_data(data)
         if self._finished:
             raise RuntimeError("this live recording is finished already")
         self._finished = True

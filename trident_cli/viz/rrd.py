@@ -21,7 +21,7 @@ from trident_cli.core.errors import InvalidInput
 from trident_cli.viz.blueprint import run_blueprint
 from trident_cli.viz.cycles import log_cycles
 from trident_cli.viz.scene import Scene, log_robot, log_static, log_text, log_time_series
-from trident_cli.viz.trace import RecordingData, check
+from trident_cli.viz.trace import RecordingData, check_data
 
 __all__ = [
     "ENCODE_TIMEOUT_S",
@@ -42,7 +42,7 @@ def write_recording(path: Path, data: RecordingData) -> Path:
     """
     import rerun as rr
 
-    check(data)
+    check_data(data)
 
     def log(rec) -> None:
         scene = Scene(rr, rec, data)

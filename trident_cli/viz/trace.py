@@ -2,7 +2,7 @@
 
 :class:`RecordingData` is what a view shows; :func:`robot_frames` places the robot's parts in the world
 for every state row and :func:`cycle_start_times` recovers the times of the Poincare samples xi(kT);
-:func:`check` says whether a :class:`RecordingData` is well formed before anything is drawn.
+:func:`check_data` says whether a :class:`RecordingData` is well formed before anything is drawn.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 
 from trident_cli.model.geometry import VERTEX_ANGLES, Geometry, link_headings
 
-__all__ = ["RecordingData", "check", "cycle_start_times", "robot_frames"]
+__all__ = ["RecordingData", "check_data", "cycle_start_times", "robot_frames"]
 
 
 @dataclass
@@ -105,7 +105,7 @@ def cycle_start_times(times: np.ndarray, states: np.ndarray, poincare: np.ndarra
     return None
 
 
-def check(data: RecordingData) -> None:
+def check_data(data: RecordingData) -> None:
     """Raise ``ValueError`` unless ``data`` is well formed: shapes, the case, finite non-decreasing times."""
     geom = data.geometry
     n = geom.n_state
