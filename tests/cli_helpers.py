@@ -11,7 +11,8 @@ from pathlib import Path
 from env_helpers import wait_for
 from typer.testing import CliRunner
 
-from trident_cli.cli.commands import TEST_HOLD_ENV, app
+from trident_cli.cli import app
+from trident_cli.cli.progress import TEST_HOLD_ENV
 
 
 def _no_nan(token: str):

@@ -761,7 +761,7 @@ def test_open_starts_the_viewer_on_the_recording(tmp_path, monkeypatch):
             calls.append(list(args))
 
     monkeypatch.setattr(subprocess, "Popen", FakePopen)
-    monkeypatch.setattr("trident_cli.cli.commands._no_display", lambda: None)  # as if there were a display
+    monkeypatch.setattr("trident_cli.cli.viewer.no_display", lambda: None)  # as if there were a display
     out = tmp_path / "v.rrd"
     r = invoke(["translate", "--out", out, "--cycles", "1", "--open", "--json"])
     assert r.exit_code == 0, r.output

@@ -162,7 +162,7 @@ def test_write_json_equals_json_dumps():
 
 
 def test_message_is_capped():
-    from trident_cli.cli.commands import MAX_MESSAGE, _short
+    from trident_cli.cli.report import MAX_MESSAGE, short
 
-    m = _short("x" * 50_000)
+    m = short("x" * 50_000)
     assert len(m) <= MAX_MESSAGE + 40 and "more characters" in m

@@ -79,10 +79,10 @@ def test_sweep_after_a_run_that_finished_no_chunk(tmp_path):
 def test_a_table_that_is_not_parquet_is_refused_before_a_live_viewer_is_opened(tmp_path, monkeypatch):
     """The .parquet rule is part of the one output check, so `--spawn` with `--out x.csv` starts no viewer (before,
     the viewer was spawned, or a --connect handshake failed, and only then was the table's name refused)."""
-    from trident_cli.cli import commands as cli
+    from trident_cli.cli import viewer
 
     opened: list = []
-    monkeypatch.setattr(cli, "_open_live", lambda *a, **k: opened.append(a))
+    monkeypatch.setattr(viewer, "open_live", lambda *a, **k: opened.append(a))
     r = invoke(
         ["sweep", scenario_file(tmp_path, SMALL), "--out", tmp_path / "t.csv", "--workers", "1", "--spawn", "--json"]
     )

@@ -698,15 +698,15 @@ def test_open_without_a_display_warns_in_one_line(display, tmp_path):
 
 def test_a_display_that_answers_is_one(tmp_path, monkeypatch):
     """The other side of --open's check: a Wayland socket that exists, or an X server that accepts on 6000 + N."""
-    from trident_cli.cli import commands as cli
+    from trident_cli.cli import viewer
 
     monkeypatch.delenv("DISPLAY", raising=False)
     wl = socket.socket(socket.AF_UNIX)
     wl.bind(str(tmp_path / "wl-0"))
     monkeypatch.setenv("WAYLAND_DISPLAY", str(tmp_path / "wl-0"))
-    assert cli._no_display() is None
+    assert viewer.no_display() is None
     monkeypatch.setenv("WAYLAND_DISPLAY", str(tmp_path / "wl-1"))
-    assert "no display answers" in cli._no_display()
+    assert "no display answers" in viewer.no_display()
     monkeypatch.delenv("WAYLAND_DISPLAY")
     x = socket.socket()
     x.bind(("127.0.0.1", 0))
@@ -715,10 +715,10 @@ def test_a_display_that_answers_is_one(tmp_path, monkeypatch):
         pytest.skip("the free port is below 6000: no X display number maps to it")
     x.listen(1)
     monkeypatch.setenv("DISPLAY", f"127.0.0.1:{port - 6000}.0")
-    assert cli._no_display() is None
+    assert viewer.no_display() is None
     x.close()
     wl.close()
-    assert "no display answers" in cli._no_display()
+    assert "no display answers" in viewer.no_display()
 
 
 def test_a_control_character_in_a_sweep_s_url(tmp_path):

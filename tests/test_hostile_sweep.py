@@ -43,7 +43,7 @@ from hypothesis import strategies as st
 from test_sweep import SMALL, fake_evaluator, write
 
 from trident_cli.app.scenario import ScenarioError
-from trident_cli.cli import commands as cli
+from trident_cli.cli import signals as cli_signals
 from trident_cli.sweep import runner as sweep
 
 REPO = Path(__file__).resolve().parents[1]
@@ -738,14 +738,14 @@ def _run_cli_with_signal_at(monkeypatch, cluster, stage_name: str, times: int):
             stage(name)
             if name == stage_name:
                 for _ in range(times):
-                    cli._signals._handle(signal.SIGINT, None)
+                    cli_signals.state._handle(signal.SIGINT, None)
 
         kw.update(scheduler=cluster, evaluator=fake_evaluator)
         return real(*a, stage=hooked, **kw)
 
     monkeypatch.setattr(sweep, "run_sweep", run)
-    monkeypatch.setattr(cli._signals, "received", None)
-    monkeypatch.setattr(cli._signals, "count", 0)
+    monkeypatch.setattr(cli_signals.state, "received", None)
+    monkeypatch.setattr(cli_signals.state, "count", 0)
 
 
 def test_a_signal_during_the_assembly_is_said_to_have_come_too_late(tmp_path, monkeypatch, cluster, reference):
@@ -767,7 +767,7 @@ def test_a_double_signal_during_the_assembly_keeps_the_parts_and_no_temporary_ta
     def counts_then_signal(table):  # the second signal while the temporary table is being written
         calls.append(1)
         if len(calls) == 3:
-            cli._signals._handle(signal.SIGINT, None)
+            cli_signals.state._handle(signal.SIGINT, None)
         return counts(table)
 
     monkeypatch.setattr(sweep, "_counts", counts_then_signal)

@@ -22,7 +22,7 @@ from env_helpers import HANG_GUARD, wait_for
 @pytest.fixture
 def signal_during_second_chunk(monkeypatch):
     """As if SIGINT arrived while the integrator ran its second 200-cycle chunk."""
-    from trident_cli.cli import commands as cli
+    from trident_cli.cli import signals as cli_signals
     from trident_cli.dynamics import _kernels
 
     real = _kernels.integrate_gait
@@ -32,11 +32,11 @@ def signal_during_second_chunk(monkeypatch):
         if K1s.shape[0] == 200:
             calls["chunks"] += 1
             if calls["chunks"] == 2:
-                cli._signals._handle(signal.SIGINT, None)  # what the installed handler does
+                cli_signals.state._handle(signal.SIGINT, None)  # what the installed handler does
         return real(xi0, K1s, *args)
 
     monkeypatch.setattr(_kernels, "integrate_gait", fake)
-    monkeypatch.setattr(cli._signals, "received", None)
+    monkeypatch.setattr(cli_signals.state, "received", None)
     return calls
 
 

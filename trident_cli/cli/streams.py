@@ -1,6 +1,6 @@
 """The console script's standard streams: a stdout that fails cleanly, and text that any encoding takes.
 
-What the command line does when stdout cannot take the report (the codes are in ``trident_cli.cli.commands``):
+What the command line does when stdout cannot take the report (the codes are in ``trident_cli.cli.exits``):
 
 * **closed by its reader** (a pipe whose reader left, e.g. ``trident analyze | head -1``): the rest of the
   report is dropped quietly and the exit code is 141, 128 + SIGPIPE, what a shell shows for any tool a
