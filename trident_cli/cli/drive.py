@@ -67,6 +67,7 @@ def drive(
 
 
 def _figure_format(figure: Path, option: str = "--figure") -> None:
+    """A figure path ends in a format matplotlib writes, and matplotlib is there (else bad input, exit 2)."""
     from trident_cli.viz.figures import FORMATS, FiguresUnavailable, _mpl
 
     suffix = figure.suffix.lower().lstrip(".")
@@ -135,6 +136,7 @@ def _conclude(
     live=None,
     fig_fmt: str | None = None,
 ) -> NoReturn:
+    """After the run: the recording (or the live stream's) and the figure written, the report printed, --open, exit."""
     from trident_cli.viz import record
 
     if run.status == errors.INTERRUPTED and signals.state.received is not None:

@@ -16,6 +16,7 @@ def kv_table(title: str):
 
 
 def print_analysis(rep) -> None:
+    """`trident analyze`: controllability, the gait, the first-order equilibria, the exact orbit and the maps."""
     from rich.console import Console
     from rich.table import Table
 
@@ -71,6 +72,7 @@ def print_analysis(rep) -> None:
 
 
 def _print_maps(con, rep) -> None:
+    """The closed-form one-cycle maps of the roots and hinges, and every exact periodic orbit they give."""
     from rich.table import Table
 
     m = rep.exact_maps
@@ -109,6 +111,7 @@ def _print_maps(con, rep) -> None:
 
 
 def print_translate(sc, run, payload: dict) -> None:
+    """`trident translate`: the gait, the predicted and measured displacement, the goal, the outputs, the status."""
     from rich.console import Console
 
     con = Console()
@@ -145,6 +148,7 @@ def print_translate(sc, run, payload: dict) -> None:
 
 
 def print_reshape(sc, run, payload: dict) -> None:
+    """`trident reshape`: the method, the initial, final and target shapes, the pose drift, the outputs, the status."""
     from rich.console import Console
 
     con = Console()

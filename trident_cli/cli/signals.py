@@ -67,6 +67,7 @@ class Signals:
         self.hard_stop: Callable[[], None] | None = None
 
     def install(self) -> None:
+        """Handle SIGINT and SIGTERM here (from the main thread only: Python allows no other)."""
         import threading
 
         if threading.current_thread() is threading.main_thread():
@@ -75,6 +76,7 @@ class Signals:
             self.installed = True
 
     def _handle(self, signum, frame) -> None:
+        """The handler: count the signal, keep the first, then act by :attr:`mode`."""
         self.count += 1
         first = self.received is None
         if first:
@@ -89,12 +91,15 @@ class Signals:
         raise KeyboardInterrupt
 
     def cancel(self) -> bool:
+        """What a run reads at its safe points: whether a signal asked it to stop."""
         return self.received is not None
 
     def exit_code(self) -> int:
+        """The exit code of the first signal received (130 for Ctrl-C when none was)."""
         return SIGNAL_EXIT.get(self.received, EXIT_INTERRUPTED)
 
     def what(self) -> str:
+        """The first signal received, in words for a message."""
         return SIGNAL_NAME.get(self.received, SIGNAL_NAME[signal.SIGINT])
 
 
