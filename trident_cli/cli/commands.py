@@ -245,7 +245,7 @@ def main() -> None:
         # everything is said: a signal from here on must not change the exit code (at shutdown Python puts
         # the default handlers back, and a late SIGINT would end the process as -2)
         signals.ignore_all()
-        record = sys.modules.get("trident_cli.viz.record")
+        record = sys.modules.get("trident_cli.viz.viewer")
         if record is not None and record.abandoned():
             # a viewer stream is still blocked inside Rerun, whose exit handler would wait for it for ever:
             # everything was said, so leave now, with the code

@@ -137,7 +137,7 @@ def _conclude(
     fig_fmt: str | None = None,
 ) -> NoReturn:
     """After the run: the recording (or the live stream's) and the figure written, the report printed, --open, exit."""
-    from trident_cli.viz import record
+    from trident_cli.viz import rrd
 
     if run.status == errors.INTERRUPTED and signals.state.received is not None:
         run.message = f"{signals.state.what()}: " + run.message
@@ -153,7 +153,7 @@ def _conclude(
             run.status, run.message = errors.INTERRUPTED, viewer.cut_short(live)
     elif path is not None:
         try:
-            run.recording = record.write_recording(path, run.recording_data())
+            run.recording = rrd.write_recording(path, run.recording_data())
         except (OSError, ValueError, RuntimeError) as e:
             raise _write_failed(run, path, e) from None
     if run.recording is not None:

@@ -44,20 +44,21 @@ def draw_paper_figures(out_dir: Path, format_: str, only: str | None, json_: boo
 def _chosen(format_: str, only: str | None) -> tuple[str, list[str]]:
     """The format and the figures asked for (in the paper's order, no duplicates, as they are written), once
     matplotlib is known to be there."""
+    from trident_cli.app import paper_figures as PF
     from trident_cli.viz import figures as F
 
     fmt = format_.lower().lstrip(".")
     if fmt not in F.FORMATS:
         raise errors.InvalidInput(f"--format {format_}: choose one of {', '.join(F.FORMATS)}.")
-    picks = [p.strip() for p in only.split(",") if p.strip()] if only else list(F.PAPER_FIGURES)
-    bad = [p for p in picks if p not in F.PAPER_FIGURES]
+    picks = [p.strip() for p in only.split(",") if p.strip()] if only else list(PF.PAPER_FIGURES)
+    bad = [p for p in picks if p not in PF.PAPER_FIGURES]
     if bad or not picks:
-        raise errors.InvalidInput(f"--only {only}: name figures among {', '.join(F.PAPER_FIGURES)}.")
+        raise errors.InvalidInput(f"--only {only}: name figures among {', '.join(PF.PAPER_FIGURES)}.")
     try:
-        F._mpl()
+        F.require_matplotlib()
     except F.FiguresUnavailable as e:
         raise errors.InvalidInput(str(e)) from None
-    return fmt, [p for p in F.PAPER_FIGURES if p in picks]
+    return fmt, [p for p in PF.PAPER_FIGURES if p in picks]
 
 
 def _targets(picks: list[str], out_dir: Path, fmt: str) -> dict:
@@ -77,10 +78,11 @@ def _targets(picks: list[str], out_dir: Path, fmt: str) -> dict:
 def _write(data, marks, out_dir: Path, fmt: str, picks: list[str], targets: dict) -> list:
     """Write the figures; one that cannot be written is exit 2, and the message names those that were kept."""
     from trident_cli.app import outputs
+    from trident_cli.app import paper_figures as PF
     from trident_cli.viz import figures as F
 
     try:
-        return F.write_paper_figures(data, out_dir, fmt, picks, marks=marks, targets=targets)
+        return PF.write_paper_figures(data, out_dir, fmt, picks, marks=marks, targets=targets)
     except F.FigureWriteError as e:
         kept = (
             f" The figure(s) written before it are complete and kept: {', '.join(map(str, e.written))}."

@@ -74,19 +74,21 @@ def live_wanted(live: dict | None) -> bool:
 
 
 def open_live(live: dict, name: str, path: Path | None, kind: str = "run"):
-    """The live stream (``kind`` "run": a :class:`~trident_cli.viz.record.LiveRecording`, "atlas": a sweep's
-    :class:`~trident_cli.viz.record.LiveAtlas`); an unreachable viewer is a
-    :class:`~trident_cli.viz.record.LiveError`."""
-    from trident_cli.viz import record
+    """The live stream (``kind`` "run": a :class:`~trident_cli.viz.live.LiveRecording`, "atlas": a sweep's
+    :class:`~trident_cli.viz.live_atlas.LiveAtlas`); an unreachable viewer is a
+    :class:`~trident_cli.viz.viewer.LiveError`."""
+    from trident_cli.viz import viewer as rv
+    from trident_cli.viz.live import LiveRecording
+    from trident_cli.viz.live_atlas import LiveAtlas
 
     if "RUST_LOG" not in os.environ and "rerun_bindings" not in sys.modules:
         # a viewer that goes away is reported once, in the run's warnings; not by Rerun on every flush tick
         os.environ["RUST_LOG"] = "warn,re_sdk::recording_stream=off,re_grpc_client=off"
 
-    stream = (record.LiveAtlas if kind == "atlas" else record.LiveRecording)(
+    stream = (LiveAtlas if kind == "atlas" else LiveRecording)(
         name,
         path,
-        connect=(live.get("url") or record.DEFAULT_URL) if live.get("connect") else None,
+        connect=(live.get("url") or rv.DEFAULT_URL) if live.get("connect") else None,
         spawn=bool(live.get("spawn")),
         serve=bool(live.get("serve")),
         grpc_port=live.get("grpc_port", 9876),
@@ -104,7 +106,7 @@ def open_live(live: dict, name: str, path: Path | None, kind: str = "run"):
 
 def _printable(text: str) -> str:
     """``text`` with its control characters escaped (an environment variable or a URL, shown in a message)."""
-    from trident_cli.viz.record import printable
+    from trident_cli.viz.viewer import printable
 
     return printable(text)
 
