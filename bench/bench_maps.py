@@ -8,7 +8,7 @@ Run by hand, not by pytest, from the repository root::
 Sections, all in one process, each timed in rounds (every row once per round, in a rotated order, so that a
 slow spell of the shared machine weighs on all rows alike); medians, min-max ranges and CPU-time medians:
 
-a. **Exact analysis of one gait, warm**: ``maps.analyze_gait`` (every orbit, multipliers, displacement per
+a. **Exact analysis of one gait, warm**: ``maps.gait_maps`` (every orbit, multipliers, displacement per
    cycle, loop margin, first order), alone and with ``.as_dict()`` (everything materialised, as ``trident
    analyze --json`` needs it), against today's Newton route (``stability.first_order_equilibria`` +
    ``stability.exact_periodic_orbit`` from the nearest stable first-order equilibrium: one orbit), on the
@@ -99,10 +99,10 @@ def section_a(args) -> dict:
     cases.append((f"random gait seed {args.seed} (L = 2, d = 0.5)", gr, random_gait(args.seed)))
     res = {}
     for label, geom, gait in cases:
-        an = maps.analyze_gait(geom, XI0, gait)  # warm (kernels loaded)
+        an = maps.gait_maps(geom, XI0, gait)  # warm (kernels loaded)
         an.as_dict()
         orb = newton_route(geom, XI0[:3], gait)
-        k = maps._k()  # where the time goes: the compiled call alone, on the inputs analyze_gait builds
+        k = maps._k()  # where the time goes: the compiled call alone, on the inputs gait_maps builds
         par = np.empty(k.N_PAR)
         par[0:3], par[3:6], par[6:9] = XI0[0:3], gait.K1, gait.K2
         par[9:17] = (
@@ -120,13 +120,13 @@ def section_a(args) -> dict:
         k.case2_flat(par, buf)
         assert np.allclose(buf[: k.N_OUT], maps._case2_flat(geom, XI0, gait, 1e-3), equal_nan=True)
         fns = {
-            "maps.analyze_gait": lambda: maps.analyze_gait(geom, XI0, gait),
+            "maps.gait_maps": lambda: maps.gait_maps(geom, XI0, gait),
             "  its compiled call alone (_maps_kernels.case2_flat)": lambda: k.case2_flat(par, buf),
-            "maps.analyze_gait(...).as_dict()": lambda: maps.analyze_gait(geom, XI0, gait).as_dict(),
+            "maps.gait_maps(...).as_dict()": lambda: maps.gait_maps(geom, XI0, gait).as_dict(),
             "Newton: first_order_equilibria + exact_periodic_orbit": lambda: newton_route(geom, XI0[:3], gait),
         }
         r = rounds(fns, args.repeats_a)
-        base = med(r["maps.analyze_gait"][0])
+        base = med(r["maps.gait_maps"][0])
         rows = [
             [k, f"{med(w) * 1e6:,.1f}", rng_str(w, fmt="{:,.1f}"), f"{med(c) * 1e6:,.1f}", f"{med(w) / base:,.0f}x"]
             for k, (w, c) in r.items()
@@ -146,7 +146,7 @@ def section_a(args) -> dict:
         table(
             f"a. exact analysis of one gait, warm -- {label}: {an.status}, classes {classes}, "
             f"{len(an.exact_cycles)} orbit(s); {chk}  (us per call, {args.repeats_a} rounds)",
-            ["route", "us/call", "range", "cpu us", "x analyze_gait"],
+            ["route", "us/call", "range", "cpu us", "x gait_maps"],
             rows,
         )
         res[label] = {k: med(w) for k, (w, c) in r.items()}
@@ -385,7 +385,7 @@ def main() -> None:
     from trident_cli.maps import joint_maps as maps
     from trident_cli.model.geometry import Geometry
 
-    maps.analyze_gait(Geometry(), XI0, P.gait())
+    maps.gait_maps(Geometry(), XI0, P.gait())
     sim_fn(2, 1, 1, "general")()
     first = time.perf_counter() - t
     avail = P.available()
@@ -421,10 +421,10 @@ def main() -> None:
     # verdicts (issue 9's goals)
     print("\nIssue 9 goals:")
     pa = ra[next(iter(ra))]
-    v = pa["maps.analyze_gait"]
+    v = pa["maps.gait_maps"]
     print(
-        f"  exact analysis of one gait <= 50 us: analyze_gait {v * 1e6:.1f} us "
-        f"({'met' if v <= 50e-6 else 'MISSED'}); with as_dict() {pa['maps.analyze_gait(...).as_dict()'] * 1e6:.1f} us; "
+        f"  exact analysis of one gait <= 50 us: gait_maps {v * 1e6:.1f} us "
+        f"({'met' if v <= 50e-6 else 'MISSED'}); with as_dict() {pa['maps.gait_maps(...).as_dict()'] * 1e6:.1f} us; "
         f"Newton route {pa['Newton: first_order_equilibria + exact_periodic_orbit'] * 1e3:.1f} ms"
     )
     if rb["speedup"] is not None:

@@ -121,7 +121,7 @@ def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle, mu
     assert max(c["multipliers_abs"][j]) == pytest.approx(mu, abs=5e-5)  # it attracts slowly
     g = Gait.from_kappa(Kappa(0.338, -0.338, 0.0), eps, 1.0)
     xi0 = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0])
-    paper = maps.analyze_gait(PAPER_GEOMETRY, xi0, g)
+    paper = maps.gait_maps(PAPER_GEOMETRY, xi0, g)
     paper_speed = float(np.hypot(*paper.displacement_per_cycle[:2])) / g.period
     assert sp[j] / paper_speed == pytest.approx(ratio, abs=5e-3)
     paper_k = np.array([0.338, -0.338, 0.0])
@@ -132,6 +132,6 @@ def test_fastest_unfolded_stable_gait(atlas, eps, kappa, speed, ratio, angle, mu
 def test_paper_gait_is_unfolded_stable():
     g = Gait.from_kappa(Kappa(0.338, -0.338, 0.0), 0.2, 1.0)
     xi0 = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0])
-    a = maps.analyze_gait(PAPER_GEOMETRY, xi0, g)
+    a = maps.gait_maps(PAPER_GEOMETRY, xi0, g)
     assert a.attracting_cycle is not None and np.all(np.abs(np.abs(a.attracting_cycle.hinge) - np.pi) > 0.5)
     assert a.unfolded_stable and np.all(a.fold_distance_min > 5 * a.fold_margin)

@@ -56,11 +56,11 @@ from trident_cli.model.geometry import Geometry
 xi = np.array([np.pi / 2, 0, -np.pi / 2, 0, 0, 0, 0, 0, 0.0])
 gait = Gait([0.3, -0.2, 0.1], [0.1, 0.25, -0.3], 0.17, 1.1)
 k0 = compile_notice.kernel_seconds()
-maps.analyze_gait(Geometry(), xi, gait)  # the numpy route: no kernel
+maps.gait_maps(Geometry(), xi, gait)  # the numpy route: no kernel
 k1 = compile_notice.kernel_seconds()
-maps.analyze_gait(Geometry(), xi, gait, route="compiled")  # imports numba, loads (or compiles) the kernel
+maps.gait_maps(Geometry(), xi, gait, route="compiled")  # imports numba, loads (or compiles) the kernel
 k2 = compile_notice.kernel_seconds()
-maps.analyze_gait(Geometry(), xi, gait, route="compiled")  # loaded: nothing more
+maps.gait_maps(Geometry(), xi, gait, route="compiled")  # loaded: nothing more
 k3 = compile_notice.kernel_seconds()
 print(k0, k1, k2, k3)
 """

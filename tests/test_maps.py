@@ -124,7 +124,7 @@ def test_cross_ratio_is_preserved_by_the_general_integrator(case, joint, rng):
 def test_multipliers_are_reciprocal_and_matrices_unimodular(rng):
     for _ in range(6):
         gait, xi0 = random_case2(rng, PAPER)
-        an = maps.analyze_gait(PAPER, xi0, gait)
+        an = maps.gait_maps(PAPER, xi0, gait)
         for m in an.branch_maps:
             assert np.linalg.det(m.matrix) == pytest.approx(1.0, abs=1e-13)
             if m.cls == "hyperbolic":
@@ -146,7 +146,7 @@ def test_multipliers_are_reciprocal_and_matrices_unimodular(rng):
 def test_case2_maps_agree_with_the_general_integrator_per_cycle(geom, rng):
     for _ in range(3):
         gait, xi0 = random_case2(rng, geom)
-        an = maps.analyze_gait(geom, xi0, gait)
+        an = maps.gait_maps(geom, xi0, gait)
         assert an.status == "ok"
         x1 = general_cycle(geom, xi0, gait, 2)
         hinge = np.array([m.apply(xi0[3 + i]) for i, m in enumerate(an.branch_maps)])
@@ -163,7 +163,7 @@ def test_case1_maps_agree_with_the_general_integrator_per_cycle(rng):
         for _ in range(2):
             gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.05, 0.35), rng.uniform(0.5, 2))
             xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 3)])
-            an = maps.analyze_gait(geom, xi0, gait, case=1)
+            an = maps.gait_maps(geom, xi0, gait, case=1)
             x1 = general_cycle(geom, xi0, gait, 1)
             np.testing.assert_allclose(an.shape_change_per_cycle, x1[:6] - xi0[:6], atol=1e-10)
             np.testing.assert_allclose(x1[6:], xi0[6:], atol=1e-12)  # the pose returns (reported as 0)
@@ -179,7 +179,7 @@ def test_step_doubling_of_the_maps_own_integration(rng):
     for geom in (PAPER, ELLIPTIC_GEOM):
         for _ in range(4):
             gait, xi0 = random_case2(rng, geom)
-            an = maps.analyze_gait(geom, xi0, gait)
+            an = maps.gait_maps(geom, xi0, gait)
             n = 256
             Ys, poses = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
             mk.case2_integrate(
@@ -230,7 +230,7 @@ def test_decoupling_other_branches_and_pose_unaffected():
 @pytest.mark.parametrize("start", list(ULPS))
 def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one(start):
     xi0 = _moved(np.array([0.1, 0.2, -0.3, 2.0, 0.5, -1.5, 0.0, 0.0, 0.0]), start)
-    an = maps.analyze_gait(PAPER, xi0, FIG5, case=1)
+    an = maps.gait_maps(PAPER, xi0, FIG5, case=1)
     mu_at_pi, other = [], []
     for m in an.branch_maps:
         assert m.cls == "hyperbolic"
@@ -243,7 +243,7 @@ def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one(sta
     np.testing.assert_allclose(mu_at_pi, [0.99955, 1.00109, 0.99975], atol=2e-5)
     np.testing.assert_allclose(other, [3.116, -3.071, 3.124], atol=2e-3)
     # the roots' maps are state-independent: the same from another root start
-    an2 = maps.analyze_gait(PAPER, xi0 + np.r_[0.0, 0.0, 0.0, 0.4, -0.3, 0.2, 0, 0, 0], FIG5, case=1)
+    an2 = maps.gait_maps(PAPER, xi0 + np.r_[0.0, 0.0, 0.0, 0.4, -0.3, 0.2, 0, 0, 0], FIG5, case=1)
     for m1, m2 in zip(an.root_maps, an2.root_maps):
         np.testing.assert_allclose(m1.matrix, m2.matrix, atol=1e-15)
         assert m1.cls == "elliptic"
@@ -253,7 +253,7 @@ def test_fig5_folded_hinge_is_an_exact_fixed_point_with_multipliers_near_one(sta
 @pytest.mark.parametrize("start", list(ULPS))
 def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi(start):
     xi0 = _moved(PAPER_XI0, start)
-    an = maps.analyze_gait(PAPER, xi0, PAPER_GAIT)
+    an = maps.gait_maps(PAPER, xi0, PAPER_GAIT)
     newton = sb.exact_periodic_orbit(PAPER, xi0[:3], PAPER_GAIT, np.array([np.pi / 3, 0.0, -np.pi / 3]))
     assert newton.converged
     att = an.attracting_cycle
@@ -278,7 +278,7 @@ def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi(start
 
 def test_long_simulation_converges_to_the_attractor_at_the_reported_rate():
     res = simulate(PAPER, PAPER_XI0, PAPER_GAIT, 80, 2, samples_per_cycle=1, route="general")
-    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
+    an = maps.gait_maps(PAPER, PAPER_XI0, PAPER_GAIT)
     dev = np.abs(wrap(res.poincare[:, 3:6] - an.attracting_cycle.hinge))
     assert np.all(dev[-1] < 1e-2 * dev[0] + 1e-12)
     rate = dev[-1] / dev[-2]
@@ -293,7 +293,7 @@ def test_long_simulation_converges_to_the_attractor_at_the_reported_rate():
 def _first_elliptic(rng, min_rotation=0.0):
     for _ in range(100):
         gait, xi0 = random_case2(rng, ELLIPTIC_GEOM, 0.3)
-        an = maps.analyze_gait(ELLIPTIC_GEOM, xi0, gait)
+        an = maps.gait_maps(ELLIPTIC_GEOM, xi0, gait)
         for i, m in enumerate(an.branch_maps):
             if m.cls == "elliptic" and abs(m.rotation_number) > min_rotation:
                 return gait, xi0, an, i
@@ -322,7 +322,7 @@ def test_elliptic_hinge_on_L_neq_2d_has_the_rotation_number_of_a_long_run(rng):
 def test_first_order_increment_is_a_degree_one_trigonometric_polynomial(rng):
     for geom in (PAPER, ELLIPTIC_GEOM):
         gait, xi0 = random_case2(rng, geom)
-        an = maps.analyze_gait(geom, xi0, gait)
+        an = maps.gait_maps(geom, xi0, gait)
         delta = sb.hinge_increment_function(geom, xi0[:3], gait, 2)
         grid = np.linspace(-np.pi, np.pi, 13)
         vals = np.array(delta([grid, grid, grid]), dtype=float)
@@ -333,7 +333,7 @@ def test_first_order_increment_is_a_degree_one_trigonometric_polynomial(rng):
 
 def test_first_order_nearest_stable_matches_stability(rng):
     eqs = sb.first_order_equilibria(PAPER, PAPER_XI0[:3], PAPER_GAIT, 2)
-    an = maps.analyze_gait(PAPER, PAPER_XI0, PAPER_GAIT)
+    an = maps.gait_maps(PAPER, PAPER_XI0, PAPER_GAIT)
     near = sb.nearest_stable(eqs, an.attracting_cycle.hinge)
     np.testing.assert_allclose(an.first_order.nearest_stable, near.hinge, atol=1e-10)
     assert an.first_order.spectral_radius == pytest.approx(near.spectral_radius, rel=1e-10)
@@ -374,7 +374,7 @@ def test_batch_case2_matches_analyze_gait_and_first_order_equilibria(rng):
     b = _run_batch(pts, 2)
     assert len(b) == len(pts) and np.all(b.status == 0)
     for p, (g, gait, x) in enumerate(pts):
-        an = maps.analyze_gait(g, x, gait)
+        an = maps.gait_maps(g, x, gait)
         assert [maps.CLASS_NAMES[c] for c in b.branch_class[p]] == [m.cls for m in an.branch_maps]
         np.testing.assert_allclose(b.displacement_per_cycle[p], an.displacement_per_cycle, atol=1e-14)
         assert b.margin_min[p] == pytest.approx(an.margin_min, rel=1e-12)
@@ -407,7 +407,7 @@ def test_batch_case1_matches_analyze_gait(rng):
         )
     b = _run_batch(pts, 1)
     for p, (g, gait, x) in enumerate(pts):
-        an = maps.analyze_gait(g, x, gait, case=1)
+        an = maps.gait_maps(g, x, gait, case=1)
         np.testing.assert_allclose(b.shape_change_per_cycle[p], an.shape_change_per_cycle, atol=1e-14)
         assert [maps.CLASS_NAMES[c] for c in b.root_class[p]] == [m.cls for m in an.root_maps]
         np.testing.assert_allclose(b.root_rotation_number[p], [m.rotation_number for m in an.root_maps], atol=1e-14)
@@ -415,7 +415,7 @@ def test_batch_case1_matches_analyze_gait(rng):
         assert np.all(b.folded[p] == an.folded) and np.all(np.isnan(b.fold_distance_min[p]))
     # Fig. 5: attractors -pi, -3.071, -pi: fold distances 0, 0.07, 0, all inside the paper robot's margin
     # asin(0.2) (links a tenth of their length wide); with a margin of 0.05 rad the middle one is unfolded
-    hinge_attr = [m.attractor for m in maps.analyze_gait(PAPER, pts[0][2], FIG5, case=1).branch_maps]
+    hinge_attr = [m.attractor for m in maps.gait_maps(PAPER, pts[0][2], FIG5, case=1).branch_maps]
     np.testing.assert_allclose(b.fold_distance[0], np.pi - np.abs(hinge_attr), atol=1e-14)
     assert b.fold_distance[0, 1] == pytest.approx(np.pi - 3.071, abs=5e-4) and b.fold_margin[0] == np.arcsin(0.2)
     assert np.all(b.folded[0])
@@ -459,7 +459,7 @@ def test_batch_status_codes_singular_and_invalid():
     b = _run_batch(pts, 2)
     assert list(b.status) == [1, 0]
     assert b.margin_min[0] <= 1e-3 and np.all(np.isnan(b.hinge_fixed_point[0]))
-    an = maps.analyze_gait(geom, xi_sing, gait)
+    an = maps.gait_maps(geom, xi_sing, gait)
     assert an.status == "singular" and an.exact_cycles == []
     bad = maps.analyze_batch([1.0], [2.0], [1.0], [PAPER_XI0], [[np.nan, 0, 0]], [[0, 0, 0]], [0.1], [1.0])
     assert list(bad.status) == [2]
@@ -467,7 +467,7 @@ def test_batch_status_codes_singular_and_invalid():
 
 def test_n_not_two_is_unavailable():
     with pytest.raises(maps.MapsUnavailable, match="two links per branch"):
-        maps.analyze_gait(Geometry(links_per_branch=3), np.zeros(12), PAPER_GAIT)
+        maps.gait_maps(Geometry(links_per_branch=3), np.zeros(12), PAPER_GAIT)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -537,7 +537,7 @@ def test_case1_root_maps_rotation_number_against_a_long_run(rng):
     for _ in range(40):
         gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.3, 1.0)
         xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), [0.0, 0.0, rng.uniform(-np.pi, np.pi)]])
-        an = maps.analyze_gait(geom, xi0, gait, case=1)
+        an = maps.gait_maps(geom, xi0, gait, case=1)
         ell = [i for i, m in enumerate(an.root_maps) if m.cls == "elliptic" and abs(m.rotation_number) > 0.03]
         if ell:
             break
@@ -559,7 +559,7 @@ def test_loop_margin_against_a_dense_scan(rng):
     for geom in (PAPER, ELLIPTIC_GEOM):
         for _ in range(4):
             gait, xi0 = random_case2(rng, geom, 0.05)
-            an = maps.analyze_gait(geom, xi0, gait)
+            an = maps.gait_maps(geom, xi0, gait)
             scan = loop_min_margin(geom, xi0, gait, samples=4001)[0]
             assert scan - 1e-6 * max(1.0, scan) <= an.margin_min <= scan + 1e-12
 
@@ -675,7 +675,7 @@ def test_fold_distance_min_against_a_dense_integration(L):
     checked = 0
     for kap in kappas:
         gait = Gait.from_kappa(Kappa(*kap), 0.2, 1.0)
-        a = maps.analyze_gait(geom, PAPER_XI0, gait)
+        a = maps.gait_maps(geom, PAPER_XI0, gait)
         if a.attracting_cycle is None:
             continue
         x = PAPER_XI0.copy()

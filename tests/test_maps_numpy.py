@@ -96,7 +96,7 @@ def test_the_folded_fixed_point_at_mid_link_and_the_paper_gait_equal_the_compile
         a = maps._case2_flat(PAPER, xi, gait, 1e-3, "numpy")
         b = maps._case2_flat(PAPER, xi, gait, 1e-3, "compiled")
         _compare_flat(a, b)
-    m = maps.analyze_gait(PAPER, XI_FIG3, Gait([0.1, 0.2, -0.3], [0.3, -0.1, 0.2], 0.1, 1.0))
+    m = maps.gait_maps(PAPER, XI_FIG3, Gait([0.1, 0.2, -0.3], [0.3, -0.1, 0.2], 0.1, 1.0))
     assert any(abs(abs(fp) - np.pi) < 1e-12 for bm in m.branch_maps for fp in bm.fixed_points)
 
 
@@ -141,7 +141,7 @@ def test_the_margin_equals_the_svd_of_the_proximal_block(rng):
 def test_closed_form_runs_equal_the_compiled_route_and_the_general_integrator_per_cycle(seed):
     rng = np.random.default_rng(200 + seed)
     geom, xi, gait = _random_case(rng)
-    while maps.analyze_gait(geom, xi, gait).status != "ok":  # a draw whose loop reaches a singular posture
+    while maps.gait_maps(geom, xi, gait).status != "ok":  # a draw whose loop reaches a singular posture
         geom, xi, gait = _random_case(rng)
     for S in (1, 7, 32):
         r = simulate_closed(geom, xi, gait, 40, samples_per_cycle=S)
@@ -162,7 +162,7 @@ def test_a_closed_form_run_whose_hinge_keeps_turning_is_lifted_like_the_compiled
     for _ in range(30):
         geom, xi, gait = _random_case(rng)
         gait = Gait(gait.K1 * 1.5, gait.K2 * 1.5, 0.3, gait.omega)
-        a = maps.analyze_gait(geom, xi, gait)
+        a = maps.gait_maps(geom, xi, gait)
         if a.status != "ok" or "elliptic" not in [m.cls for m in a.branch_maps]:
             continue
         r = simulate_closed(geom, xi, gait, 30, samples_per_cycle=8)
@@ -231,8 +231,8 @@ def test_case1_maps_equal_the_compiled_route_and_the_general_integrators_first_c
     for _ in range(3):
         geom, xi, gait = _random_case(rng)
         gait = Gait(0.7 * gait.K1, 0.7 * gait.K2, gait.epsilon, gait.omega)
-        a = maps.analyze_gait(geom, xi, gait, 1)
-        b = maps.analyze_gait(geom, xi, gait, 1, route="compiled")
+        a = maps.gait_maps(geom, xi, gait, 1)
+        b = maps.gait_maps(geom, xi, gait, 1, route="compiled")
         assert a.status == b.status == "ok" and a.steps_per_cycle == b.steps_per_cycle
         for x, y in zip(a.root_maps + a.branch_maps, b.root_maps + b.branch_maps, strict=True):
             assert x.cls == y.cls

@@ -57,7 +57,7 @@ class AnalysisReport:
     exact_reason: str | None
     warnings: list[str] = field(default_factory=list)
     loop_min_margin: float | None = None  #: Case 2: the smallest margin on the roots' loop
-    exact_maps: Any = None  #: the closed-form one-cycle maps (:class:`trident_cli.maps.joint_maps.GaitAnalysis`), N = 2
+    exact_maps: Any = None  #: the closed-form one-cycle maps (:class:`trident_cli.maps.joint_maps.GaitMaps`), N = 2
     exact_maps_reason: str | None = None  #: why there are none (N != 2), or what their status means
 
     def maps_json(self) -> dict:
@@ -241,7 +241,7 @@ def exact_maps(geom: Geometry, start: np.ndarray, gait: Gait, case: int, thresho
     from trident_cli.maps import joint_maps as maps
 
     try:
-        res = maps.analyze_gait(geom, start, gait, case, threshold=threshold)
+        res = maps.gait_maps(geom, start, gait, case, threshold=threshold)
     except maps.MapsUnavailable as e:
         return None, str(e)
     if res.status != "ok":

@@ -421,7 +421,7 @@ def maps_periodic_orbit(
 
     xi0 = np.concatenate([np.asarray(phi1, dtype=float), np.zeros(6)])
     try:
-        a = maps.analyze_gait(geom, xi0, gait, CASE_ROOT, threshold=threshold)
+        a = maps.gait_maps(geom, xi0, gait, CASE_ROOT, threshold=threshold)
     except maps.MapsUnavailable:
         return None
     if a.status != "ok" or a.cycle_hinges.shape[0] == 0:

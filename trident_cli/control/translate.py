@@ -122,7 +122,7 @@ def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | 
     if geom.N == 2 and steps is None:
         from trident_cli.maps import joint_maps as maps
 
-        a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=0.0)
+        a = maps.gait_maps(geom, xi, gait, CASE_ROOT, threshold=0.0)
         if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
             return np.array(a.displacement_per_cycle, dtype=float)
     return (one_cycle(geom, xi, gait, CASE_ROOT, steps) - xi)[geom.n_shape :]
@@ -137,7 +137,7 @@ def _checked_displacement(
     if geom.N == 2 and steps is None:
         from trident_cli.maps import joint_maps as maps
 
-        a = maps.analyze_gait(geom, xi, gait, CASE_ROOT, threshold=threshold)
+        a = maps.gait_maps(geom, xi, gait, CASE_ROOT, threshold=threshold)
         if a.status == "singular" or not a.margin_min > threshold:
             return None
         if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):

@@ -1556,7 +1556,7 @@ P_TH0 = N_PAR - 1  # the start heading rides in the last parameter slot (see map
 
 @njit(cache=True, error_model="numpy")
 def case2_flat(par, out):
-    """Everything :func:`trident_cli.maps.joint_maps.analyze_gait` reports for Case 2, from ``par`` (N_PAR,) into
+    """Everything :func:`trident_cli.maps.joint_maps.gait_maps` reports for Case 2, from ``par`` (N_PAR,) into
     ``out`` (N_OUT,) (layout: the O_* offsets): the maps, their classes and fixed points, the pose step,
     the loop margin, the first-order roots and the nearest stable equilibrium, every exact orbit, and
     the least fold distance along the cycle of every fixed point's orbit (O_FDMIN, [branch, fixed point])."""

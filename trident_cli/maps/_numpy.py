@@ -603,7 +603,7 @@ def _fill(out, par, Ys, pose, abc) -> None:
 
 @_quiet
 def case2_flat(par) -> np.ndarray:
-    """Everything :func:`trident_cli.maps.joint_maps.analyze_gait` reports for Case 2 (the compiled ``case2_flat``'s output)."""
+    """Everything :func:`trident_cli.maps.joint_maps.gait_maps` reports for Case 2 (the compiled ``case2_flat``'s output)."""
     return point(np.asarray(par, dtype=float))[0]
 
 

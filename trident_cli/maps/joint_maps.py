@@ -65,7 +65,7 @@ routes to each other to ~1e-12).
 
 Public API (results are dataclasses with ``as_dict()``):
 
-* :func:`analyze_gait` (geom, xi0, gait, case=2, *, threshold=1e-3) -> :class:`GaitAnalysis`
+* :func:`gait_maps` (geom, xi0, gait, case=2, *, threshold=1e-3) -> :class:`GaitMaps`
 * :func:`branch_maps` (geom, xi0, gait, case=2, *, threshold=1e-3) -> list[:class:`MobiusMap`]
 * :func:`exact_cycles` (geom, xi0, gait, *, threshold=1e-3) -> list[:class:`ExactCycle`]
 * :func:`pose_step` (geom, phi1, gait, *, threshold=1e-3) -> (3, 3) body-frame SE(2) element
@@ -278,7 +278,7 @@ def _floats(a) -> list:
 
 
 @dataclass(eq=False, slots=True)
-class GaitAnalysis:
+class GaitMaps:
     """The complete exact analysis of one gait from one state (Case 2; see ``case`` for Case 1).
 
     Case 2: ``branch_maps`` are the hinges' Poincare maps; ``exact_cycles`` every periodic orbit (rows
@@ -472,7 +472,7 @@ def _mobius(M: np.ndarray, cls: int, fp: np.ndarray, mult: np.ndarray, lam: np.n
     return MobiusMap(M, name, fp[:m], mult[:m], float(rot), lam[:m])
 
 
-def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
+def _unpack_case2(out: np.ndarray) -> GaitMaps:
     k = _layout()
     M = out[k.O_M : k.O_M + 12].reshape(3, 2, 2)
     fp = out[k.O_FP : k.O_FP + 6].reshape(3, 2)
@@ -489,7 +489,7 @@ def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
     # the orbits' rows in the kernel's order (branch 1's fixed point slowest), with their fold minima
     nfp = [_NFP.get(m.cls, 0) for m in bm]
     cfold = np.array([[fmin[b, r] for b, r in enumerate(idx)] for idx in product(*map(range, nfp))]).reshape(-1, 3)
-    return GaitAnalysis(
+    return GaitMaps(
         2,
         "ok",
         f"{nc} exact periodic orbit(s)",
@@ -532,7 +532,7 @@ def _first_order_summary(out: np.ndarray) -> FirstOrderSummary:
 def branch_maps(geom: Geometry, xi0, gait: Gait, case: int = 2, *, threshold: float = 1e-3) -> list[MobiusMap]:
     """The one-cycle Mobius maps of the three branches' hinges (Case 2: their Poincare maps, which
     depend on phi_.1(0) and the gait only; Case 1: given the roots' start and theta0)."""
-    return analyze_gait(geom, xi0, gait, case, threshold=threshold).branch_maps
+    return gait_maps(geom, xi0, gait, case, threshold=threshold).branch_maps
 
 
 def pose_step(geom: Geometry, phi1, gait: Gait, *, threshold: float = 1e-3) -> np.ndarray:
@@ -550,10 +550,10 @@ def pose_step(geom: Geometry, phi1, gait: Gait, *, threshold: float = 1e-3) -> n
 
 def exact_cycles(geom: Geometry, xi0, gait: Gait, *, threshold: float = 1e-3) -> list[ExactCycle]:
     """Every exact periodic orbit of the Case-2 hinges (up to 2^3), from the maps' eigenvectors."""
-    return analyze_gait(geom, xi0, gait, 2, threshold=threshold).exact_cycles
+    return gait_maps(geom, xi0, gait, 2, threshold=threshold).exact_cycles
 
 
-def analyze_gait(
+def gait_maps(
     geom: Geometry,
     xi0,
     gait: Gait,
@@ -562,8 +562,8 @@ def analyze_gait(
     threshold: float = 1e-3,
     fold_margin: float | None = None,
     route: str = "numpy",
-) -> GaitAnalysis:
-    """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitAnalysis`).
+) -> GaitMaps:
+    """The complete exact analysis of ``gait`` from ``xi0`` (see :class:`GaitMaps`).
 
     Raises :class:`MapsUnavailable` for N != 2.  A Case-2 root loop whose singularity margin falls to
     ``threshold`` gives status "singular" (with the margin and when), and no maps.  ``fold_margin``
@@ -576,7 +576,7 @@ def analyze_gait(
     return replace(_analyze(geom, xi0, gait, case, threshold, route), fold_margin=margin)
 
 
-def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: float, route: str) -> GaitAnalysis:
+def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: float, route: str) -> GaitMaps:
     if case == 1:
         return _analyze_case1(geom, xi0, gait, route)
     if case != 2:
@@ -596,7 +596,7 @@ def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: 
             )
         else:
             msg = "invalid input (non-finite or non-positive dimensions, frequency or amplitude)"
-        return GaitAnalysis(
+        return GaitMaps(
             2,
             status,
             msg,
@@ -623,7 +623,7 @@ def _dop853() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _CACHE["dop"]
 
 
-def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "numpy") -> GaitAnalysis:
+def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "numpy") -> GaitMaps:
     """Case 1: the roots' maps (state-independent; they depend on theta0, which returns every cycle)
     and the hinges' maps given the roots' start; the exact first-cycle shape change."""
     if route not in ROUTES:
@@ -659,7 +659,7 @@ def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "nu
         )
     status = STATUS_NAMES[int(sc[0])]
     if status != "ok":
-        return GaitAnalysis(
+        return GaitMaps(
             1,
             status,
             f"{status} (see BatchAnalysis for the codes)",
@@ -676,7 +676,7 @@ def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "nu
             float("nan"),
         )
     maps = [_mobius(M[i], cls[i], fp[i], mult[i], lam[i], rot[i]) for i in range(6)]
-    return GaitAnalysis(
+    return GaitMaps(
         1,
         "ok",
         "Case 1: root maps (state-independent) and hinge maps given the roots' start; "
