@@ -27,10 +27,9 @@ from cli_helpers import (  # noqa: E402
     unwritable_out,
 )
 
-from trident_cli.analysis.stability import wrap
 from trident_cli.dynamics.simulate import simulate
 from trident_cli.model.gait import Gait
-from trident_cli.model.geometry import PAPER_GEOMETRY
+from trident_cli.model.geometry import PAPER_GEOMETRY, wrap
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"

@@ -14,7 +14,7 @@ from trident_cli.analysis import stability as sb
 from trident_cli.dynamics.simulate import simulate
 from trident_cli.model import lie
 from trident_cli.model.gait import Gait, Kappa
-from trident_cli.model.geometry import Geometry
+from trident_cli.model.geometry import Geometry, wrap
 
 GEOM = Geometry()
 PHI1 = np.array([np.pi / 2, 0.0, -np.pi / 2])
@@ -132,7 +132,7 @@ def test_newton_fixed_point_is_a_fixed_point_of_the_simulator(paper_orbit):
     assert paper_orbit.converged
     xi0 = np.concatenate([PHI1, paper_orbit.hinge, np.zeros(3)])
     r = simulate(GEOM, xi0, PAPER, 1, 2, cycle_tol=1e-13)
-    assert np.max(np.abs(sb.wrap(r.poincare[1, 3:6] - paper_orbit.hinge))) < 1e-9
+    assert np.max(np.abs(wrap(r.poincare[1, 3:6] - paper_orbit.hinge))) < 1e-9
     # CONVENTIONS.md: about 0.28 rad off the first-order phi_22* = 0 at eps = 0.2
     assert 0.25 < paper_orbit.hinge[1] < 0.31
 
@@ -143,12 +143,12 @@ def test_multipliers_real_and_match_the_contraction_of_a_simulated_sequence(pape
     assert np.max(np.abs(paper_orbit.monodromy - np.diag(np.diag(paper_orbit.monodromy)))) < 1e-12
     xi0 = np.concatenate([PHI1, paper_orbit.hinge + np.array([0.05, -0.04, 0.03]), np.zeros(3)])
     r = simulate(GEOM, xi0, PAPER, 160, 2)
-    d = np.linalg.norm(sb.wrap(r.poincare[:, 3:6] - paper_orbit.hinge), axis=1)
+    d = np.linalg.norm(wrap(r.poincare[:, 3:6] - paper_orbit.hinge), axis=1)
     rate = (d[150] / d[100]) ** (1 / 50)
     np.testing.assert_allclose(rate, np.max(np.abs(m)), atol=2e-4)
     # each branch contracts at its own multiplier (decoupled hinges)
     for i in range(3):
-        di = np.abs(sb.wrap(r.poincare[:, 3 + i] - paper_orbit.hinge[i]))
+        di = np.abs(wrap(r.poincare[:, 3 + i] - paper_orbit.hinge[i]))
         np.testing.assert_allclose((di[60] / di[40]) ** (1 / 20), abs(m[i]), atol=2e-4)
 
 
@@ -179,7 +179,7 @@ def test_first_order_and_exact_approach_each_other_as_eps_shrinks():
         st = sb.nearest_stable(sb.first_order_equilibria(GEOM, PHI1, gait, 2), np.zeros(3))
         orb = sb.exact_periodic_orbit(GEOM, PHI1, gait, st.hinge)
         assert orb.converged
-        diffs.append(np.max(np.abs(sb.wrap(orb.hinge - st.hinge))))
+        diffs.append(np.max(np.abs(wrap(orb.hinge - st.hinge))))
         mdiffs.append(np.max(np.abs(np.sort(np.abs(orb.multipliers)) - np.sort(np.abs(st.eigenvalues)))))
     slope = np.polyfit(np.log(epss), np.log(diffs), 1)[0]
     mslope = np.polyfit(np.log(epss), np.log(mdiffs), 1)[0]

@@ -1,5 +1,6 @@
 """The analysis behind ``trident analyze``: controllability, singularity margin, gait design, area-rule
-prediction, first-order equilibria and the exact periodic orbit, gathered into one named report.
+prediction, first-order equilibria, the exact periodic orbit (for two links per branch the closed-form maps'
+attracting orbit, beside every orbit and map they give) and the roots' loop margin, gathered into one named report.
 
 Pure numerics: a geometry, a state and a gait in (:func:`analyze_gait`), an :class:`AnalysisReport` out;
 :func:`trident_cli.app.runs.run_analyze` feeds it a scenario, the command line only formats it.
@@ -16,11 +17,11 @@ from trident_cli.analysis.stability import (
     MAX_N_EQUILIBRIA,
     Equilibrium,
     PeriodicOrbit,
+    exact_orbit,
     exact_unavailable_reason,
     first_order_equilibria,
     hinge_warnings,
     nearest_stable,
-    periodic_orbit,
 )
 from trident_cli.dynamics.simulate import loop_min_margin
 from trident_cli.model import lie
@@ -73,7 +74,10 @@ class AnalysisReport:
                 "exact_maps_reason": self.exact_maps_reason,
             }
         fd, fdm, fo = m.fold_distance, m.fold_distance_min, m.folded
-        num = lambda v: float(v) if np.isfinite(v) else None
+
+        def num(v):
+            return float(v) if np.isfinite(v) else None
+
         return {
             "exact_cycles": [c.as_dict() for c in m.exact_cycles],
             # per branch, the fold of its map's attractor: pi - |phi_i2*| at t = kT, the least along the cycle
@@ -162,77 +166,93 @@ def analyze_gait(
     start = xi0 if cycle_start is None else np.asarray(cycle_start, dtype=float)
     warnings = list(warnings or [])
     n = geom.n_shape
-    margin = singularity_margin(geom, xi0[:n])
-    thr = threshold
-    if case == CASE_ROOT and margin <= thr:
-        raise SingularPostureError(explain_singularity(geom, xi0[:n]).message)
-    note = (
-        f"regular: margin {margin:.3e} above the stop threshold {thr:.1e}"
-        if margin > thr
-        else explain_singularity(geom, xi0[:n]).message
-    )
-    larc1 = lie.larc(geom, xi0, CASE_BASE)
-    larc2 = lie.larc(geom, xi0, CASE_ROOT) if margin > SINGULAR_EPS else None
-    src = gait_source
+    margin, note = _posture_margin(geom, xi0, case, threshold)
     fo = start if first_order_at is None else np.asarray(first_order_at, dtype=float)
-    predicted = area_rule(geom, fo, gait, case)[n:]
     eqs = first_order_equilibria(geom, fo[:3], gait, case, float(fo[n + 2]))
-    orbit, reason, exact_d = None, exact_unavailable_reason(case), None
-    if case == CASE_BASE:
-        exact_d = np.zeros(3)  # int u dt = 0 over a cycle: the pose returns exactly
-    elif geom.N < 2:
-        reason = "no hinges (one link per branch)"
-    elif geom.N > MAX_N_EQUILIBRIA:
-        reason = (
-            f"first-order equilibria (the exact orbit's starting point) are searched for N <= {MAX_N_EQUILIBRIA} only"
-        )
-        warnings.append(reason)
-    else:
-        near = nearest_stable(eqs, start[3:n])
-        if near is None:
-            reason = "no stable first-order equilibrium to start Newton's method from"
-        else:
-            orbit = periodic_orbit(geom, start[:3], gait, near.hinge)
-            if not orbit.converged:
-                reason, orbit = orbit.message, None
-            else:
-                exact_d = orbit.displacement_per_cycle.copy()
-                c, s = np.cos(start[n + 2]), np.sin(start[n + 2])
-                exact_d[:2] = [c * exact_d[0] - s * exact_d[1], s * exact_d[0] + c * exact_d[1]]
+    maps_res, maps_reason = exact_maps(geom, start, gait, case, threshold)
+    orbit, reason, exact_d = _exact_cycle(geom, start, gait, case, eqs, maps_res, warnings)
     moving = np.linalg.norm(gait.kappa.pairs) > 0
     if case == CASE_ROOT and 2 <= geom.N <= MAX_N_EQUILIBRIA and moving and not any(e.stable for e in eqs):
         warnings.append("no stable first-order hinge equilibrium: the hinges are not expected to settle")
     warnings.extend(hinge_warnings(eqs, start[3:n]))
-    loop_margin, loop_t = (None, None)
-    if case == CASE_ROOT:
-        loop_margin, loop_t = loop_min_margin(geom, start, gait)
-        if loop_margin <= thr:
-            warnings.append(
-                f"the root-joint loop of this gait comes to a singular posture (margin {loop_margin:.1e} "
-                f"<= threshold {thr:g}) at t = {loop_t:.4g} into the first cycle: a run stops there"
-            )
-    maps_res, maps_reason = exact_maps(geom, start, gait, case, thr)
+    loop_margin = _loop_margin(geom, start, gait, case, threshold, warnings)
     return AnalysisReport(
-        name,
-        case,
-        xi0,
-        larc1,
-        larc2,
-        margin,
-        note,
-        gait,
-        src,
-        start,
-        predicted,
-        exact_d,
-        eqs,
-        orbit,
-        reason,
-        warnings,
-        loop_margin,
-        maps_res,
-        maps_reason,
+        name=name,
+        case=case,
+        xi0=xi0,
+        larc=lie.larc(geom, xi0, CASE_BASE),
+        larc_case2=lie.larc(geom, xi0, CASE_ROOT) if margin > SINGULAR_EPS else None,
+        singularity_margin=margin,
+        singularity_note=note,
+        gait=gait,
+        gait_source=gait_source,
+        cycle_start=start,
+        predicted_displacement=area_rule(geom, fo, gait, case)[n:],
+        exact_displacement=exact_d,
+        equilibria=eqs,
+        exact_cycle=orbit,
+        exact_reason=reason,
+        warnings=warnings,
+        loop_min_margin=loop_margin,
+        exact_maps=maps_res,
+        exact_maps_reason=maps_reason,
     )
+
+
+def _posture_margin(geom: Geometry, xi0: np.ndarray, case: int, threshold: float) -> tuple[float, str]:
+    """The singularity margin of the initial posture and a note on it; a Case-2 start at or below
+    ``threshold`` raises :class:`~trident_cli.model.kinematics.SingularPostureError` (no run could start)."""
+    phi = xi0[: geom.n_shape]
+    margin = singularity_margin(geom, phi)
+    if case == CASE_ROOT and margin <= threshold:
+        raise SingularPostureError(explain_singularity(geom, phi).message)
+    if margin > threshold:
+        return margin, f"regular: margin {margin:.3e} above the stop threshold {threshold:.1e}"
+    return margin, explain_singularity(geom, phi).message
+
+
+def _exact_cycle(
+    geom: Geometry,
+    start: np.ndarray,
+    gait: Gait,
+    case: int,
+    eqs: list[Equilibrium],
+    maps_res,
+    warnings: list[str],
+) -> tuple[PeriodicOrbit | None, str | None, np.ndarray | None]:
+    """The exact periodic orbit of the hinges (Case 2: the maps' attracting orbit for two links per branch,
+    Newton shooting for three; :func:`~trident_cli.analysis.stability.exact_orbit`), why there is none, and the
+    exact world displacement of the first cycle on it (Case 1: 0, the pose returns exactly)."""
+    if case == CASE_BASE:
+        return None, exact_unavailable_reason(case), np.zeros(3)  # int u dt = 0 over a cycle
+    found = exact_orbit(geom, start, gait, eqs, maps_result=maps_res)
+    if geom.N > MAX_N_EQUILIBRIA:
+        warnings.append(found.reason)
+    orbit = found.orbit
+    if orbit is None:
+        return None, found.reason, None
+    # the orbit's displacement is from pose 0: turn it by the start's heading
+    n = geom.n_shape
+    exact_d = orbit.displacement_per_cycle.copy()
+    c, s = np.cos(start[n + 2]), np.sin(start[n + 2])
+    exact_d[:2] = [c * exact_d[0] - s * exact_d[1], s * exact_d[0] + c * exact_d[1]]
+    return orbit, None, exact_d
+
+
+def _loop_margin(
+    geom: Geometry, start: np.ndarray, gait: Gait, case: int, threshold: float, warnings: list[str]
+) -> float | None:
+    """Case 2: the smallest singularity margin on the roots' loop of the first cycle (a warning when a run would
+    stop there); None in Case 1, whose roots do not return."""
+    if case != CASE_ROOT:
+        return None
+    loop_margin, loop_t = loop_min_margin(geom, start, gait)
+    if loop_margin <= threshold:
+        warnings.append(
+            f"the root-joint loop of this gait comes to a singular posture (margin {loop_margin:.1e} "
+            f"<= threshold {threshold:g}) at t = {loop_t:.4g} into the first cycle: a run stops there"
+        )
+    return loop_margin
 
 
 def exact_maps(geom: Geometry, start: np.ndarray, gait: Gait, case: int, threshold: float):

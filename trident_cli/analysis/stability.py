@@ -16,9 +16,9 @@ P: phi_.2[k] -> phi_.2[k+1] (section at the start of the cycle; the pose drifts,
 periodic in the shape only).  Its fixed point is found by Newton's method (shooting) from the
 stable first-order equilibrium, with the exact monodromy (the derivative of the discrete flow by
 complex-step forward differentiation); the Floquet multipliers are the eigenvalues of its hinge block.
-With two links per branch :func:`periodic_orbit` takes the orbit from the closed-form maps instead (every
-orbit is a combination of the branches' Mobius fixed points; nothing to integrate twice, nothing compiled),
-and Newton's method stays the route for N != 2 and the tests' oracle.
+With two links per branch :func:`exact_orbit` takes the orbit from the closed-form maps instead: their
+attracting orbit (every orbit is a combination of the branches' Mobius fixed points; nothing to integrate
+twice, nothing compiled, no guess), and Newton's method stays the route for N >= 3 and the tests' oracle.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trident_cli.dynamics.simulate import flow_derivatives  # noqa: F401 - re-exported (it lived here)
+from trident_cli.dynamics.simulate import flow_derivatives
 from trident_cli.model import autodiff as ad
 from trident_cli.model import lie
 from trident_cli.model.gait import Gait
-from trident_cli.model.geometry import Geometry, wrap  # noqa: F401 - wrap is re-exported (it lived here)
+from trident_cli.model.geometry import Geometry, wrap
 from trident_cli.model.kinematics import CASE_BASE, CASE_ROOT
 
 #: |rho - 1| at or below this is "marginal".
@@ -352,14 +352,14 @@ def exact_periodic_orbit(
 
     if geom.N < 2:
         return PeriodicOrbit(
-            False,
-            np.zeros(0),
-            np.zeros(0, complex),
-            np.zeros((0, 0)),
-            float("nan"),
-            0,
-            np.zeros(3),
-            "no hinges (one link per branch)",
+            converged=False,
+            hinge=np.zeros(0),
+            multipliers=np.zeros(0, complex),
+            monodromy=np.zeros((0, 0)),
+            residual=float("nan"),
+            iterations=0,
+            displacement_per_cycle=np.zeros(3),
+            message="no hinges (one link per branch)",
         )
     phi1 = np.asarray(phi1, dtype=float)
     h = np.asarray(hinge_guess, dtype=float).copy()
@@ -369,7 +369,8 @@ def exact_periodic_orbit(
     converged = False
     it = 0
     res = float("inf")
-    for it in range(1, max_iter + 1):
+    while it < max_iter:
+        it += 1
         P, J, _ = hinge_poincare_map(geom, phi1, h, gait, steps)
         F = P - h
         res = float(np.max(np.abs(F)))
@@ -394,29 +395,93 @@ def exact_periodic_orbit(
         if converged
         else f"Newton did not converge in {it} iterations (residual {res:.1e})"
     )
-    return PeriodicOrbit(converged, wrap(h), mult, J, res, it, x[geom.n_shape :], msg)
+    return PeriodicOrbit(
+        converged=converged,
+        hinge=wrap(h),
+        multipliers=mult,
+        monodromy=J,
+        residual=res,
+        iterations=it,
+        displacement_per_cycle=x[geom.n_shape :],
+        message=msg,
+    )
 
 
-def periodic_orbit(
-    geom: Geometry, phi1: np.ndarray, gait: Gait, hinge_guess: np.ndarray, *, threshold: float = 0.0
-) -> PeriodicOrbit:
-    """The exact periodic orbit of the hinges (Case 2) nearest ``hinge_guess``.
+@dataclass(frozen=True)
+class OrbitSearch:
+    """The exact periodic orbit of the Case-2 hinges as :func:`exact_orbit` found it, or why there is none."""
 
-    Two links per branch: from the closed-form maps (:func:`maps_periodic_orbit`: every orbit is a
-    combination of the branches' fixed points, no Newton steps, nothing compiled); otherwise, or where the
-    maps are not resolved, by Newton shooting (:func:`exact_periodic_orbit`, which the tests hold the maps
-    to, to 1e-9)."""
-    orbit = maps_periodic_orbit(geom, phi1, gait, hinge_guess, threshold=threshold) if geom.N == 2 else None
-    return orbit if orbit is not None else exact_periodic_orbit(geom, phi1, gait, hinge_guess)
+    orbit: PeriodicOrbit | None
+    reason: str | None  #: why ``orbit`` is None (None when there is one)
+    failed: bool = False  #: a Newton search ran from a stable first-order equilibrium and did not converge
+
+
+def exact_orbit(
+    geom: Geometry,
+    start: np.ndarray,
+    gait: Gait,
+    equilibria: list[Equilibrium],
+    *,
+    maps_result=None,
+    threshold: float = 0.0,
+) -> OrbitSearch:
+    """The exact periodic orbit of the Case-2 hinges for cycles that start at ``start`` (n_state,): one route
+    per robot.
+
+    Two links per branch: the closed-form maps' attracting orbit (:func:`attracting_orbit`; ``maps_result`` is
+    their :class:`~trident_cli.maps.joint_maps.GaitMaps` at ``start``, computed with ``threshold`` when not
+    given).  Three links: Newton shooting (:func:`exact_periodic_orbit`) from the stable first-order
+    equilibrium of ``equilibria`` nearest the start's hinges.  One link, or more than
+    :data:`MAX_N_EQUILIBRIA`: none."""
+    start = np.asarray(start, dtype=float)
+    if geom.N < 2:
+        return OrbitSearch(orbit=None, reason="no hinges (one link per branch)")
+    if geom.N == 2:
+        if maps_result is None:
+            from trident_cli.maps import joint_maps as maps
+
+            maps_result = maps.gait_maps(geom, start, gait, CASE_ROOT, threshold=threshold)
+        orbit = attracting_orbit(maps_result)
+        return OrbitSearch(orbit=orbit, reason=None if orbit is not None else _no_attractor_reason(maps_result))
+    if geom.N > MAX_N_EQUILIBRIA:
+        return OrbitSearch(
+            orbit=None,
+            reason=f"first-order equilibria (the exact orbit's starting point) are searched for N <= "
+            f"{MAX_N_EQUILIBRIA} only",
+        )
+    near = nearest_stable(equilibria, start[3 : geom.n_shape])
+    if near is None:
+        return OrbitSearch(orbit=None, reason="no stable first-order equilibrium to start Newton's method from")
+    orbit = exact_periodic_orbit(geom, start[:3], gait, near.hinge)
+    if not orbit.converged:
+        return OrbitSearch(orbit=None, reason=orbit.message, failed=True)
+    return OrbitSearch(orbit=orbit, reason=None)
+
+
+def _no_attractor_reason(a) -> str:
+    """Why the closed-form maps ``a`` give no attracting orbit: no maps (their status), or a branch whose hinge
+    map attracts nothing (parabolic, elliptic or the identity)."""
+    if a.status != "ok":
+        return a.message
+    which = [f"branch {b + 1}'s is {m.cls}" for b, m in enumerate(a.branch_maps) if m.cls != "hyperbolic"]
+    return "no attracting exact orbit: of the hinges' one-cycle maps, " + ", ".join(which)
+
+
+def attracting_orbit(a) -> PeriodicOrbit | None:
+    """The attracting orbit of the closed-form maps ``a`` (a :class:`~trident_cli.maps.joint_maps.GaitMaps`,
+    Case 2: every branch's map hyperbolic, the combination of their attractors, row 0 of ``cycle_hinges``) as a
+    :class:`PeriodicOrbit`, or None when there is none."""
+    if a.status != "ok" or not a.attracting:
+        return None
+    return _maps_orbit(a, 0)
 
 
 def maps_periodic_orbit(
     geom: Geometry, phi1: np.ndarray, gait: Gait, hinge_guess: np.ndarray, *, threshold: float = 0.0
 ) -> PeriodicOrbit | None:
     """The exact orbit of the closed-form maps (:mod:`trident_cli.maps.joint_maps`) nearest ``hinge_guess`` (on the
-    torus; Newton from the guess converges to it), as a :class:`PeriodicOrbit`: the multipliers are the
-    maps' derivatives at their fixed points (real: the hinges decouple), the monodromy their diagonal, the
-    residual |P(h) - h| of the maps themselves, ``iterations`` 0.  None when there are no maps or no orbit."""
+    torus; Newton from the guess converges to it), as a :class:`PeriodicOrbit` (see :func:`_maps_orbit`): the
+    tests hold it to Newton's.  None when there are no maps or no orbit."""
     from trident_cli.maps import joint_maps as maps
 
     xi0 = np.concatenate([np.asarray(phi1, dtype=float), np.zeros(6)])
@@ -428,19 +493,27 @@ def maps_periodic_orbit(
         return None
     guess = np.asarray(hinge_guess, dtype=float)
     i = int(np.argmin([np.linalg.norm(wrap(h - guess)) for h in a.cycle_hinges]))
+    return _maps_orbit(a, i)
+
+
+def _maps_orbit(a, i: int) -> PeriodicOrbit:
+    """Orbit ``i`` of the closed-form maps ``a`` as a :class:`PeriodicOrbit`: the multipliers are the maps'
+    derivatives at their fixed points (real: the hinges decouple), the monodromy their diagonal, the residual
+    |P(h) - h| of the maps themselves, ``iterations`` 0."""
     h, mu = a.cycle_hinges[i].copy(), a.cycle_multipliers[i].copy()
     after = np.array([m.apply(h[b])[()] for b, m in enumerate(a.branch_maps)])
     res = float(np.max(np.abs(wrap(after - h))))
-    # xi0's pose is 0: the displacement is the body-frame SE(2) step, as Newton's end state from pose 0
+    # from pose 0, as Newton's end state: the body-frame SE(2) step (the world step turns with the start's heading)
+    body = np.array([a.pose_step[0, 2], a.pose_step[1, 2], a.displacement_per_cycle[2]], dtype=float)
     return PeriodicOrbit(
-        True,
-        wrap(h),
-        mu.astype(complex),
-        np.diag(mu),
-        res,
-        0,
-        np.array(a.displacement_per_cycle, dtype=float),
-        f"from the closed-form maps (orbit {i + 1} of {a.cycle_hinges.shape[0]}), residual {res:.1e}",
+        converged=True,
+        hinge=wrap(h),
+        multipliers=mu.astype(complex),
+        monodromy=np.diag(mu),
+        residual=res,
+        iterations=0,
+        displacement_per_cycle=body,
+        message=f"from the closed-form maps (orbit {i + 1} of {a.cycle_hinges.shape[0]}), residual {res:.1e}",
     )
 
 

@@ -25,10 +25,10 @@ import numpy as np
 from trident_cli.analysis.stability import (
     Equilibrium,
     PeriodicOrbit,
+    exact_orbit,
     first_order_equilibria,
     hinge_warnings,
     nearest_stable,
-    periodic_orbit,
 )
 from trident_cli.app.text import fmt_vec
 from trident_cli.core import compile_notice, errors
@@ -768,14 +768,13 @@ def _translate_open_loop(sc, ncyc: int, progress, cancel, samples_per_cycle: int
 
 
 def _exact_orbit(geom, xi: np.ndarray, g: Gait, eqs: list[Equilibrium], warnings: list[str]) -> PeriodicOrbit | None:
-    near = nearest_stable(eqs, xi[3 : geom.n_shape]) if geom.N >= 2 else None
-    if near is None:
-        return None
-    orbit = periodic_orbit(geom, xi[:3], g, near.hinge)
-    if not orbit.converged:
-        warnings.append("the exact hinge periodic orbit was not found: " + orbit.message)
-        return None
-    return orbit
+    """The exact hinge periodic orbit of an open-loop gait (:func:`~trident_cli.analysis.stability.exact_orbit`: the
+    maps' attracting orbit for two links per branch, Newton shooting for three); a Newton search that does not
+    converge is said in ``warnings``."""
+    found = exact_orbit(geom, xi, g, eqs)
+    if found.failed:
+        warnings.append("the exact hinge periodic orbit was not found: " + found.reason)
+    return found.orbit
 
 
 # ---------------------------------------------------------------------------------------------------
