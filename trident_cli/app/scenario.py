@@ -140,6 +140,14 @@ def parse_angle(text: str) -> float:
             f"angle expression of {len(text)} characters is too long (at most {MAX_ANGLE_CHARS}): "
             'write the number, or a short expression such as "-2*pi/3"'
         )
+    tokens = _angle_tokens(text, shown)
+    if not tokens:
+        raise ValueError("empty angle expression")
+    return _AngleParser(tokens, shown).parse()
+
+
+def _angle_tokens(text: str, shown: str) -> list[tuple[str, str]]:
+    """The tokens of an angle expression: ("num", digits or "pi") and ("op", one of + - * / ( ))."""
     tokens: list[tuple[str, str]] = []
     for m in _TOKEN.finditer(text.strip()):
         num, pi, op = m.groups()
@@ -153,75 +161,80 @@ def parse_angle(text: str) -> float:
             raise ValueError(
                 f"unexpected {op!r} in angle expression {shown} (use numbers, pi, + - * / and parentheses)"
             )
-    pos = 0
-    depth = 0
+    return tokens
 
-    def peek() -> tuple[str, str] | None:
-        return tokens[pos] if pos < len(tokens) else None
 
-    def take() -> tuple[str, str]:
-        nonlocal pos
-        tok = peek()
+class _AngleParser:
+    """Recursive descent over the tokens: expr = term (+- term)*, term = factor (*/ factor)*,
+    factor = number | pi | -factor | +factor | (expr)."""
+
+    def __init__(self, tokens: list[tuple[str, str]], shown: str) -> None:
+        self.tokens, self.shown = tokens, shown
+        self.pos = 0
+        self.depth = 0
+
+    def parse(self) -> float:
+        value = self.expr()
+        if self.pos != len(self.tokens):
+            raise ValueError(f"unexpected {self.tokens[self.pos][1]!r} in angle expression {self.shown}")
+        return value
+
+    def peek(self) -> tuple[str, str] | None:
+        return self.tokens[self.pos] if self.pos < len(self.tokens) else None
+
+    def take(self) -> tuple[str, str]:
+        tok = self.peek()
         if tok is None:
-            raise ValueError(f"angle expression {shown} ends too early")
-        pos += 1
+            raise ValueError(f"angle expression {self.shown} ends too early")
+        self.pos += 1
         return tok
 
-    def deeper() -> None:
+    def deeper(self) -> None:
         # the grammar recurses once per parenthesis or sign: bounding them bounds the stack
-        nonlocal depth
-        depth += 1
-        if depth > MAX_ANGLE_DEPTH:
+        self.depth += 1
+        if self.depth > MAX_ANGLE_DEPTH:
             raise ValueError(
-                f"angle expression {shown} is nested more than {MAX_ANGLE_DEPTH} levels deep "
+                f"angle expression {self.shown} is nested more than {MAX_ANGLE_DEPTH} levels deep "
                 "(parentheses or signs): simplify it"
             )
 
-    def expr() -> float:
-        v = term()
-        while (t := peek()) is not None and t[1] in "+-" and t[0] == "op":
-            take()
-            v = v + term() if t[1] == "+" else v - term()
+    def expr(self) -> float:
+        v = self.term()
+        while (t := self.peek()) is not None and t[1] in "+-" and t[0] == "op":
+            self.take()
+            v = v + self.term() if t[1] == "+" else v - self.term()
         return v
 
-    def term() -> float:
-        v = factor()
-        while (t := peek()) is not None and t[1] in "*/" and t[0] == "op":
-            take()
+    def term(self) -> float:
+        v = self.factor()
+        while (t := self.peek()) is not None and t[1] in "*/" and t[0] == "op":
+            self.take()
             if t[1] == "*":
-                v = v * factor()
+                v = v * self.factor()
             else:
-                den = factor()
+                den = self.factor()
                 if den == 0:
-                    raise ValueError(f"division by zero in angle expression {shown}")
+                    raise ValueError(f"division by zero in angle expression {self.shown}")
                 v = v / den
         return v
 
-    def factor() -> float:
-        nonlocal depth
-        kind, val = take()
+    def factor(self) -> float:
+        kind, val = self.take()
         if kind == "num":
             return math.pi if val == "pi" else float(val)
         if val in "-+(":
-            deeper()
+            self.deeper()
             if val == "-":
-                v = -factor()
+                v = -self.factor()
             elif val == "+":
-                v = factor()
+                v = self.factor()
             else:
-                v = expr()
-                if take() != ("op", ")"):
-                    raise ValueError(f"missing ')' in angle expression {shown}")
-            depth -= 1
+                v = self.expr()
+                if self.take() != ("op", ")"):
+                    raise ValueError(f"missing ')' in angle expression {self.shown}")
+            self.depth -= 1
             return v
-        raise ValueError(f"unexpected {val!r} in angle expression {shown}")
-
-    if not tokens:
-        raise ValueError("empty angle expression")
-    value = expr()
-    if pos != len(tokens):
-        raise ValueError(f"unexpected {tokens[pos][1]!r} in angle expression {shown}")
-    return value
+        raise ValueError(f"unexpected {val!r} in angle expression {self.shown}")
 
 
 def _angle(v: Any) -> Any:
@@ -346,7 +359,12 @@ class Robot(_Strict):
         1e-3,
         gt=0,
         json_schema_extra={"exclusiveMaximum": MAX_MARGIN},
-        description="stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a run pass through a singular posture) and < sqrt(3/2), the most any posture's margin can be (the block's first two columns hold three unit normals), so that some posture is not singular",
+        description=(
+            "stop a Case-2 run when the smallest singular value of the proximal-wheel block (rows [n_k, n_k . J W_k]: "
+            "the third column is a length, so the threshold scales with the robot) falls to this; > 0 (0 would let a "
+            "run pass through a singular posture) and < sqrt(3/2), the most any posture's margin can be (the block's "
+            "first two columns hold three unit normals), so that some posture is not singular"
+        ),
     )
 
     @field_validator("body_radius", "link_length", "wheel_offset")
@@ -404,7 +422,9 @@ class Initial(_Strict):
 
     shape: list[Angle] = Field(
         default_factory=lambda: [math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0, 0.0],
-        description=f"joint angles phi_11 phi_21 phi_31, phi_12 phi_22 phi_32, ... (3N entries, rad, |angle| <= {MAX_ANGLE:g})",
+        description=(
+            f"joint angles phi_11 phi_21 phi_31, phi_12 phi_22 phi_32, ... (3N entries, rad, |angle| <= {MAX_ANGLE:g})"
+        ),
     )
     pose: list[Coordinate] = Field(
         default_factory=lambda: [0.0, 0.0, 0.0],
@@ -462,7 +482,10 @@ class GaitTable(_Strict):
     )
     centered: bool = Field(
         False,
-        description="Case 2: centre the root-joint loop on the initial posture by a lead-in that moves the roots to the loop's start",
+        description=(
+            "Case 2: centre the root-joint loop on the initial posture by a lead-in that moves the roots to the "
+            "loop's start"
+        ),
     )
 
     @model_validator(mode="after")
@@ -517,7 +540,9 @@ class TranslateTable(_Strict):
         0.05,
         gt=0,
         le=MAX_REQUEST_BOUND,
-        description="goal: the largest displacement asked of one cycle (length), so that small-amplitude design stays valid",
+        description=(
+            "goal: the largest displacement asked of one cycle (length), so that small-amplitude design stays valid"
+        ),
     )
     max_turn: float = Field(
         0.05, gt=0, le=MAX_REQUEST_BOUND, description="goal with a heading: the largest turn asked of one cycle (rad)"
@@ -555,7 +580,10 @@ class ReshapeTable(_Strict):
     target_shape: list[Angle] = Field(default_factory=lambda: [0.0] * 6, description="phi_ref, 3N joint angles (rad)")
     hinge_vicinity: Angle = Field(
         -2.7,
-        description="phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad); not +-pi, where a folded hinge cannot move",
+        description=(
+            "phi_.2^# of eq. (30): the hinge value near the stable equilibrium (rad); not +-pi, where a folded hinge "
+            "cannot move"
+        ),
     )
     method: Literal["paper", "exact"] = Field(
         "paper", description='"paper": Procedure 2; "exact": closed-loop shooting on the exact per-cycle map'
@@ -565,7 +593,11 @@ class ReshapeTable(_Strict):
         None,
         ge=1,
         le=1_000_000,
-        description='"paper": cycles of the M1 approach (phase A); the rest of gait.cycles is the M2 transfer. Default gait.cycles // 6: a short approach leaves the transfer enough cycles near phi_.2^# for its O(eps^3) drift to reach phi_ref',
+        description=(
+            '"paper": cycles of the M1 approach (phase A); the rest of gait.cycles is the M2 transfer. Default '
+            "gait.cycles // 6: a short approach leaves the transfer enough cycles near phi_.2^# for its O(eps^3) "
+            "drift to reach phi_ref"
+        ),
     )
 
 
