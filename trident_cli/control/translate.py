@@ -95,7 +95,7 @@ def start_of_cycles(
     (:func:`trident_cli.dynamics.closed_form.simulate_span`, nothing to compile); otherwise, or where those are not
     resolved, from adaptive DOP853 (:func:`trident_cli.dynamics.simulate.simulate_input`)."""
     if not centered:
-        return CycleStart(np.asarray(xi, dtype=float), None)
+        return CycleStart(xi=np.asarray(xi, dtype=float), lead_in=None)
     g, duration = lead_in(gait)
     if geom.N == 2:
         from trident_cli.dynamics import closed_form
@@ -103,13 +103,13 @@ def start_of_cycles(
 
         try:
             res = closed_form.simulate_span(geom, xi, g, duration, threshold=threshold, t0=t0)
-            return CycleStart(res.xi_end, res)
+            return CycleStart(xi=res.xi_end, lead_in=res)
         except maps.MapsUnavailable:
             pass
     res = simulate_input(
         geom, xi, lambda t: g.input(t - t0), (t0, t0 + duration), CASE_ROOT, threshold=threshold, rtol=1e-12, atol=1e-13
     )
-    return CycleStart(res.xi_end, res)
+    return CycleStart(xi=res.xi_end, lead_in=res)
 
 
 def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | None = None) -> np.ndarray:
@@ -187,54 +187,15 @@ def design(
     r = np.asarray(request_world, dtype=float)
     req[: r.size] = r
     k0 = first_order_kappa(geom, xi, req, epsilon)
-    kap = k0
-    gait = Gait.from_kappa(kap, epsilon, omega)
+    gait = Gait.from_kappa(k0, epsilon, omega)
     start = start_of_cycles(geom, xi, gait, centered, threshold)
-    it, converged = 0, not exact
     warnings: list[str] = []
     # two links per branch: the closed-form SE(2) step needs no step count
     steps = None if geom.N == 2 else choose_steps(geom, start.xi, gait, CASE_ROOT)
-    M = eq24_matrix(geom, start.xi[:3], epsilon)
+    fit = _Correction(kappa=k0, gait=gait, start=start, iterations=0, converged=not exact)
     if exact:
-        best = None  # (error, kappa): the iteration keeps its best iterate and never runs away
-        for it in range(1, max_iter + 1):
-            # an iterate whose root loop reaches a singular posture, or too large a loop, ends the correction
-            loop = epsilon * np.sqrt(np.linalg.norm(kap.pairs))
-            if not loop <= MAX_LOOP:
-                break
-            d = _checked_displacement(geom, start.xi, gait, threshold, steps)
-            if d is None:
-                break
-            err = req - d
-            e = float(np.max(np.abs(err))) if np.all(np.isfinite(err)) else np.inf
-            if best is not None and not e < 2.0 * best[0]:
-                break  # diverging
-            if best is None or e < best[0]:
-                best = (e, kap)
-            if e < tol:
-                converged = True
-                break
-            dk = np.linalg.solve(M, _body_request(err, float(start.xi[n + 2])))
-            kap = Kappa.from_pairs(kap.pairs + dk)
-            gait = Gait.from_kappa(kap, epsilon, omega)
-            if centered:
-                # the lead-in depends on K1, so the cycles' start (and eq. (24) there) moves with kappa
-                start = start_of_cycles(geom, xi, gait, centered, threshold)
-                M = eq24_matrix(geom, start.xi[:3], epsilon)
-        if best is None:
-            warnings.append(
-                "the first-order design already reaches a singular posture or needs too large a loop: "
-                "the request is too large for one cycle (ask less per cycle, or a larger epsilon)"
-            )
-        elif not converged:
-            warnings.append(
-                f"the exact correction stopped at a displacement error of {best[0]:.2e} (a singular "
-                "posture, too large a loop or divergence ahead); the best iterate is used"
-            )
-        if best is not None and best[1] is not kap:
-            kap = best[1]
-            gait = Gait.from_kappa(kap, epsilon, omega)
-            start = start_of_cycles(geom, xi, gait, centered, threshold)
+        fit = _correct_kappa(geom, xi, req, fit, epsilon, omega, centered, threshold, tol, max_iter, steps, warnings)
+    kap, gait, start, it, converged = fit.kappa, fit.gait, fit.start, fit.iterations, fit.converged
     # first order at the loop's centre: the cycle start, or for a centred gait the initial posture (the lead-in
     # centres the loop there, and the heading oscillates about the initial one)
     centre = xi if centered else start.xi
@@ -242,8 +203,94 @@ def design(
     exact_d = exact_displacement(geom, start.xi, gait, steps)
     eqs = first_order_equilibria(geom, centre[:3], gait, CASE_ROOT) if with_equilibria else []
     return TranslateDesign(
-        req, k0, kap, gait, centered, predicted, exact_d, eqs, it, converged, start.xi, warnings, start.lead_in
+        request=req,
+        kappa_first_order=k0,
+        kappa=kap,
+        gait=gait,
+        centered=centered,
+        predicted=predicted,
+        exact=exact_d,
+        equilibria=eqs,
+        iterations=it,
+        converged=converged,
+        cycle_start=start.xi,
+        warnings=warnings,
+        lead_in=start.lead_in,
     )
+
+
+@dataclass
+class _Correction:
+    """Where the exact correction of kappa stands: the gait, its cycles' start, iterations, converged."""
+
+    kappa: Kappa
+    gait: Gait
+    start: CycleStart
+    iterations: int
+    converged: bool
+
+
+def _correct_kappa(
+    geom: Geometry,
+    xi: np.ndarray,
+    req: np.ndarray,
+    fit: _Correction,
+    epsilon: float,
+    omega: float,
+    centered: bool,
+    threshold: float,
+    tol: float,
+    max_iter: int,
+    steps: int | None,
+    warnings: list[str],
+) -> _Correction:
+    """The exact correction of Procedure 1's kappa: quasi-Newton on the exact one-cycle displacement with the
+    first-order matrix of eq. (24) as Jacobian, from ``fit`` (the first-order design).  It keeps its best iterate
+    and never runs away: an iterate whose root loop reaches a singular posture, or too large a loop, or a
+    diverging step, ends it (said in ``warnings``)."""
+    n = geom.n_shape
+    kap, gait, start, it, converged = fit.kappa, fit.gait, fit.start, 0, False
+    M = eq24_matrix(geom, start.xi[:3], epsilon)
+    best = None  # (error, kappa)
+    while it < max_iter:
+        it += 1
+        loop = epsilon * np.sqrt(np.linalg.norm(kap.pairs))
+        if not loop <= MAX_LOOP:
+            break
+        d = _checked_displacement(geom, start.xi, gait, threshold, steps)
+        if d is None:
+            break
+        err = req - d
+        e = float(np.max(np.abs(err))) if np.all(np.isfinite(err)) else np.inf
+        if best is not None and not e < 2.0 * best[0]:
+            break  # diverging
+        if best is None or e < best[0]:
+            best = (e, kap)
+        if e < tol:
+            converged = True
+            break
+        dk = np.linalg.solve(M, _body_request(err, float(start.xi[n + 2])))
+        kap = Kappa.from_pairs(kap.pairs + dk)
+        gait = Gait.from_kappa(kap, epsilon, omega)
+        if centered:
+            # the lead-in depends on K1, so the cycles' start (and eq. (24) there) moves with kappa
+            start = start_of_cycles(geom, xi, gait, centered, threshold)
+            M = eq24_matrix(geom, start.xi[:3], epsilon)
+    if best is None:
+        warnings.append(
+            "the first-order design already reaches a singular posture or needs too large a loop: "
+            "the request is too large for one cycle (ask less per cycle, or a larger epsilon)"
+        )
+    elif not converged:
+        warnings.append(
+            f"the exact correction stopped at a displacement error of {best[0]:.2e} (a singular "
+            "posture, too large a loop or divergence ahead); the best iterate is used"
+        )
+    if best is not None and best[1] is not kap:
+        kap = best[1]
+        gait = Gait.from_kappa(kap, epsilon, omega)
+        start = start_of_cycles(geom, xi, gait, centered, threshold)
+    return _Correction(kappa=kap, gait=gait, start=start, iterations=it, converged=converged)
 
 
 @dataclass
@@ -294,65 +341,83 @@ def run_goal(
     goal = np.asarray(goal, dtype=float)
     n = geom.n_shape
     xi = np.asarray(xi0, dtype=float).copy()
-    parts: list[SimulationResult] = []
-    designs: list[TranslateDesign] = []
-    errs, herrs = [], []
-    reached, interrupted, stopped = False, False, False
+    trace = _GoalTrace()
+    ending = "out of cycles"
     steps = 0
-    rows = cycles_done = 0  # rows and cycles of the merged result so far (for on_chunk)
     for k in range(max_cycles + 1):
         dist, herr = goal_errors(goal, xi, n)
-        errs.append(dist)
-        herrs.append(herr)
+        trace.errs.append(dist)
+        trace.herrs.append(herr)
         if dist <= tolerance and abs(herr) <= heading_tolerance:
-            reached = True
+            ending = "reached"
             break
         if k == max_cycles:
             break
         if cancel is not None and cancel():
-            interrupted = True
+            ending = "interrupted"
             break
-        d = design(
-            geom,
-            xi,
-            goal_request(goal, xi, n, max_step, max_turn),
-            epsilon,
-            omega,
-            threshold=threshold,
-            with_equilibria=(k == 0),
-        )
-        feed = None if on_chunk is None else _GoalFeed(on_chunk, rows, cycles_done, bool(parts))
-        part, steps = _goal_cycle(
-            geom, xi, d.gait, steps, samples_per_cycle, threshold, parts[-1].t_end if parts else 0.0, feed
-        )
+        request = goal_request(goal, xi, n, max_step, max_turn)
+        d = design(geom, xi, request, epsilon, omega, threshold=threshold, with_equilibria=(k == 0))
+        feed = None if on_chunk is None else _GoalFeed(on_chunk, trace.rows, trace.cycles_done, bool(trace.parts))
+        t0 = trace.parts[-1].t_end if trace.parts else 0.0
+        part, steps = _goal_cycle(geom, xi, d.gait, steps, samples_per_cycle, threshold, t0, feed)
         if feed is not None:
             feed.end(part)
-        rows += len(part.t) - (1 if parts else 0)
-        cycles_done += part.cycles
-        parts.append(part)
-        designs.append(d)
+        trace.add(part, d)
         if part.status != errors.OK:
-            stopped = True
+            ending = "stopped"
             break
         xi = part.xi_end
         if progress is not None:
             progress(k + 1, max_cycles)
-    merged = (
-        concatenate(parts)
-        if parts
-        else simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0, CASE_ROOT)
-    )
-    if interrupted:
-        merged.status, merged.message = errors.INTERRUPTED, f"interrupted after {merged.cycles} cycles"
-    elif not stopped:
-        merged.status = errors.OK
-        merged.message = (
-            f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})"
-            if reached
-            else f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})"
+    return trace.run(geom, xi, epsilon, omega, max_cycles, ending)
+
+
+@dataclass
+class _GoalTrace:
+    """What the goal mode has run so far: each cycle's simulation and design, and the errors at every Poincare
+    sample."""
+
+    parts: list[SimulationResult] = field(default_factory=list)
+    designs: list[TranslateDesign] = field(default_factory=list)
+    errs: list[float] = field(default_factory=list)
+    herrs: list[float] = field(default_factory=list)
+    rows: int = 0  #: rows of the merged result so far (for on_chunk)
+    cycles_done: int = 0  #: cycles of the merged result so far
+
+    def add(self, part: SimulationResult, d: TranslateDesign) -> None:
+        """One cycle run: its rows (a later cycle's row 0 repeats the previous end) join the merged result."""
+        self.rows += len(part.t) - (1 if self.parts else 0)
+        self.cycles_done += part.cycles
+        self.parts.append(part)
+        self.designs.append(d)
+
+    def run(self, geom: Geometry, xi: np.ndarray, epsilon: float, omega: float, max_cycles: int, ending: str):
+        """The :class:`GoalRun`: the cycles merged, with the status and message of how the loop ended
+        ("reached", "interrupted", "stopped" by a cycle's own status, or "out of cycles")."""
+        merged = (
+            concatenate(self.parts)
+            if self.parts
+            else simulate(geom, xi, Gait(np.zeros(3), np.zeros(3), epsilon, omega), 0, CASE_ROOT)
         )
-    schedule = [d.gait for d in designs[: merged.cycles]]
-    return GoalRun(merged, schedule, designs, reached, np.array(errs), np.array(herrs))
+        errs = self.errs
+        if ending == "interrupted":
+            merged.status, merged.message = errors.INTERRUPTED, f"interrupted after {merged.cycles} cycles"
+        elif ending != "stopped":
+            merged.status = errors.OK
+            merged.message = (
+                f"goal reached in {merged.cycles} cycles (error {errs[-1]:.2e})"
+                if ending == "reached"
+                else f"goal not reached within {max_cycles} cycles (error {errs[-1]:.2e})"
+            )
+        return GoalRun(
+            result=merged,
+            schedule=[d.gait for d in self.designs[: merged.cycles]],
+            designs=self.designs,
+            reached=ending == "reached",
+            errors=np.array(errs),
+            heading_errors=np.array(self.herrs),
+        )
 
 
 class _GoalFeed:
