@@ -12,8 +12,8 @@ Procedure 2 (Sec. V), as implemented here (``method = "paper"``):
   path from phi_.2^# to phi_.2^ref, D_k of eq. (33), and phi_.1^M = phi_.1^ref - D_k (a fixed point:
   the hinge matrix of (34) depends on the roots too).
 * Phase A, the M1 approach (Step 3): ``k_A`` cycles (default a sixth of them, see
-  :func:`approach_cycles`) move phi_.1 from phi_.1[0] to phi_.1^M in equal steps, with kappa from eq. (28) solved every cycle on the exact per-cycle map, while the hinges
-  settle towards phi_.2^# (eq. (30), (31)).
+  :func:`approach_cycles`) move phi_.1 from phi_.1[0] to phi_.1^M in equal steps, with kappa from eq. (28)
+  solved every cycle on the exact per-cycle map, while the hinges settle towards phi_.2^# (eq. (30), (31)).
 * Phase B, the M2 transfer (Step 4): ``k_B`` cycles in which kappa[l] moves the hinges by the
   remaining distance to phi_.2^ref over the remaining cycles (eq. (34) in closed loop: equal steps
   when on track), solved on the exact per-cycle map.
@@ -160,7 +160,8 @@ class _Solver:
         err = want - (nxt[sl] - xi[sl])
         res = float(np.max(np.abs(err)))
         it = 0
-        for it in range(1, max_iter + 1):
+        while it < max_iter:
+            it += 1
             if res < tol:
                 break
             if not (np.all(np.isfinite(J)) and np.all(np.isfinite(err))):
@@ -193,7 +194,7 @@ class _Solver:
                 # an old Jacobian converges slowly (a chord method): take it again at the new kappa (Newton)
                 _, _, J = self._evaluate(xi, kap, sl, True)
                 stale = False
-        d = CycleDesign(g, Kappa.from_pairs(kap), nxt, it, res, J)
+        d = CycleDesign(gait=g, kappa=Kappa.from_pairs(kap), xi_next=nxt, iterations=it, residual=res, jacobian=J)
         if res >= tol and guess is not None:
             # the previous cycle's kappa can lead Newton astray where the wanted change turns (phase A's
             # waypoint): start again from the first-order guess, and keep the better of the two
@@ -386,7 +387,13 @@ def procedure2(
         "plan_stop": sol.reason,
         "plan_iterations": sol.iterations,
     }
-    return Procedure2Result(schedule, {"M1 approach": 0, "M2 transfer": k_a}, dist, warnings, plan)
+    return Procedure2Result(
+        schedule=schedule,
+        phases={"M1 approach": 0, "M2 transfer": k_a},
+        distances=dist,
+        warnings=warnings,
+        plan=plan,
+    )
 
 
 def _first_plan(
@@ -471,7 +478,15 @@ def _solve_switch(
         else:
             mu, nu = mu * nu, 2.0 * nu
         history.append(f)
-    return SwitchSolve(p, f, f_first, best, reason == "converged", reason, it)
+    return SwitchSolve(
+        p=p,
+        residual=f,
+        residual_first=f_first,
+        best=best,
+        converged=reason == "converged",
+        reason=reason,
+        iterations=it,
+    )
 
 
 def _stalled(history: list[float], mu: float, J: np.ndarray | None, r: np.ndarray) -> str:
@@ -568,7 +583,7 @@ def exact_reshape(
     p = rng.normal(scale=0.5, size=6 * block)
     reached = dist["ref"][-1] <= tolerance
     while not reached and len(schedule) < max_cycles:
-        check_cancel(cancel, ExactReshapeResult(schedule, dist, reached, warnings))
+        check_cancel(cancel, ExactReshapeResult(schedule=schedule, distances=dist, reached=reached, warnings=warnings))
         m = min(block, max_cycles - len(schedule))  # the last block may be shorter
         err = wrap(target - x[:n])
         scale = min(1.0, max_block_step * m / block / float(np.max(np.abs(err))))
@@ -591,7 +606,7 @@ def exact_reshape(
             progress(len(schedule), max_cycles)
         if (not ok and scale == 1.0) or p.size < 6 * block:
             p = rng.normal(scale=0.5, size=6 * block)
-    return ExactReshapeResult(schedule, dist, reached, warnings)
+    return ExactReshapeResult(schedule=schedule, distances=dist, reached=reached, warnings=warnings)
 
 
 def _shoot(geom, x0, goal, p0, eps, om, block, steps, max_gain, tol=1e-10, max_iter=30):
