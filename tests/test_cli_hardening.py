@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from cli_helpers import assert_clean, assert_failure, invoke, json_of, scenario_file
 
-from trident_cli.app import runs
+from trident_cli.app import json_out
 from trident_cli.dynamics.simulate import MAX_STEPS, simulate
 from trident_cli.model.gait import Gait
 from trident_cli.model.geometry import PAPER_GEOMETRY
@@ -152,13 +152,13 @@ def test_write_json_equals_json_dumps():
 
     obj = {
         "a": np.arange(3003.0).reshape(1001, 3),
-        "b": runs.schedule_json([Gait([1, 2, 3], [4, 5, 6], 0.1)] * 2),
+        "b": json_out.schedule_json([Gait([1, 2, 3], [4, 5, 6], 0.1)] * 2),
         "c": [1.5, float("nan")],
         "d": {"e": np.float64(2.0)},
     }
     buf = io.StringIO()
-    runs.write_json(obj, buf)
-    assert json.loads(buf.getvalue()) == json.loads(json.dumps(runs.jsonable(obj)))
+    json_out.write_json(obj, buf)
+    assert json.loads(buf.getvalue()) == json.loads(json.dumps(json_out.jsonable(obj)))
 
 
 def test_message_is_capped():

@@ -29,7 +29,7 @@ from env_helpers import HANG_GUARD, PatientViewer, wait_for
 from env_helpers import free_port as _free_port
 from env_helpers import headless_viewer_missing as _headless_viewer_missing
 
-from trident_cli.app import runs
+from trident_cli.app import load, reshape_run, translate_run
 from trident_cli.viz import record
 
 TRIDENT = str(Path(sys.executable).with_name("trident"))
@@ -183,9 +183,9 @@ def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path)
     from trident_cli.app.scenario import default_scenario_path
 
     path = n3 if scenario == "n3" else None if scenario is None else default_scenario_path(scenario)
-    sc = runs.load(path, mode)
+    sc = load.load(path, mode)
     live = record.LiveRecording(sc.name, tmp_path / "live.rrd")
-    run = (runs.run_translate if mode == "translate" else runs.run_reshape)(sc, cycles=cycles, live=live)
+    run = (translate_run.run_translate if mode == "translate" else reshape_run.run_reshape)(sc, cycles=cycles, live=live)
     assert live.known[0] > 1
     data = run.recording_data()
     assert live.finish(data) == tmp_path / "live.rrd"

@@ -36,7 +36,7 @@ from test_live import (  # noqa: F401
 )
 from test_sweep import SMALL, fake_evaluator, write
 
-from trident_cli.app import runs
+from trident_cli.app import load, translate_run
 from trident_cli.app.scenario import default_scenario_path
 from trident_cli.sweep import runner as sweep
 from trident_cli.viz import record
@@ -321,7 +321,7 @@ def test_a_viewer_closing_mid_sweep_does_not_stop_the_sweep(viewer, tmp_path):  
 
 
 def test_goal_mode_live_file_equals_the_written_file(tmp_path):
-    sc = runs.load(default_scenario_path("translate_goal.toml"), "translate")
+    sc = load.load(default_scenario_path("translate_goal.toml"), "translate")
     live = record.LiveRecording(sc.name, tmp_path / "live.rrd")
     rows: list[int] = []
     add = live.add
@@ -332,7 +332,7 @@ def test_goal_mode_live_file_equals_the_written_file(tmp_path):
         return add(first, t, *a, **kw)
 
     live.add = spy
-    run = runs.run_translate(sc, cycles=12, live=live)
+    run = translate_run.run_translate(sc, cycles=12, live=live)
     assert run.result.cycles == 12 and len(rows) >= 12 and rows == sorted(rows)
     data = run.recording_data()
     live.finish(data)

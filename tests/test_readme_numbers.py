@@ -28,7 +28,7 @@ from conftest import GEOMETRIES, PAPER_XI0, draw_state, loglog_slope
 from scipy.integrate import solve_ivp
 
 from trident_cli.analysis import stability as sb
-from trident_cli.app import runs
+from trident_cli.app import analyze_run, reshape_run, translate_run
 from trident_cli.app.scenario import load_scenario, parse_scenario
 from trident_cli.control import reshape
 from trident_cli.control import translate as tr
@@ -247,7 +247,7 @@ def test_paper_gait_predicted_and_exact_first_cycle():
     for v, p in zip(pred, ("-0.1005", "0.0000", "0.0000")):
         assert_printed(v, p)
     exact = S.simulate(PAPER_GEOMETRY, PAPER_XI0, PAPER, cycles=1, case=2).poincare[1, 6:] - PAPER_XI0[6:]
-    run = runs.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"), cycles=1)
+    run = translate_run.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"), cycles=1)
     assert run.status == "ok" and run.lead_in is None
     scen = run.result.poincare[1, 6:] - run.result.poincare[0, 6:]
     for d in (exact, scen):
@@ -347,8 +347,8 @@ def test_exact_orbits_of_the_literal_and_the_centred_default(start):
     """README, Translation: "its exact orbit (the default trident analyze: hinges [0.990, -0.056, -1.052],
     |multipliers| 0.906-0.917) lies much closer to the first-order [pi/3, 0, -pi/3] than the literal run's [1.027,
     0.282, -1.012]", by ``run_analyze`` of the two shipped Fig. 3 scenarios."""
-    cen = runs.run_analyze(_scenario_from("paper_fig3_translation.toml", start)).exact_cycle
-    lit = runs.run_analyze(_scenario_from("paper_fig3_literal.toml", start)).exact_cycle
+    cen = analyze_run.run_analyze(_scenario_from("paper_fig3_translation.toml", start)).exact_cycle
+    lit = analyze_run.run_analyze(_scenario_from("paper_fig3_literal.toml", start)).exact_cycle
     assert cen is not None and lit is not None and cen.converged and lit.converged
     for v, p in zip(cen.hinge, ("0.990", "-0.056", "-1.052")):
         assert_printed(v, p)
@@ -398,7 +398,7 @@ def test_goal_mode_reaches_to_1e_12_in_ceil_cycles(start):
     """README, Translation: "The goal mode ... reaches the goal to ~1e-12 in ceil(distance / max_step) cycles"
     (tests/test_translate.py asserts 1e-3 and a cycle range), on the shipped ``translate_goal.toml``."""
     sc = _scenario_from("translate_goal.toml", start)
-    run = runs.run_translate(sc)
+    run = translate_run.run_translate(sc)
     assert run.status == "ok" and run.reached
     goal = np.array(sc.translate.goal, dtype=float)
     end = run.result.poincare[-1, 6:]
@@ -421,8 +421,8 @@ def test_centring_drift_0_034_to_3e_5_and_turn_0_016_to_0():
     sideways per cycle", the centred default "moves -0.098 per cycle along -x with |dy| = 3e-5 and dtheta0 = 0 per
     cycle".  World frame: the literal run's first cycle (from theta0 = 0; later cycles turn with the heading), every
     cycle of the centred run (it does not turn, so each repeats the first)."""
-    lit = runs.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"), cycles=2)
-    cen = runs.run_translate(load_scenario(SCEN / "paper_fig3_translation.toml"), cycles=2)
+    lit = translate_run.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"), cycles=2)
+    cen = translate_run.run_translate(load_scenario(SCEN / "paper_fig3_translation.toml"), cycles=2)
     assert lit.lead_in is None and cen.lead_in is not None
     d_lit = np.diff(lit.result.poincare[:, 6:], axis=0)
     d_cen = np.diff(cen.result.poincare[:, 6:], axis=0)
@@ -439,7 +439,7 @@ def test_centred_lead_in_and_prediction():
     turns it by 0.163 rad before cycle 0 (in the JSON's lead_in.displacement ...)" and "For a centred gait the
     first-order prediction and equilibria are made at the loop's centre, the initial posture" (so the report's
     prediction is [-0.1005, 0, 0] and the stable equilibrium [pi/3, 0, -pi/3], rho = 0.9129)."""
-    cen = runs.run_translate(load_scenario(SCEN / "paper_fig3_translation.toml"), cycles=1)
+    cen = translate_run.run_translate(load_scenario(SCEN / "paper_fig3_translation.toml"), cycles=1)
     lead = cen.lead_in.xi_end[6:] - cen.lead_in.xi[0, 6:]
     for v, p in zip(lead, ("0.015", "-0.188", "0.163")):
         assert_printed(v, p)
@@ -457,7 +457,7 @@ def test_centred_lead_in_and_prediction():
 def test_literal_run_ends_at_the_wide_arc():
     """README, "Why the default Fig. 3 run is centred": the literal run "ends, after 60 cycles, at pose (-4.07, 4.29,
     -0.95): a wide arc"."""
-    run = runs.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"))
+    run = translate_run.run_translate(load_scenario(SCEN / "paper_fig3_literal.toml"))
     assert run.status == "ok" and run.result.cycles == 60
     for v, p in zip(run.result.poincare[-1, 6:], ("-4.07", "4.29", "-0.95")):
         assert_printed(v, p)
@@ -485,7 +485,7 @@ def test_exact_reshape_3e_10_in_16_cycles():
     error as the simulator measures it."""
     sc = load_scenario(SCEN / "reshape_exact.toml")
     np.testing.assert_array_equal(sc.xi0(), RESHAPE_XI0)
-    _assert_exact_reshape_3e_10(runs.run_reshape(sc))
+    _assert_exact_reshape_3e_10(reshape_run.run_reshape(sc))
 
 
 @numerics
@@ -494,7 +494,7 @@ def test_exact_reshape_3e_10_in_16_cycles_survives_ulps():
     sc = load_scenario(SCEN / "reshape_exact.toml").model_copy(deep=True)
     sc.initial.shape = [float(v) for v in RESHAPE_XI0_ULPS[:6]]
     assert 0 < np.max(np.abs(sc.xi0() - RESHAPE_XI0)) < 1e-13
-    _assert_exact_reshape_3e_10(runs.run_reshape(sc))
+    _assert_exact_reshape_3e_10(reshape_run.run_reshape(sc))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -511,12 +511,12 @@ def _p2_scenario(xi0: np.ndarray):
 @pytest.fixture(scope="module")
 def p2_default():
     np.testing.assert_array_equal(load_scenario(SCEN / "paper_fig6_8_reshape.toml").xi0(), RESHAPE_XI0)
-    return runs.run_reshape(_p2_scenario(RESHAPE_XI0))
+    return reshape_run.run_reshape(_p2_scenario(RESHAPE_XI0))
 
 
 @pytest.fixture(scope="module")
 def p2_default_ulps():
-    return runs.run_reshape(_p2_scenario(RESHAPE_XI0_ULPS))
+    return reshape_run.run_reshape(_p2_scenario(RESHAPE_XI0_ULPS))
 
 
 def _assert_p2_default(run) -> None:

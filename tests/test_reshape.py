@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trident_cli.app import runs
+from trident_cli.app import reshape_run
 from trident_cli.app.scenario import load_scenario
 from trident_cli.control import reshape
 from trident_cli.dynamics.simulate import simulate
@@ -410,7 +410,7 @@ def test_run_scenario_paper_matches_procedure2(paper_p2, monkeypatch):
         return reshape.Procedure2Result(p.schedule, p.phases, p.dist, list(p.warnings), p.plan)
 
     monkeypatch.setattr(reshape, "procedure2", fake)
-    run = runs.run_reshape(load_scenario(PAPER_RESHAPE))
+    run = reshape_run.run_reshape(load_scenario(PAPER_RESHAPE))
     assert calls == {"k_a": 20, "k_b": 100, "sharp": SHARP, "eps": EPS, "om": OMEGA}
     np.testing.assert_allclose(run.result.xi_end, p.res.xi_end, rtol=0, atol=1e-12)
     assert run.final_shape_error == pytest.approx(shape_error(p.res.xi_end, p.target), abs=1e-12)
@@ -439,7 +439,7 @@ def fig5_runs():
 
 
 def test_fig5_scenario_is_this_gait(fig5_runs):
-    run = runs.run_reshape(load_scenario(FIG5))
+    run = reshape_run.run_reshape(load_scenario(FIG5))
     assert run.method == "open loop" and run.phases == {"open loop": 0}
     k = run.schedule[0].kappa
     assert (k.k12, k.k23, k.k31) == pytest.approx((0.5, 0.0, 0.0), abs=1e-12)

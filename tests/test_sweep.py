@@ -776,7 +776,7 @@ def _point_scenario(spec, row):
 
 
 def test_real_table_against_simulation_and_analyze(real_table):
-    from trident_cli.app.runs import run_analyze
+    from trident_cli.app.analyze_run import run_analyze
     from trident_cli.dynamics import simulate
 
     spec, t, res = real_table
@@ -819,7 +819,7 @@ def test_real_table_against_simulation_and_analyze(real_table):
 
 
 def test_real_table_first_order_matches_analyze_on_the_paper_gait(real_table):
-    from trident_cli.app.runs import run_analyze
+    from trident_cli.app.analyze_run import run_analyze
 
     spec, t, _ = real_table
     for r in t.to_pylist():

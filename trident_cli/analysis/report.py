@@ -3,7 +3,7 @@ prediction, first-order equilibria, the exact periodic orbit (for two links per 
 attracting orbit, beside every orbit and map they give) and the roots' loop margin, gathered into one named report.
 
 Pure numerics: a geometry, a state and a gait in (:func:`analyze_gait`), an :class:`AnalysisReport` out;
-:func:`trident_cli.app.runs.run_analyze` feeds it a scenario, the command line only formats it.
+:func:`trident_cli.app.analyze_run.run_analyze` feeds it a scenario, the command line only formats it.
 """
 
 from __future__ import annotations
