@@ -56,5 +56,10 @@ def output_path(out: Path | None, name: str, suffix: str = ".rrd", option: str =
 
     what = "recording" if suffix == ".rrd" else "figure" if option == "--figure" else "output"
     return check_output(
-        Output(default_output(out, name, suffix), option, what, "Or pass --no-record." if suffix == ".rrd" else "")
+        Output(
+            path=default_output(out, name, suffix),
+            option=option,
+            what=what,
+            fix="Or pass --no-record." if suffix == ".rrd" else "",
+        )
     )

@@ -414,7 +414,13 @@ class Robot(_Strict):
         return self
 
     def geometry(self) -> Geometry:
-        return Geometry(self.body_radius, self.link_length, self.wheel_offset, self.links_per_branch, self.link_width)
+        return Geometry(
+            body_radius=self.body_radius,
+            link_length=self.link_length,
+            wheel_offset=self.wheel_offset,
+            links_per_branch=self.links_per_branch,
+            link_width=self.link_width,
+        )
 
 
 class Initial(_Strict):
