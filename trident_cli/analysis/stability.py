@@ -413,7 +413,8 @@ class OrbitSearch:
 
     orbit: PeriodicOrbit | None
     reason: str | None  #: why ``orbit`` is None (None when there is one)
-    failed: bool = False  #: a Newton search ran from a stable first-order equilibrium and did not converge
+    #: first order predicts an orbit (a stable equilibrium near the start) that the exact route did not find
+    failed: bool = False
 
 
 def exact_orbit(
@@ -442,7 +443,10 @@ def exact_orbit(
 
             maps_result = maps.gait_maps(geom, start, gait, CASE_ROOT, threshold=threshold)
         orbit = attracting_orbit(maps_result)
-        return OrbitSearch(orbit=orbit, reason=None if orbit is not None else _no_attractor_reason(maps_result))
+        if orbit is not None:
+            return OrbitSearch(orbit=orbit, reason=None)
+        expected = nearest_stable(equilibria, start[3 : geom.n_shape]) is not None
+        return OrbitSearch(orbit=None, reason=_no_attractor_reason(maps_result), failed=expected)
     if geom.N > MAX_N_EQUILIBRIA:
         return OrbitSearch(
             orbit=None,

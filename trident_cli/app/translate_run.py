@@ -197,8 +197,8 @@ def _open_loop_gait(sc, warnings: list[str]):
 
 def _exact_orbit(geom, xi: np.ndarray, g: Gait, eqs: list[Equilibrium], warnings: list[str]) -> PeriodicOrbit | None:
     """The exact hinge periodic orbit of an open-loop gait (:func:`~trident_cli.analysis.stability.exact_orbit`: the
-    maps' attracting orbit for two links per branch, Newton shooting for three); a Newton search that does not
-    converge is said in ``warnings``."""
+    maps' attracting orbit for two links per branch, Newton shooting for three); an orbit that first order
+    predicts (a stable equilibrium) and the exact route does not find is said in ``warnings``."""
     found = exact_orbit(geom, xi, g, eqs)
     if found.failed:
         warnings.append("the exact hinge periodic orbit was not found: " + found.reason)
