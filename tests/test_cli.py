@@ -781,7 +781,10 @@ def test_open_with_no_record_starts_nothing(monkeypatch):
 
 @pytest.mark.parametrize(
     "cmd, target",
-    [("translate", "trident_cli.app.translate_run.run_translate"), ("analyze", "trident_cli.app.analyze_run.run_analyze")],
+    [
+        ("translate", "trident_cli.app.translate_run.run_translate"),
+        ("analyze", "trident_cli.app.analyze_run.run_analyze"),
+    ],
 )
 def test_interrupted_exits_130(monkeypatch, cmd, target):
     def interrupted(*a, **k):

@@ -188,7 +188,9 @@ def test_live_file_equals_the_written_file(mode, scenario, cycles, n3, tmp_path)
     path = n3 if scenario == "n3" else None if scenario is None else default_scenario_path(scenario)
     sc = load.load(path, mode)
     live = LiveRecording(sc.name, tmp_path / "live.rrd")
-    run = (translate_run.run_translate if mode == "translate" else reshape_run.run_reshape)(sc, cycles=cycles, live=live)
+    run = (translate_run.run_translate if mode == "translate" else reshape_run.run_reshape)(
+        sc, cycles=cycles, live=live
+    )
     assert live.known[0] > 1
     data = run.recording_data()
     assert live.finish(data) == tmp_path / "live.rrd"

@@ -1,21 +1,53 @@
 """trident: model, Lie brackets, gait design and limit-cycle analysis of the double-linked trident snake robot.
 
-The public API lives in the submodules (import them directly; nothing heavy is imported here so
-that the command line starts fast):
-
-* :mod:`trident_cli.model.geometry`   robot dimensions and body-frame placement of links and wheels
-* :mod:`trident_cli.model.kinematics` A(phi), B(phi), the fields g (Case 1) and h (Case 2), singular postures
-* :mod:`trident_cli.model.lie`        exact Lie brackets and the LARC rank test (eq. (10))
-* :mod:`trident_cli.model.gait`       gaits (eq. (11), (14)), kappa <-> (K1, K2) (eq. (18)), the area rule
-* :mod:`trident_cli.dynamics.simulate`   the simulator (closed-form or general route) and its named result
-* :mod:`trident_cli.maps.joint_maps`       the exact one-cycle joint maps in closed form, every exact orbit, the batch engine
-* :mod:`trident_cli.analysis.stability`  first-order equilibria, Newton shooting, Floquet multipliers
-* :mod:`trident_cli.control`    Procedure 1 (translate) and Procedure 2 / the exact reshape (arrays in, dataclasses out)
-* :mod:`trident_cli.app.runs`       the application layer: a scenario in, a named run result out
-* :mod:`trident_cli.sweep.runner`      sweeps of the gait space on Dask, to Parquet
-* :mod:`trident_cli.viz.record`, :mod:`trident_cli.viz.figures`  Rerun recordings and live streams; publication figures
+The public API is this package's names (``from trident_cli import gait_maps``), listed with their signatures in
+docs/api.md.  They are loaded on first use: importing ``trident_cli`` itself stays light, so that the command
+line starts fast.  The subpackages are the layers, from the top down: cli > sweep > app > viz > control >
+analysis > dynamics > maps > model > core (each imports only from those below it).
 """
+
+from importlib import import_module as _import_module
 
 from trident_cli.core.meta import __version__, use_cache_dir
 
 use_cache_dir()
+
+#: Every public name and the module that defines it.
+_API = {
+    "trident_cli.model.geometry": ("Geometry", "PAPER_GEOMETRY"),
+    "trident_cli.model.gait": ("Gait", "Kappa", "area_rule", "lead_in"),
+    "trident_cli.model.kinematics": ("xi_dot", "singularity_margin", "explain_singularity", "SingularPostureError"),
+    "trident_cli.model.lie": ("larc", "bracket"),
+    "trident_cli.maps.joint_maps": ("gait_maps", "GaitMaps", "analyze_batch", "MapsUnavailable"),
+    "trident_cli.dynamics.simulate": ("simulate",),
+    "trident_cli.dynamics.general": ("simulate_input", "one_cycle"),
+    "trident_cli.dynamics.result": ("SimulationResult",),
+    "trident_cli.dynamics.closed_form": ("simulate_closed",),
+    "trident_cli.analysis.report": ("analyze_gait", "AnalysisReport"),
+    "trident_cli.analysis.stability": ("first_order_equilibria", "nearest_stable", "exact_periodic_orbit"),
+    "trident_cli.control.reshape": ("procedure2", "exact_reshape"),
+    "trident_cli.control.translate": ("run_goal",),
+    "trident_cli.app.scenario": ("load_scenario",),
+    "trident_cli.app.translate_run": ("run_translate",),
+    "trident_cli.app.reshape_run": ("run_reshape",),
+    "trident_cli.app.analyze_run": ("run_analyze",),
+    "trident_cli.sweep": ("run_sweep", "load_sweep"),
+    "trident_cli.viz.rrd": ("write_recording",),
+    "trident_cli.app.paper_figures": ("write_paper_figures",),
+}
+_HOME = {name: module for module, names in _API.items() for name in names}
+
+__all__ = ["__version__", *_HOME]
+
+
+def __getattr__(name: str):
+    module = _HOME.get(name)
+    if module is None:
+        raise AttributeError(f"module 'trident_cli' has no attribute {name!r}")
+    value = getattr(_import_module(module), name)
+    globals()[name] = value  # once: later lookups do not come here
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOME))

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trident_cli.dynamics.simulate import flow_derivatives
+from trident_cli.dynamics.general import flow_derivatives
 from trident_cli.model import autodiff as ad
 from trident_cli.model import lie
 from trident_cli.model.gait import Gait
@@ -277,7 +277,7 @@ def cycle_map(
     ``directions`` (n, m), default the identity (the full n x n monodromy matrix).  Returns
     (xi(T) (n,), D xi(T) / D xi0 . directions (n, m)).
     """
-    from trident_cli.dynamics.simulate import choose_steps
+    from trident_cli.dynamics.general import choose_steps
 
     xi0 = np.asarray(xi0, dtype=float)
     if steps is None:
@@ -346,9 +346,9 @@ def exact_periodic_orbit(
     """Fixed point of the exact hinge Poincare map (Case 2) by Newton's method from ``hinge_guess``.
 
     Converged when the Newton step and the residual |P(h) - h| are both below ``tol``.  The step
-    count is chosen once from the guess (see :func:`trident_cli.dynamics.simulate.choose_steps`).
+    count is chosen once from the guess (see :func:`trident_cli.dynamics.general.choose_steps`).
     """
-    from trident_cli.dynamics.simulate import choose_steps
+    from trident_cli.dynamics.general import choose_steps
 
     if geom.N < 2:
         return PeriodicOrbit(

@@ -1,4 +1,4 @@
-"""Live streaming: what the runs hand to a :class:`trident_cli.viz.record.LiveRecording` while they go (the
+"""Live streaming: what the runs hand to a :class:`trident_cli.viz.live.LiveRecording` while they go (the
 chunks of a simulation as the recording's rows, progress as text, and a preview before anything has run)."""
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def live_preview(sc, cycles: int):
     """What a live recording expects to show before the run has anything (its provisional blueprint):
     the start posture, an extent from the first-order prediction or the goal, the planned cycles, phases
     and per-cycle plots."""
-    from trident_cli.viz.record import RecordingData
+    from trident_cli.viz.trace import RecordingData
 
     geom, xi0 = sc.geometry(), sc.xi0()
     n = geom.n_shape

@@ -1,7 +1,8 @@
 """The paper's figure set: which shipped scenario makes each run, which runs each of Figs. 3-8 is drawn from,
 and :func:`write_paper_figures`, which draws them (with :mod:`trident_cli.viz.figures`) and writes them.
 
-Which runs make the paper's figures is the application's business; the drawing functions take any run.
+Which runs make the paper's figures is the application's business (:func:`paper_figure_runs` runs them, with
+:func:`figure_marks`); the drawing functions take any run.
 
 What each paper figure is drawn from (the keys of ``runs`` in :func:`write_paper_figures`; the caller runs
 the shipped scenarios of ``scenarios/``, see :data:`PAPER_SCENARIOS` and :data:`FIGURE_RUNS`):
@@ -28,6 +29,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from trident_cli.app.load import load
+from trident_cli.app.reshape_run import run_reshape
+from trident_cli.app.results import Cancel, Progress, RunResult, TranslateRun
+from trident_cli.app.translate_run import run_translate
+from trident_cli.core import errors
+from trident_cli.core.errors import Cancelled
 from trident_cli.viz.figures import (
     PNG_DPI,
     FigureWriteError,
@@ -46,7 +53,7 @@ from trident_cli.viz.figures import (
 if TYPE_CHECKING:  # pragma: no cover - only for the annotations
     from matplotlib.figure import Figure
 
-    from trident_cli.viz.record import RecordingData
+    from trident_cli.viz.trace import RecordingData
 
 #: The paper's figures, in order.
 PAPER_FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")
@@ -189,3 +196,42 @@ def _draw(name: str, runs: Mapping[str, RecordingData], mk: Mapping[str, Marks])
 def _column(data: RecordingData, marks: Marks, title: str) -> TranslationColumn:
     """A column of Fig. 3: a run with its first-order equilibrium and exact orbit marked."""
     return TranslationColumn(data=data, equilibrium=marks.equilibrium, exact_hinge=marks.exact_hinge, title=title)
+
+
+def figure_marks(run: RunResult) -> dict:
+    """The marks a figure of ``run`` draws besides its data (first-order equilibrium, exact orbit, target)."""
+    if isinstance(run, TranslateRun):
+        near = run.nearest_equilibrium()
+        return {
+            "equilibrium": None if near is None else near.hinge,
+            "exact_hinge": None if run.orbit is None else run.orbit.hinge,
+        }
+    marks = {"target": run.target if run.method != "open loop" else None}
+    if run.method == "paper":
+        marks["hinge_vicinity"] = run.sc.reshape.hinge_vicinity
+    return marks
+
+
+def paper_figure_runs(
+    only: list[str] | None = None, progress: Progress | None = None, cancel: Cancel | None = None
+) -> tuple[dict, dict]:
+    """Run the shipped scenarios the paper's figures need (only those of ``only``, default all):
+    ``(runs, marks)`` keyed as :func:`trident_cli.viz.figures.write_paper_figures` takes them."""
+    from trident_cli.app.scenario import default_scenario_path
+
+    wanted = set()
+    for fig in only or PAPER_FIGURES:
+        needs, extras = FIGURE_RUNS[fig]
+        for spec in needs + extras:
+            wanted.update(k for k in spec.split("|") if k in PAPER_SCENARIOS)
+    runs_, marks = {}, {}
+    for key in sorted(wanted):
+        sc = load(
+            default_scenario_path(PAPER_SCENARIOS[key]),
+            "reshape" if key.startswith("fig6") or key == "fig5" else "translate",
+        )
+        run = (run_translate if sc.mode == "translate" else run_reshape)(sc, progress=progress, cancel=cancel)
+        if run.status == errors.INTERRUPTED:
+            raise Cancelled(f"interrupted while running {PAPER_SCENARIOS[key]}")
+        runs_[key], marks[key] = run.recording_data(), figure_marks(run)
+    return runs_, marks

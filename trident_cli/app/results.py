@@ -1,6 +1,6 @@
 """The run results: a scenario's run gathered into a :class:`TranslateRun` or :class:`ReshapeRun` (status,
 message, result arrays, design, schedule, timings, warnings), with :meth:`RunResult.as_json` (the documented
-``--json`` keys) and :meth:`RunResult.recording_data` (what :mod:`trident_cli.viz.record` draws); and what
+``--json`` keys) and :meth:`RunResult.recording_data` (what :mod:`trident_cli.viz.rrd` draws); and what
 every run does to finish one (its clock, its warnings).
 
 The application layer (this module, :mod:`~trident_cli.app.translate_run`, :mod:`~trident_cli.app.reshape_run`,
@@ -235,8 +235,8 @@ class TranslateRun(RunResult):
         ]
 
     def recording_data(self):
-        """What the recording shows (see :class:`trident_cli.viz.record.RecordingData`)."""
-        from trident_cli.viz.record import RecordingData
+        """What the recording shows (see :class:`trident_cli.viz.trace.RecordingData`)."""
+        from trident_cli.viz.trace import RecordingData
 
         res = self.result
         full = concatenate([self.lead_in, res]) if self.lead_in is not None and res is not self.lead_in else res
@@ -293,7 +293,7 @@ class ReshapeRun(RunResult):
         return out
 
     def recording_data(self):
-        from trident_cli.viz.record import RecordingData
+        from trident_cli.viz.trace import RecordingData
 
         res, sc = self.result, self.sc
         lines = [

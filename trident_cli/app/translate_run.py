@@ -30,7 +30,7 @@ def run_translate(
     live=None,
 ) -> TranslateRun:
     """Run a translate scenario: an explicit gait open loop, a direction by Procedure 1 (exact), or a goal
-    in closed loop.  ``cycles`` overrides ``gait.cycles``.  ``live``: a :class:`trident_cli.viz.record.LiveRecording`
+    in closed loop.  ``cycles`` overrides ``gait.cycles``.  ``live``: a :class:`trident_cli.viz.live.LiveRecording`
     to stream the run to while it goes (the caller finishes it with
     :meth:`trident_cli.app.results.RunResult.recording_data`)."""
     check_cycles(cycles)

@@ -1,7 +1,7 @@
 """The Typer application: the commands, each a thin layer that checks its options and calls its run, and the
 console script ``main``.
 
-The commands only load, call :mod:`trident_cli.app.runs` (through :mod:`trident_cli.cli.drive`,
+The commands only load, call :mod:`trident_cli.app` (its ``*_run`` modules) (through :mod:`trident_cli.cli.drive`,
 :mod:`trident_cli.cli.sweeping`, :mod:`trident_cli.cli.paper_figures`), print and exit with the codes of
 :mod:`trident_cli.cli.exits`; :mod:`trident_cli.cli.signals` says what Ctrl-C and SIGTERM do, and
 :mod:`trident_cli.cli.report` what is printed.
@@ -81,7 +81,8 @@ def analyze(scenario: ScenarioArg = None, json_: JsonOpt = False) -> None:
     """Analyse a scenario: LARC rank, singularity margin, gait, area-rule prediction, equilibria, exact orbit."""
 
     def body() -> None:
-        from trident_cli.app.runs import load, run_analyze
+        from trident_cli.app.analyze_run import run_analyze
+        from trident_cli.app.load import load
 
         environment.check("numba")
         rep = run_analyze(load(scenario, "analyze"))

@@ -27,14 +27,14 @@ def drive(
     report, exit."""
 
     def body() -> None:
-        from trident_cli.app import runs
+        from trident_cli.app import load, reshape_run, translate_run
 
         want = viewer.live_wanted(live)
         environment.check(
             "numba", *(["figures"] if figure is not None else []), *(["rerun"] if want or not no_record else [])
         )
-        runs.check_cycles(cycles)
-        sc = runs.load(scenario, mode)
+        load.check_cycles(cycles)
+        sc = load.load(scenario, mode)
         path, fig_path = _run_outputs(mode, scenario, sc.name, None if no_record else out, no_record, figure)
         stream = (
             viewer.open_live(live, sc.name, path) if want else None
@@ -43,7 +43,7 @@ def drive(
             prog = Progress(not json_, mode)
             signals.state.mode = "flag"
             try:
-                run = (runs.run_translate if mode == "translate" else runs.run_reshape)(
+                run = (translate_run.run_translate if mode == "translate" else reshape_run.run_reshape)(
                     sc,
                     cycles=cycles,
                     progress=prog,
@@ -86,12 +86,12 @@ def _run_outputs(
 ) -> tuple[Path | None, Path | None]:
     """translate's and reshape's outputs (the recording, the figure), checked together against the scenario file
     before the run (:mod:`trident_cli.app.outputs`)."""
-    from trident_cli.app import outputs, runs
+    from trident_cli.app import load, outputs
     from trident_cli.app.scenario import DEFAULT_RESHAPE, DEFAULT_TRANSLATE, default_scenario_path
 
     wanted = []
     if not no_record:
-        wanted.append(outputs.Output(runs.default_output(out, name), "--out", "recording", "Or pass --no-record."))
+        wanted.append(outputs.Output(load.default_output(out, name), "--out", "recording", "Or pass --no-record."))
     if figure is not None:
         _figure_format(figure)
         wanted.append(outputs.Output(Path(figure), "--figure", "figure"))
@@ -108,12 +108,12 @@ def _write_run_figure(run, fig_path: Path, fmt: str | None = None) -> None:
     """``--figure``: written under a temporary name and renamed (:func:`trident_cli.viz.figures.save_figure`), so a
     full disk leaves nothing half-written; a failure is exit 2 and names what was kept.  ``fmt``: the suffix
     the user typed (checked before the run), which a symlinked target's own name must not override."""
-    from trident_cli.app import runs
+    from trident_cli.app import paper_figures
     from trident_cli.app.outputs import shown
     from trident_cli.viz import figures
 
     try:
-        figures.save_figure(figures.draw_run(run.recording_data(), runs.figure_marks(run)), fig_path, fmt)
+        figures.save_figure(figures.draw_run(run.recording_data(), paper_figures.figure_marks(run)), fig_path, fmt)
     except OSError as e:
         kept = f" The recording {run.recording} was written and is kept." if run.recording is not None else ""
         raise report.CliFailure(

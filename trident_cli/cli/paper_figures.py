@@ -17,7 +17,7 @@ def draw_paper_figures(out_dir: Path, format_: str, only: str | None, json_: boo
     """Check the format, the figures asked for and every output path; run the scenarios; write; report; exit."""
 
     def body() -> None:
-        from trident_cli.app import runs
+        from trident_cli.app import paper_figures as PF
 
         environment.check("numba", "figures", "tmp")
         fmt, picks = _chosen(format_, only)
@@ -26,7 +26,7 @@ def draw_paper_figures(out_dir: Path, format_: str, only: str | None, json_: boo
         signals.state.mode = "flag"
         t0 = time.perf_counter()
         try:
-            data, marks = runs.paper_figure_runs(picks, progress=prog, cancel=signals.state.cancel)
+            data, marks = PF.paper_figure_runs(picks, progress=prog, cancel=signals.state.cancel)
         finally:
             prog.close()
         signals.state.mode = "defer"

@@ -63,7 +63,7 @@ def claim_json() -> bool:
 
 def emit_json(obj: dict) -> None:
     """Write ``obj`` as the process's JSON object on stdout (nothing if one was written already)."""
-    from trident_cli.app.runs import write_json
+    from trident_cli.app.json_out import write_json
 
     if not claim_json():
         return

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trident_cli.core.errors import DesignError, check_cancel
-from trident_cli.dynamics.simulate import choose_steps, flow_derivatives, one_cycle
+from trident_cli.dynamics.general import choose_steps, flow_derivatives, one_cycle
 from trident_cli.model import lie
 from trident_cli.model.gait import MAX_LOOP, Gait, Kappa
 from trident_cli.model.geometry import Geometry, wrap

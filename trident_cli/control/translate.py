@@ -24,16 +24,9 @@ import numpy as np
 
 from trident_cli.analysis.stability import Equilibrium, first_order_equilibria
 from trident_cli.core import errors
+from trident_cli.dynamics.general import accuracy_warning, choose_steps, one_cycle, simulate_input, step_choice
 from trident_cli.dynamics.result import SimulationResult, concatenate
-from trident_cli.dynamics.simulate import (
-    accuracy_warning,
-    choose_steps,
-    loop_min_margin,
-    one_cycle,
-    simulate,
-    simulate_input,
-    step_choice,
-)
+from trident_cli.dynamics.simulate import loop_min_margin, simulate
 from trident_cli.model import lie
 from trident_cli.model.gait import MAX_LOOP, Gait, Kappa, area_rule, lead_in
 from trident_cli.model.geometry import Geometry, rotation, wrap

@@ -1,1 +1,2 @@
-"""The ground floor: statuses and errors, the version and numba's cache folder, the compile notice, the DOP853 tableau."""
+"""The ground floor: statuses and errors, the version and numba's cache folder, the compile notice, the DOP853
+tableau."""

@@ -2443,7 +2443,7 @@ def _compute(
 
 
 # ---------------------------------------------------------------------------------------------
-# the atlas recording (the Rerun code is in trident_cli.viz.record)
+# the atlas recording (the Rerun code is in trident_cli.viz.atlas)
 
 #: The paper's translation gait, kappa = K1 x K2 of K1 = [0, -0.69, 0], K2 = [0.49, 0, 0.49].
 PAPER_KAPPA = (0.3381, -0.3381, 0.0)
@@ -2634,7 +2634,7 @@ def _atlas_after_table(spec: SweepSpec, out: Path) -> str:
 
 def write_atlas(spec: SweepSpec, out: Path) -> Path:
     """Write the atlas recording next to the table (``<out>.rrd``) and return its path."""
-    from trident_cli.viz.record import write_atlas_recording
+    from trident_cli.viz.atlas import write_atlas_recording
 
     table, info = atlas_inputs(spec, out)
     return write_atlas_recording(out.with_suffix(".rrd"), table, info)

@@ -6,7 +6,7 @@ file atomically (the paper's set: :func:`trident_cli.app.paper_figures.write_pap
 is an optional extra (``pip install "trident[figures]"``): it is imported inside the functions, and when it
 is missing every function raises :class:`FiguresUnavailable` with the command that installs it.
 
-Every drawing function takes any run (a :class:`trident_cli.viz.record.RecordingData`), so the same code
+Every drawing function takes any run (a :class:`trident_cli.viz.trace.RecordingData`), so the same code
 draws the paper's scenarios and a user's own (``trident translate --figure out.png``)::
 
     draw_translation(data, equilibrium=..., exact_hinge=...)   # Fig. 3: x, y, theta0; phi_.1; phi_.2 against t
