@@ -165,7 +165,7 @@ def test_unknown_command_is_a_usage_error():
 def test_version():
     r = invoke(["version"])
     assert r.exit_code == 0
-    assert r.stdout.strip() == __version__ == metadata.version("trident")
+    assert r.stdout.strip() == __version__ == metadata.version("trident-snake")
 
 
 def test_schema_command():

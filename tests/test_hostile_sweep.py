@@ -922,7 +922,7 @@ def test_a_parts_folder_that_is_not_a_folder_is_bad_input_and_left_alone(tmp_pat
     assert os.path.lexists(parts) and (kind != "file" or parts.read_text() == "mine")
 
 
-def test_the_readmes_bounds_are_the_codes():
-    text = " ".join((REPO / "README.md").read_text(encoding="utf-8").split())
+def test_the_docs_bounds_are_the_codes():
+    text = " ".join((REPO / "docs" / "scenarios.md").read_text(encoding="utf-8").split())
     assert sweep.MAX_AXIS_VALUES == 10**7 and sweep.MAX_ANY_POINTS == 2**62 and sweep.MAX_CHUNKS == 10**7
     assert "at most 10⁷ values per axis, 2⁶² points, 10⁷ chunks" in text

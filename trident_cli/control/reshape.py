@@ -33,7 +33,7 @@ along, and where it ends does not depend on phi_.1^M: only the O(eps^3) drift, l
 creep near -pi (c -> 0 there: the double root), moves a branch onto another curve.  That is why the
 paper's D_k (first order) misses, and why the transfer needs many cycles near phi_.2^#: with an even
 split of 120 cycles the exact plan stalls about 0.006 rad off, with a short approach (20 + 100) it converges
-(final error ~1e-12 rad; see the README for the numbers).
+(final error ~1e-12 rad; see docs/results.md for the numbers).
 
 The exact method (``method = "exact"``) runs blocks of ``block`` cycles; in each it solves, by
 Gauss-Newton with minimal-norm steps, for all 6 * block gait parameters (K1, K2 of every cycle) that

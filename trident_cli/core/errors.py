@@ -1,7 +1,7 @@
 """Statuses and error classes, from one place.
 
 Every run (simulation, control algorithm, application run) ends with one of :data:`STATUSES`; the
-command line maps each to its exit code (``trident_cli.cli.commands``).  Library code raises the errors
+command line maps each to its exit code (``trident_cli.cli.exits``).  Library code raises the errors
 below; it never installs signal handlers (a caller that wants to stop a run passes a ``cancel``
 callable, which the library reads at safe points).
 """

@@ -1,6 +1,6 @@
 """Robot dimensions and the placement of joints, links and wheels (pure functions on arrays).
 
-Conventions (see ``CONVENTIONS.md`` of the project and the README):
+Conventions (see docs/theory.md):
 
 * The body is an equilateral triangle with centre P and circumradius ``body_radius``.
   Vertex ``i`` (i = 0, 1, 2 for the paper's branches 1, 2, 3) sits at body-frame angle
