@@ -5,7 +5,7 @@ Run by hand, not by pytest, from the repository root::
     python bench/bench_dask_task_cost.py          # about a minute
 
 A local cluster as ``trident sweep`` starts it (worker processes, one thread each, the scheduler and the nannies in
-this process), with Dask's default settings and with trident's (``trident_cli.sweep.runner.LOCAL_DASK_CONFIG``).  At
+this process), with Dask's default settings and with trident's (``trident_cli.sweep.LOCAL_DASK_CONFIG``).  At
 rest for 5 s: the CPU time of this process (``os.times``: all its threads, i.e. the scheduler, the nannies and the
 client) and of each worker.  Then 200 tasks that each spin for 30 ms, submitted as the sweep submits them (a few
 per worker in flight, the next one when one finishes; ``as_completed``), and again all at once with
@@ -74,7 +74,7 @@ def main() -> None:
     import dask
     from distributed import Client, LocalCluster
 
-    from trident_cli.sweep.runner import LOCAL_DASK_CONFIG
+    from trident_cli.sweep import LOCAL_DASK_CONFIG
 
     rows = []
     for label, cfg in (("Dask's defaults", {}), ("trident's", LOCAL_DASK_CONFIG)):

@@ -147,7 +147,7 @@ class DaskCluster:
         self.address = f"tcp://127.0.0.1:{self.port}"
 
     def __enter__(self):
-        from trident_cli.sweep.runner import WORKER_ENV
+        from trident_cli.sweep import WORKER_ENV
 
         env = dict(os.environ, **WORKER_ENV)  # as the local cluster's workers get it
         log = open(self.folder / "dask.log", "a")
@@ -277,7 +277,7 @@ def med(x):
 def _evaluate(sweep: str, n_chunks: int, counter, barrier, out) -> None:
     """In a fresh process: chunks taken one at a time from a shared counter and evaluated as a Dask task
     would, timed after a warm-up (the processes start together at the barrier)."""
-    from trident_cli.sweep import runner as S  # imports no numba: the environment below is in time for it
+    from trident_cli import sweep as S  # imports no numba: the environment below is in time for it
 
     os.environ.update(S.WORKER_ENV)
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from trident_cli import sweep
 from trident_cli.maps import joint_maps as maps
 from trident_cli.model.gait import Gait, Kappa
 from trident_cli.model.geometry import PAPER_GEOMETRY
-from trident_cli.sweep import runner as sweep
 
 ATLAS = Path(__file__).resolve().parents[1] / "scenarios" / "atlas_paper_kappa.toml"
 

@@ -72,16 +72,16 @@ print(k0, k1, k2, k3)
 def test_a_local_sweep_cluster_says_once_that_its_workers_compile_on_a_cold_cache(tmp_path, monkeypatch):
     """The local workers share this process's cache: a cold one means they compile before the first chunk, which
     the caller says before the cluster starts (a cluster named by --scheduler has its own cache: nothing said)."""
-    from trident_cli.sweep import runner as sweep
+    from trident_cli.sweep import cluster as sweep_cluster
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(compile_notice, "_said", False)
     lines: list[str] = []
     compile_notice.set_hook(lines.append)
     try:
-        with sweep._Cluster(None, 1, "the sweep file"):
+        with sweep_cluster._Cluster(None, 1, "the sweep file"):
             pass
-        with sweep._Cluster(None, 1, "the sweep file"):
+        with sweep_cluster._Cluster(None, 1, "the sweep file"):
             pass
     finally:
         compile_notice.set_hook(None)

@@ -249,9 +249,9 @@ def test_non_regular_outputs_are_refused_and_kept(tmp_path, target, kind):
 @pytest.mark.parametrize("kind", ["fifo", "directory"])
 @pytest.mark.parametrize("which", ["table", "atlas"])
 def test_the_library_sweep_takes_the_same_route(tmp_path, kind, which):
-    """trident_cli.sweep.runner.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
+    """trident_cli.sweep.run_sweep, called as a library, checks its outputs by the same route (ScenarioError)."""
     from trident_cli.app.scenario import ScenarioError
-    from trident_cli.sweep.runner import run_sweep
+    from trident_cli.sweep import run_sweep
 
     sweep = _write(tmp_path / "sweep.toml", SWEEP)
     node = tmp_path / ("t.parquet" if which == "table" else "t.rrd")

@@ -219,7 +219,7 @@ def test_the_atlas_recording_does_not_fit(tmp_path):
     """write_atlas_recording (the sweep's atlas) on a full disk: an OSError, the old file kept, nothing left."""
     import pyarrow.parquet as pq
 
-    from trident_cli.sweep import runner as sweep
+    from trident_cli import sweep
 
     src = tmp_path / "s.toml"
     src.write_text(SWEEP)

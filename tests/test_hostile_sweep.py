@@ -42,9 +42,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_sweep import SMALL, fake_evaluator, write
 
+from trident_cli import sweep
 from trident_cli.app.scenario import ScenarioError
 from trident_cli.cli import commands as cli
-from trident_cli.sweep import runner as sweep
+from trident_cli.sweep import cluster as sweep_cluster
+from trident_cli.sweep import compute as sweep_compute
+from trident_cli.sweep import lock as sweep_lock
+from trident_cli.sweep import points as sweep_points
+from trident_cli.sweep import run as sweep_run
+from trident_cli.sweep import store as sweep_store
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -97,10 +103,10 @@ def all_parts(tmp_path: Path, text: str = SMALL) -> tuple[Path, Path]:
     out = tmp_path / "t.parquet"
     parts = sweep.parts_dir(out)
     parts.mkdir()
-    (parts / sweep._TOKEN_FILE).write_text("token")
-    res = sweep._compute_chunks(spec, tuple(range(spec.n_chunks)), fake_evaluator, (str(parts), "token"))
+    (parts / sweep_store._TOKEN_FILE).write_text("token")
+    res = sweep_compute._compute_chunks(spec, tuple(range(spec.n_chunks)), fake_evaluator, (str(parts), "token"))
     assert [r[1] for r in res] == [7] * 6 + [6]  # all written by "the worker"
-    (parts / "manifest.json").write_text(json.dumps(sweep._manifest(spec)))
+    (parts / "manifest.json").write_text(json.dumps(sweep_store._manifest(spec)))
     return p, out
 
 
@@ -109,7 +115,7 @@ def resume(p: Path, out: Path, cluster: str, **kw) -> sweep.SweepResult:
 
 
 def chunk(out: Path, i: int) -> Path:
-    return sweep._part_path(sweep.parts_dir(out), i)
+    return sweep_store._part_path(sweep.parts_dir(out), i)
 
 
 def make_special(path: Path, kind: str) -> None:
@@ -192,7 +198,7 @@ def test_an_output_that_is_a_fifo_is_not_read_by_resume(tmp_path, cluster):
     p = write(tmp_path, SMALL)
     out = tmp_path / "t.parquet"
     os.mkfifo(out)
-    assert sweep._finished(sweep.load_sweep(p), out) is False
+    assert sweep_store._finished(sweep.load_sweep(p), out) is False
 
 
 # ---------------------------------------------------------------------------------------------
@@ -259,14 +265,16 @@ def test_no_single_byte_damage_before_the_footer_goes_unnoticed(tmp_path):
     spec = sweep.load_sweep(p)
     path = chunk(out, 3)
     original = path.read_bytes()
-    truth = sweep._read_part(path)
+    truth = sweep_store._read_part(path)
     footer = int.from_bytes(original[-8:-4], "little") + 8
     accepted_changed = []
     for i in range(4, len(original) - footer, 3):
         data = bytearray(original)
         data[i] ^= 0x5A
         path.write_bytes(bytes(data))
-        if sweep._check_part(spec, 3, path) is None and not sweep._read_part(path).equals(truth, check_metadata=True):
+        if sweep_store._check_part(spec, 3, path) is None and not sweep_store._read_part(path).equals(
+            truth, check_metadata=True
+        ):
             accepted_changed.append(i)
     assert accepted_changed == []
 
@@ -314,8 +322,8 @@ def test_property_any_damage_to_the_parts_resumes_to_the_fresh_table(
 HOLDER = """\
 import sys
 from pathlib import Path
-from trident_cli.sweep import runner as sweep
-lock = sweep.PartsLock(Path(sys.argv[1]), "holder")
+from trident_cli.sweep.lock import PartsLock
+lock = PartsLock(Path(sys.argv[1]), "holder")
 lock.acquire()
 print("locked", flush=True)
 sys.stdin.read()
@@ -327,7 +335,7 @@ import sys, time
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_sweep import fake_evaluator
-from trident_cli.sweep import runner as sweep
+from trident_cli import sweep
 
 GO = Path(sys.argv[3])
 
@@ -343,7 +351,7 @@ print(r.status, r.computed, flush=True)
 
 def _wait_for_lock(parts: Path, proc: subprocess.Popen) -> None:
     """Wait until ``proc`` holds the lock of ``parts`` (its PID in the lock file)."""
-    lock = parts / sweep._LOCK_FILE
+    lock = parts / sweep_lock._LOCK_FILE
     while not (lock.is_file() and lock.read_text().strip() == str(proc.pid)):
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.02)
@@ -354,7 +362,7 @@ def test_a_second_sweep_on_a_locked_out_is_refused_at_once_naming_the_holder(tmp
     p, out = all_parts(tmp_path)
     parts = sweep.parts_dir(out)
     (parts / "notes.txt").write_text("mine")
-    before = {q.name: q.read_bytes() for q in parts.iterdir() if q.name != sweep._LOCK_FILE}
+    before = {q.name: q.read_bytes() for q in parts.iterdir() if q.name != sweep_lock._LOCK_FILE}
     holder = subprocess.Popen(
         [sys.executable, "-c", HOLDER, str(parts)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
     )
@@ -363,7 +371,7 @@ def test_a_second_sweep_on_a_locked_out_is_refused_at_once_naming_the_holder(tmp
         d = assert_failure(invoke(["sweep", p, "--out", out, "--json", "--no-record", *options]), 2, "invalid_input")
         assert f"PID {holder.pid}" in d["message"] and str(out) in d["message"]
         # nothing of the holder's folder was touched (not even with --force)
-        assert {q.name: q.read_bytes() for q in parts.iterdir() if q.name != sweep._LOCK_FILE} == before
+        assert {q.name: q.read_bytes() for q in parts.iterdir() if q.name != sweep_lock._LOCK_FILE} == before
     finally:
         holder.stdin.close()
         holder.wait()
@@ -380,7 +388,7 @@ def test_a_lock_dies_with_its_holder(tmp_path, cluster, reference):
     assert holder.stdout.readline().strip() == "locked"
     holder.kill()
     holder.wait()
-    assert (parts / sweep._LOCK_FILE).read_text().strip() == str(holder.pid)
+    assert (parts / sweep_lock._LOCK_FILE).read_text().strip() == str(holder.pid)
     r = resume(p, out, cluster)
     assert r.status == "ok" and r.computed == 0 and pq.read_table(out).equals(reference, check_metadata=True)
 
@@ -441,7 +449,7 @@ HUGE_AXES = {
 #: Loads a sweep under an address-space cap; prints the message of the ScenarioError, or "loaded N".
 CAPPED_LOAD = """\
 import resource, sys
-from trident_cli.sweep import runner as sweep
+from trident_cli import sweep
 from trident_cli.app.scenario import ScenarioError
 with open("/proc/self/status") as f:
     used = next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmSize:"))
@@ -471,16 +479,18 @@ def test_huge_axes_are_refused_from_their_sizes_before_any_is_built(tmp_path, na
     assert out.startswith("refused"), out
     total = int(np.prod(sizes, dtype=object))  # the count of points, as Python ints
     assert f"{total:,} points" in out
-    if max(sizes) > sweep.MAX_AXIS_VALUES:  # the axis' size and its bound
-        assert f"{max(sizes):,} values on one axis" in out and f"{sweep.MAX_AXIS_VALUES:,}" in out
+    if max(sizes) > sweep_points.MAX_AXIS_VALUES:  # the axis' size and its bound
+        assert f"{max(sizes):,} values on one axis" in out and f"{sweep_points.MAX_AXIS_VALUES:,}" in out
     else:  # the sweep's bound
-        assert f"{sweep.MAX_ANY_POINTS:,}" in out
+        assert f"{sweep_points.MAX_ANY_POINTS:,}" in out
 
 
 def test_an_axis_at_the_bound_is_built_under_the_same_cap(tmp_path):
     """The control: the cap is not what refuses the huge ones (an axis of 10^7 values loads under it)."""
-    out = _capped_load(_axes_file(tmp_path, f'"gait.omega" = {{ linspace = [0.5, 2.0, {sweep.MAX_AXIS_VALUES}] }}'))
-    assert out == f"loaded {sweep.MAX_AXIS_VALUES}"
+    out = _capped_load(
+        _axes_file(tmp_path, f'"gait.omega" = {{ linspace = [0.5, 2.0, {sweep_points.MAX_AXIS_VALUES}] }}')
+    )
+    assert out == f"loaded {sweep_points.MAX_AXIS_VALUES}"
 
 
 def test_random_samples_beyond_2_62_are_refused(tmp_path):
@@ -496,7 +506,7 @@ def test_too_many_chunks_are_refused_even_with_force(tmp_path):
         '[sweep.axes]\n"gait.epsilon" = { linspace = [0.1, 0.2, 10000] }\n"gait.omega" = { linspace = [0.5, 2.0, 1001] }\n'
     )
     spec = sweep.load_sweep(write(tmp_path, text))
-    assert spec.n_chunks == 10000 * 1001 > sweep.MAX_CHUNKS
+    assert spec.n_chunks == 10000 * 1001 > sweep_run.MAX_CHUNKS
     with pytest.raises(ScenarioError, match="chunks"):
         sweep.run_sweep(spec, out=tmp_path / "x.parquet", force=True)
     assert not sweep.parts_dir(tmp_path / "x.parquet").exists()
@@ -515,7 +525,9 @@ def _address_cap(extra: int):
 
 
 _SIZE = st.one_of(
-    st.integers(1, 40), st.integers(sweep.MAX_AXIS_VALUES - 2, sweep.MAX_AXIS_VALUES + 2), st.integers(10**7, 10**13)
+    st.integers(1, 40),
+    st.integers(sweep_points.MAX_AXIS_VALUES - 2, sweep_points.MAX_AXIS_VALUES + 2),
+    st.integers(10**7, 10**13),
 )
 _FORM = st.sampled_from(["linspace", "logspace", "sphere"])
 
@@ -536,7 +548,7 @@ def test_property_axis_sizes_are_counted_before_building(tmp_path_factory, axes)
             lines.append(f'"{next(keys)}" = {{ {form} = [0.1, 0.2, {n}] }}')
         sizes.append(n)
     large = [n for n in sizes if n > 40]
-    assume_built = len(large) <= 1 or max(sizes) > sweep.MAX_AXIS_VALUES
+    assume_built = len(large) <= 1 or max(sizes) > sweep_points.MAX_AXIS_VALUES
     if not assume_built:  # two or more large axes that are all in bounds: too big to build in a test
         return
     path = _axes_file(tmp_path_factory.mktemp("ax"), "\n".join(lines))
@@ -546,11 +558,11 @@ def test_property_axis_sizes_are_counted_before_building(tmp_path_factory, axes)
             outcome = None
         except ScenarioError as e:
             outcome = str(e)
-    ok = max(sizes) <= sweep.MAX_AXIS_VALUES and int(np.prod(sizes, dtype=object)) <= sweep.MAX_ANY_POINTS
+    ok = max(sizes) <= sweep_points.MAX_AXIS_VALUES and int(np.prod(sizes, dtype=object)) <= sweep_points.MAX_ANY_POINTS
     if ok:
         assert outcome is None and spec.n_points == int(np.prod(sizes, dtype=object))
     else:
-        assert outcome is not None and (f"{sweep.MAX_AXIS_VALUES:,}" in outcome or "2^62" in outcome), outcome
+        assert outcome is not None and (f"{sweep_points.MAX_AXIS_VALUES:,}" in outcome or "2^62" in outcome), outcome
 
 
 # ---------------------------------------------------------------------------------------------
@@ -762,7 +774,7 @@ def test_a_double_signal_during_the_assembly_keeps_the_parts_and_no_temporary_ta
     tmp_path, monkeypatch, cluster, reference
 ):
     _run_cli_with_signal_at(monkeypatch, cluster, "assemble", 1)
-    counts, calls = sweep._counts, []
+    counts, calls = sweep_store._counts, []
 
     def counts_then_signal(table):  # the second signal while the temporary table is being written
         calls.append(1)
@@ -770,7 +782,7 @@ def test_a_double_signal_during_the_assembly_keeps_the_parts_and_no_temporary_ta
             cli._signals._handle(signal.SIGINT, None)
         return counts(table)
 
-    monkeypatch.setattr(sweep, "_counts", counts_then_signal)
+    monkeypatch.setattr(sweep_store, "_counts", counts_then_signal)
     out = tmp_path / "t.parquet"
     p = write(tmp_path, SMALL)
     d = assert_failure(invoke(["sweep", p, "--out", out, "--json", "--no-record"]), 130, "interrupted")
@@ -829,7 +841,7 @@ def test_a_symlinked_parts_folder_is_removed_with_its_target(tmp_path, cluster, 
 def test_a_bad_scheduler_leaves_no_parts_folder(tmp_path, monkeypatch, address):
     from env_helpers import free_port
 
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1)
+    monkeypatch.setattr(sweep_cluster, "CONNECT_TIMEOUT", 1)
     out = tmp_path / "t.parquet"
     d = assert_failure(
         invoke(
@@ -852,7 +864,7 @@ def test_a_bad_scheduler_leaves_no_parts_folder(tmp_path, monkeypatch, address):
 
 
 def test_a_bad_scheduler_keeps_the_parts_of_an_earlier_run(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1)
+    monkeypatch.setattr(sweep_cluster, "CONNECT_TIMEOUT", 1)
     p, out = all_parts(tmp_path)
     chunk(out, 2).unlink()  # something to compute, so the scheduler is asked for
     before = sorted(q.name for q in sweep.parts_dir(out).glob("chunk-*"))
@@ -924,5 +936,7 @@ def test_a_parts_folder_that_is_not_a_folder_is_bad_input_and_left_alone(tmp_pat
 
 def test_the_readmes_bounds_are_the_codes():
     text = " ".join((REPO / "README.md").read_text(encoding="utf-8").split())
-    assert sweep.MAX_AXIS_VALUES == 10**7 and sweep.MAX_ANY_POINTS == 2**62 and sweep.MAX_CHUNKS == 10**7
+    assert (
+        sweep_points.MAX_AXIS_VALUES == 10**7 and sweep_points.MAX_ANY_POINTS == 2**62 and sweep_run.MAX_CHUNKS == 10**7
+    )
     assert "at most 10⁷ values per axis, 2⁶² points, 10⁷ chunks" in text

@@ -36,9 +36,9 @@ from test_live import (  # noqa: F401
 )
 from test_sweep import SMALL, fake_evaluator, write
 
+from trident_cli import sweep
 from trident_cli.app import runs
 from trident_cli.app.scenario import default_scenario_path
-from trident_cli.sweep import runner as sweep
 from trident_cli.viz import record
 
 #: 2 x 20,000 kappa directions in 40 chunks: about three seconds of computing on one worker.

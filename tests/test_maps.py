@@ -692,9 +692,10 @@ def test_fold_distance_min_against_a_dense_integration(L):
 
 
 def _kappa_sample(n):
-    from trident_cli.sweep.runner import canonical_K_batch, fibonacci_sphere
+    from trident_cli.model.gait import canonical_K
+    from trident_cli.sweep import fibonacci_sphere
 
-    return canonical_K_batch(fibonacci_sphere(n) * 0.478)
+    return canonical_K(fibonacci_sphere(n) * 0.478)
 
 
 def _batch_at(L, K1, K2, eps=0.1, **kw):

@@ -3,7 +3,7 @@ determinism across workers, a real `dask scheduler` + `dask worker`), and the ta
 route.
 
 The plumbing tests run an injected evaluator, :func:`fake_evaluator` (a deterministic function of each
-point's inputs, built on :func:`trident_cli.sweep.runner.table_from_analysis` like the real one), so that they test
+point's inputs, built on :func:`trident_cli.sweep.table_from_analysis` like the real one), so that they test
 chunking and ordering, not the numerics; the real evaluator (the default) is tested end to end against
 :mod:`trident_cli.analysis.stability` and simulation on a few points once :mod:`trident_cli.maps.joint_maps` exists.
 """
@@ -27,9 +27,12 @@ import pytest
 from env_helpers import free_port as _free_port  # noqa: E402
 from env_helpers import wait_for
 
+from trident_cli import sweep
 from trident_cli.app.scenario import ScenarioError
 from trident_cli.model.gait import Kappa, canonical_K
-from trident_cli.sweep import runner as sweep
+from trident_cli.sweep import cluster as sweep_cluster
+from trident_cli.sweep import compute as sweep_compute
+from trident_cli.sweep import store as sweep_store
 
 REPO = Path(__file__).resolve().parents[1]
 ATLAS = REPO / "scenarios" / "atlas_paper_kappa.toml"
@@ -157,13 +160,13 @@ def test_each_point_runs_the_canonical_pair_of_its_kappa(tmp_path):
         np.testing.assert_array_equal(pts.K2[i], K2)
 
 
-def test_canonical_K_batch_is_canonical_K_bit_for_bit(rng):
+def test_canonical_K_of_an_array_is_canonical_K_bit_for_bit(rng):
     kap = rng.normal(size=(500, 3))
     kap[0] = [0.0, 0.0, 0.0]
     kap[1] = [0.0, 0.0, 0.7]  # kappa parallel to e_y in the cross order [k23, k31, k12]: e_x is used
     kap[2] = [0.0, 0.0, -1e-300 * 0]
     kap[3] = [0.338, -0.338, 0.0]
-    K1, K2 = sweep.canonical_K_batch(kap)
+    K1, K2 = canonical_K(kap)
     for i in range(len(kap)):
         a, b = canonical_K(Kappa(*kap[i]))
         np.testing.assert_array_equal(K1[i], a)
@@ -714,7 +717,7 @@ def test_a_real_dask_scheduler_and_workers_give_the_same_table(tmp_path, referen
 
 
 def test_no_scheduler_there_is_bad_input(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1)
+    monkeypatch.setattr(sweep_cluster, "CONNECT_TIMEOUT", 1)
     p = write(tmp_path, SMALL)
     with pytest.raises(ScenarioError, match="cannot connect"):
         sweep.run_sweep(
@@ -870,7 +873,7 @@ def test_a_worker_killed_mid_chunk_loses_no_point(tmp_path, cluster, reference):
 def test_task_size_is_guided_self_scheduling():
     """Tasks take a 1/(2n) share of the chunks left, at most TASK_SECONDS of work, one chunk while untimed."""
     assert sweep.task_size(1000, 2, None) == 1 and sweep.task_size(1, 2, 1e-6) == 1
-    cap = int(sweep.TASK_SECONDS / 0.004)
+    cap = int(sweep_cluster.TASK_SECONDS / 0.004)
     assert sweep.task_size(10**6, 2, 0.004) == cap  # the cap, not a quarter of the sweep
     assert sweep.task_size(10, 2, 1e-6) == 3 and sweep.task_size(10, 1, 1e-6) == 5
     assert sweep.task_size(1000, 2, 10.0) == 1  # a chunk longer than TASK_SECONDS runs alone
@@ -881,7 +884,7 @@ def test_task_size_is_guided_self_scheduling():
         sizes.append(k)
         left -= k
     assert sum(sizes) == 80 and len(sizes) < 25 and sizes[-3:] == [1, 1, 1]
-    assert max(sizes) * 0.04 <= sweep.TASK_SECONDS and sizes == sorted(sizes, reverse=True)
+    assert max(sizes) * 0.04 <= sweep_cluster.TASK_SECONDS and sizes == sorted(sizes, reverse=True)
 
 
 def slow_evaluator(log: Path):
@@ -902,7 +905,7 @@ def test_tasks_group_chunks_and_each_chunk_runs_once(tmp_path, cluster, referenc
     # no cap on a task's seconds (the caller's task_size reads it): the grouping then follows the count of
     # chunks left alone (a 1/(2n) share), not how long a chunk took on this machine (the cap:
     # test_task_size_is_guided_self_scheduling)
-    monkeypatch.setattr(sweep, "TASK_SECONDS", 1e9)
+    monkeypatch.setattr(sweep_cluster, "TASK_SECONDS", 1e9)
     r = sweep.run_sweep(
         p, out=tmp_path / "g.parquet", scheduler=cluster, record=False, evaluator=counting_evaluator(log)
     )
@@ -917,13 +920,13 @@ def test_a_task_of_an_earlier_run_does_not_write_into_a_later_runs_parts(tmp_pat
     spec = sweep.load_sweep(write(tmp_path, SMALL))
     folder = tmp_path / "parts"
     folder.mkdir()
-    (folder / sweep._TOKEN_FILE).write_text("the later run")
-    stale = sweep._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "an earlier run"))
+    (folder / sweep_store._TOKEN_FILE).write_text("the later run")
+    stale = sweep_compute._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "an earlier run"))
     assert [(i, type(t)) for i, t, _ in stale] == [(0, pa.Table), (1, pa.Table)]  # returned, not written
     assert not list(folder.glob("chunk-*"))
-    mine = sweep._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "the later run"))
+    mine = sweep_compute._compute_chunks(spec, (0, 1), fake_evaluator, (str(folder), "the later run"))
     assert [(i, t) for i, t, _ in mine] == [(0, 7), (1, 7)] and len(list(folder.glob("chunk-*.parquet"))) == 2
-    written, returned = pq.read_table(sweep._part_path(folder, 1)), stale[1][1]
+    written, returned = pq.read_table(sweep_store._part_path(folder, 1)), stale[1][1]
     assert written.cast(returned.schema).equals(returned)
     # the sweep's metadata, and which chunk it is (points 7 to 13)
     assert written.schema.metadata == {**spec.metadata(), b"trident.chunk": b"1", b"trident.points": b"7:14"}
@@ -940,7 +943,7 @@ def test_the_local_cluster_runs_without_dask_diagnostics_and_leaves_the_settings
     import distributed  # noqa: F401 - registers distributed's defaults, read below before any cluster starts
 
     before = _worker_settings()
-    with sweep._Cluster(None, 1, "s.toml") as cl:
+    with sweep_cluster._Cluster(None, 1, "s.toml") as cl:
         on_workers = cl.client.run(_worker_settings)
         scheduler = cl.client.run_on_scheduler(_worker_settings)  # the scheduler lives in this process
     assert len(on_workers) == 1 and all(v == sweep.LOCAL_DASK_CONFIG for v in on_workers.values())

@@ -536,7 +536,7 @@ def version() -> None:
 def schema(sweep_: Annotated[bool, typer.Option("--sweep", help="the schema of sweep files instead")] = False) -> None:
     """Print the JSON Schema of the scenario format, or with --sweep of the sweep format (for editors)."""
     if sweep_:
-        from trident_cli.sweep.runner import sweep_schema
+        from trident_cli.sweep import sweep_schema
 
         typer.echo(json.dumps(sweep_schema(), indent=2))
         return
@@ -1174,7 +1174,7 @@ def sweep(
     def body() -> None:
         want = _live_wanted(live)
         environment.check("numba", "dask", "tmp", *(["rerun"] if want or not no_record else []))
-        from trident_cli.sweep import runner as sw
+        from trident_cli import sweep as sw
 
         stream = None
         spec = sw.load_sweep(sweep_file)

@@ -69,25 +69,42 @@ def kappa_of(K1: np.ndarray, K2: np.ndarray) -> Kappa:
 
 
 def _canonical_components(k: list) -> list:
-    """The canonical (K1, K2) of kappa = [k23, k31, k12] as 6 components, on any scalar type
-    (floats or Duals, for the exact derivative dK/dkappa).  kappa must be nonzero; e_y is used
-    unless kappa is parallel to it."""
+    """The canonical (K1, K2) of kappa = [k23, k31, k12] as 6 components, on any scalar type (floats or
+    Duals, for the exact derivative dK/dkappa) or on arrays of many kappa.  kappa must be nonzero."""
     from trident_cli.model import autodiff as ad
 
     nk = ad.sqrt(k[0] * k[0] + k[1] * k[1] + k[2] * k[2])
     kh = [c / nk for c in k]
-    for ref in ([0.0, 1.0, 0.0], [1.0, 0.0, 0.0]):
-        # r = P ref, the reference projected onto the plane orthogonal to kappa; e_x when P e_y vanishes
-        dot = kh[0] * ref[0] + kh[1] * ref[1] + kh[2] * ref[2]
-        r = [ref[i] - dot * kh[i] for i in range(3)]
-        nr = ad.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-        if _real(nr) >= 1e-12:
-            break
+    r, nr = _reference_direction(kh)
     s = ad.sqrt(nk)
     K1 = [-(s * ri) / nr for ri in r]
     K11 = K1[0] * K1[0] + K1[1] * K1[1] + K1[2] * K1[2]
     cr = [k[1] * K1[2] - k[2] * K1[1], k[2] * K1[0] - k[0] * K1[2], k[0] * K1[1] - k[1] * K1[0]]
     return K1 + [c / K11 for c in cr]
+
+
+def _projected(kh: list, ref: list) -> tuple[list, object]:
+    """r = P ref, the reference projected onto the plane orthogonal to the unit kappa ``kh``, and |r|."""
+    from trident_cli.model import autodiff as ad
+
+    dot = kh[0] * ref[0] + kh[1] * ref[1] + kh[2] * ref[2]
+    r = [ref[i] - dot * kh[i] for i in range(3)]
+    return r, ad.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+
+
+def _reference_direction(kh: list) -> tuple[list, object]:
+    """P e_y and its norm, or P e_x where P e_y vanishes (kappa parallel to e_y); per entry on arrays."""
+    r, nr = _projected(kh, [0.0, 1.0, 0.0])
+    if isinstance(nr, np.ndarray):
+        use_y = nr >= 1e-12
+        if not use_y.all():
+            rx, nx = _projected(kh, [1.0, 0.0, 0.0])
+            r = [np.where(use_y, a, b) for a, b in zip(r, rx)]
+            nr = np.where(use_y, nr, nx)
+        return r, nr
+    if not _real(nr) >= 1e-12:  # NaN (an underflowed kappa) too, as on arrays
+        r, nr = _projected(kh, [1.0, 0.0, 0.0])
+    return r, nr
 
 
 def _real(x) -> float:
@@ -106,19 +123,37 @@ def canonical_K_jacobian(kappa: Kappa) -> np.ndarray:
     return ad.jacobian(f, kappa.pairs)
 
 
-def canonical_K(kappa: Kappa) -> tuple[np.ndarray, np.ndarray]:
+def canonical_K(kappa: Kappa | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A reproducible solution (K1, K2) of K1 x K2 = kappa (eq. (18)).
 
     ``K1 = -sqrt|kappa| unit(P e_y)`` with P the projection onto the plane orthogonal to kappa
     (``e_x`` instead of ``e_y`` when kappa is parallel to e_y), ``K2 = (kappa x K1) / |K1|^2``;
     |K1| = |K2| = sqrt|kappa|.  kappa = (0.338, -0.338, 0) gives the paper's K1 = [0, -0.69, 0],
     K2 = [0.49, 0, 0.49].  kappa = 0 gives K1 = K2 = 0 (no motion).
+
+    ``kappa`` is a :class:`Kappa` (K1, K2 of shape (3,)) or an array (..., 3) of [k12, k23, k31] (K1, K2 of
+    that shape): the same operations on every entry, so each row is bit for bit its own Kappa's pair.
     """
+    if not isinstance(kappa, Kappa):
+        return _canonical_K_rows(np.asarray(kappa, dtype=float))
     k = kappa.cross
     if not np.any(k):
         return np.zeros(3), np.zeros(3)
     c = np.array(_canonical_components([float(v) for v in k]), dtype=float)
     return c[:3], c[3:]
+
+
+def _canonical_K_rows(pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`canonical_K` of every row [k12, k23, k31] of ``pairs`` (..., 3); a zero row gives zeros."""
+    flat = pairs.reshape(-1, 3)
+    K1, K2 = np.zeros_like(flat), np.zeros_like(flat)
+    nz = np.any(flat != 0, axis=1)
+    k = flat[nz]
+    with np.errstate(invalid="ignore", divide="ignore"):  # a kappa so small that |kappa| underflows: non-finite
+        c = _canonical_components([k[:, 1], k[:, 2], k[:, 0]])  # the cross order [k23, k31, k12]
+    K1[nz] = np.stack(c[:3], axis=1)
+    K2[nz] = np.stack(c[3:], axis=1)
+    return K1.reshape(pairs.shape), K2.reshape(pairs.shape)
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,183 @@
+"""The atlas of a finished sweep: its summary per group of swept values, and its recording (the Rerun code is
+in :mod:`trident_cli.viz.record`)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trident_cli.app.scenario import ScenarioError
+from trident_cli.sweep.spec import PAPER_KAPPA, SweepSpec, spec_info
+
+
+def _list_col(table, name: str, width: int) -> np.ndarray:
+    """A fixed-size list column as a (P, width) float array, NaN for nulls."""
+    col = table.column(name).combine_chunks()
+    out = np.full((len(col), width), np.nan)
+    valid = ~np.asarray(col.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+    if valid.any():
+        vals = np.asarray(col.flatten().to_numpy(zero_copy_only=False), dtype=float).reshape(-1, width)
+        out[valid] = vals
+    return out
+
+
+def _col(table, name: str, fill=np.nan) -> np.ndarray:
+    col = table.column(name).combine_chunks()
+    if col.null_count:
+        col = col.fill_null(fill)
+    return np.asarray(col.to_numpy(zero_copy_only=False))
+
+
+def atlas_summary(table, info: dict) -> dict:
+    """The atlas' answers, per group of the non-kappa swept values (e.g. per epsilon): how many points have an
+    unfolded stable cycle, the fastest such gait, and the point nearest the paper's kappa direction."""
+    names = table.column_names
+    kcols = ["gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"]
+    has_k = all(c in names for c in kcols)
+    others = [c for c in info["swept_columns"] if c not in kcols]
+    P = table.num_rows
+    status = _col(table, "status", "")
+    point = _col(table, "point")
+    if P and others:
+        keys = np.stack([_col(table, c) for c in others], axis=1)
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = np.asarray(inv).reshape(-1)
+        if len(uniq) > 8:
+            uniq, inv = np.zeros((1, 0)), np.zeros(P, dtype=int)
+    else:
+        uniq, inv = np.zeros((1, 0)), np.zeros(P, dtype=int)
+    translate = info["mode"] != "reshape"
+    if translate:
+        stable = _col(table, "stable", False).astype(bool)
+        ustable = _col(table, "unfolded_stable", False).astype(bool)
+        fmargin = _col(table, "fold_margin") if "fold_margin" in names else np.full(P, np.nan)
+        speed = _col(table, "speed")
+        mult = _list_col(table, "multipliers_abs", 3)
+        disp = _list_col(table, "displacement_per_cycle", 3)
+        K1 = _list_col(table, "K1", 3)
+        K2 = _list_col(table, "K2", 3)
+    kap = np.stack([_col(table, c) for c in kcols], axis=1) if has_k else None
+    paper = np.array(info.get("paper_kappa") or PAPER_KAPPA, dtype=float)
+    groups = []
+    for g, vals in enumerate(uniq):
+        sel = np.flatnonzero(inv == g)
+        label = ", ".join(f"{c} = {v:g}" for c, v in zip(others, vals)) if len(vals) else "all points"
+        G = {
+            "label": label,
+            "values": dict(zip(others, map(float, vals))) if len(vals) else {},
+            "points": int(sel.size),
+            "ok": int(np.sum(status[sel] == "ok")),
+            "singular": int(np.sum(status[sel] == "singular")),
+            "invalid": int(np.sum(status[sel] == "invalid")),
+        }
+        if translate:
+            G["stable"] = int(stable[sel].sum())
+            G["unfolded_stable"] = int(ustable[sel].sum())
+            # stable, but some hinge's attracting orbit comes within the fold margin of +-pi
+            G["folded"] = G["stable"] - G["unfolded_stable"]
+            fm = fmargin[sel][np.isfinite(fmargin[sel])]
+            G["fold_margin"] = [float(fm.min()), float(fm.max())] if fm.size else None
+            G["fraction_unfolded_stable"] = G["unfolded_stable"] / max(1, sel.size)
+            us = sel[ustable[sel]]
+            if us.size:
+                best = int(us[np.argmax(speed[us])])
+                G["fastest"] = {
+                    "point": int(point[best]),
+                    "speed": float(speed[best]),
+                    "displacement_per_cycle": disp[best].tolist(),
+                    "K1": K1[best].tolist(),
+                    "K2": K2[best].tolist(),
+                    "max_multiplier": float(np.nanmax(mult[best])),
+                    "kappa": None if kap is None else kap[best].tolist(),
+                }
+            if kap is not None and np.linalg.norm(paper) > 0:
+                u = kap[sel] / np.linalg.norm(kap[sel], axis=1, keepdims=True)
+                cosang = u @ (paper / np.linalg.norm(paper))
+                near = int(sel[np.nanargmax(cosang)])
+                G["nearest_paper"] = {
+                    "point": int(point[near]),
+                    "angle_deg": float(np.degrees(np.arccos(np.clip(np.nanmax(cosang), -1, 1)))),
+                    "status": str(status[near]),
+                    "stable": bool(stable[near]),
+                    "unfolded_stable": bool(ustable[near]),
+                    "speed": float(speed[near]),
+                    "max_multiplier": float(np.nanmax(mult[near])) if stable[near] else None,
+                    "displacement_per_cycle": disp[near].tolist(),
+                }
+                if "fastest" in G and G["fastest"]["kappa"] is not None:
+                    f = np.array(G["fastest"]["kappa"])
+                    G["fastest"]["angle_to_paper_deg"] = float(
+                        np.degrees(np.arccos(np.clip(f @ paper / (np.linalg.norm(f) * np.linalg.norm(paper)), -1, 1)))
+                    )
+                    if G["nearest_paper"]["speed"] > 0:
+                        G["fastest"]["speed_over_paper"] = G["fastest"]["speed"] / G["nearest_paper"]["speed"]
+        groups.append(G)
+    return {"groups": groups, "group_columns": others, "kappa": has_k}
+
+
+def atlas_groups(spec: SweepSpec) -> list[dict]:
+    """The groups of the atlas before any point is computed: those :func:`atlas_summary` finds in the finished
+    table (labels and values), for a product sweep; "all points" when they cannot be known in advance (a
+    random sweep of more than 8 points)."""
+    kcols = {"gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"}
+    single = [{"label": "all points", "values": {}}]
+    if spec.axes:
+        cols, blocks = [], []
+        for a in spec.axes:
+            keep = [j for j, c in enumerate(a.param.columns) if c not in kcols]
+            if keep:
+                cols += [a.param.columns[j] for j in keep]
+                blocks.append(np.unique(np.asarray(a.values, dtype=float)[:, keep], axis=0))
+        if not cols:
+            return single
+        if math.prod(len(b) for b in blocks) > 8:
+            return single
+        import itertools
+
+        combos = np.array([np.concatenate(rows) for rows in itertools.product(*blocks)])
+    else:
+        cols = [c for r in spec.random for c in r.param.columns if c not in kcols]
+        if not cols or spec.n_points > 8:
+            return single
+        vals = dict(zip(spec.swept_columns, np.concatenate(spec.swept_values(0, spec.n_points), axis=1).T))
+        combos = np.unique(np.stack([vals[c] for c in cols], axis=1), axis=0)
+        if len(combos) > 8:
+            return single
+    return [
+        {"label": ", ".join(f"{c} = {v:g}" for c, v in zip(cols, row)), "values": dict(zip(cols, map(float, row)))}
+        for row in combos
+    ]
+
+
+def atlas_inputs(spec: SweepSpec, out: Path) -> tuple[Any, dict]:
+    """The finished table ``out`` and the atlas' ``info`` (:func:`spec_info` with its :func:`atlas_summary`)."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out)
+    info = spec_info(spec)
+    info["summary"] = atlas_summary(table, info)
+    return table, info
+
+
+def _atlas_after_table(spec: SweepSpec, out: Path) -> str:
+    """The atlas recording of a table already in place: one that cannot be written (a full disk, a directory in
+    the way) is bad output (exit 2) whose message says that the complete table is kept."""
+    try:
+        return str(write_atlas(spec, out))
+    except (OSError, RuntimeError) as e:
+        raise ScenarioError(
+            f"the table {out} is complete and kept, but its atlas recording could not be written "
+            f"({e}). Free some space or remove what is in the way, then run again with --resume "
+            "(it computes nothing and writes the atlas), or pass --no-record."
+        ) from None
+
+
+def write_atlas(spec: SweepSpec, out: Path) -> Path:
+    """Write the atlas recording next to the table (``<out>.rrd``) and return its path."""
+    from trident_cli.viz.record import write_atlas_recording
+
+    table, info = atlas_inputs(spec, out)
+    return write_atlas_recording(out.with_suffix(".rrd"), table, info)
