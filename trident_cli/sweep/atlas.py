@@ -38,84 +38,113 @@ def atlas_summary(table, info: dict) -> dict:
     kcols = ["gait.kappa.k12", "gait.kappa.k23", "gait.kappa.k31"]
     has_k = all(c in names for c in kcols)
     others = [c for c in info["swept_columns"] if c not in kcols]
-    P = table.num_rows
     status = _col(table, "status", "")
-    point = _col(table, "point")
-    if P and others:
-        keys = np.stack([_col(table, c) for c in others], axis=1)
-        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
-        inv = np.asarray(inv).reshape(-1)
-        if len(uniq) > 8:
-            uniq, inv = np.zeros((1, 0)), np.zeros(P, dtype=int)
-    else:
-        uniq, inv = np.zeros((1, 0)), np.zeros(P, dtype=int)
-    translate = info["mode"] != "reshape"
-    if translate:
-        stable = _col(table, "stable", False).astype(bool)
-        ustable = _col(table, "unfolded_stable", False).astype(bool)
-        fmargin = _col(table, "fold_margin") if "fold_margin" in names else np.full(P, np.nan)
-        speed = _col(table, "speed")
-        mult = _list_col(table, "multipliers_abs", 3)
-        disp = _list_col(table, "displacement_per_cycle", 3)
-        K1 = _list_col(table, "K1", 3)
-        K2 = _list_col(table, "K2", 3)
-    kap = np.stack([_col(table, c) for c in kcols], axis=1) if has_k else None
+    uniq, inv = _group_keys(table, others)
+    cols = _translate_columns(table) if info["mode"] != "reshape" else None
+    if cols is not None:
+        cols["point"], cols["status"] = _col(table, "point"), status
+        cols["kappa"] = np.stack([_col(table, c) for c in kcols], axis=1) if has_k else None
     paper = np.array(info.get("paper_kappa") or PAPER_KAPPA, dtype=float)
     groups = []
     for g, vals in enumerate(uniq):
         sel = np.flatnonzero(inv == g)
-        label = ", ".join(f"{c} = {v:g}" for c, v in zip(others, vals)) if len(vals) else "all points"
         G = {
-            "label": label,
+            "label": ", ".join(f"{c} = {v:g}" for c, v in zip(others, vals)) if len(vals) else "all points",
             "values": dict(zip(others, map(float, vals))) if len(vals) else {},
             "points": int(sel.size),
             "ok": int(np.sum(status[sel] == "ok")),
             "singular": int(np.sum(status[sel] == "singular")),
             "invalid": int(np.sum(status[sel] == "invalid")),
         }
-        if translate:
-            G["stable"] = int(stable[sel].sum())
-            G["unfolded_stable"] = int(ustable[sel].sum())
-            # stable, but some hinge's attracting orbit comes within the fold margin of +-pi
-            G["folded"] = G["stable"] - G["unfolded_stable"]
-            fm = fmargin[sel][np.isfinite(fmargin[sel])]
-            G["fold_margin"] = [float(fm.min()), float(fm.max())] if fm.size else None
-            G["fraction_unfolded_stable"] = G["unfolded_stable"] / max(1, sel.size)
-            us = sel[ustable[sel]]
-            if us.size:
-                best = int(us[np.argmax(speed[us])])
-                G["fastest"] = {
-                    "point": int(point[best]),
-                    "speed": float(speed[best]),
-                    "displacement_per_cycle": disp[best].tolist(),
-                    "K1": K1[best].tolist(),
-                    "K2": K2[best].tolist(),
-                    "max_multiplier": float(np.nanmax(mult[best])),
-                    "kappa": None if kap is None else kap[best].tolist(),
-                }
-            if kap is not None and np.linalg.norm(paper) > 0:
-                u = kap[sel] / np.linalg.norm(kap[sel], axis=1, keepdims=True)
-                cosang = u @ (paper / np.linalg.norm(paper))
-                near = int(sel[np.nanargmax(cosang)])
-                G["nearest_paper"] = {
-                    "point": int(point[near]),
-                    "angle_deg": float(np.degrees(np.arccos(np.clip(np.nanmax(cosang), -1, 1)))),
-                    "status": str(status[near]),
-                    "stable": bool(stable[near]),
-                    "unfolded_stable": bool(ustable[near]),
-                    "speed": float(speed[near]),
-                    "max_multiplier": float(np.nanmax(mult[near])) if stable[near] else None,
-                    "displacement_per_cycle": disp[near].tolist(),
-                }
-                if "fastest" in G and G["fastest"]["kappa"] is not None:
-                    f = np.array(G["fastest"]["kappa"])
-                    G["fastest"]["angle_to_paper_deg"] = float(
-                        np.degrees(np.arccos(np.clip(f @ paper / (np.linalg.norm(f) * np.linalg.norm(paper)), -1, 1)))
-                    )
-                    if G["nearest_paper"]["speed"] > 0:
-                        G["fastest"]["speed_over_paper"] = G["fastest"]["speed"] / G["nearest_paper"]["speed"]
+        if cols is not None:
+            G.update(_stability_of_group(cols, sel, paper))
         groups.append(G)
     return {"groups": groups, "group_columns": others, "kappa": has_k}
+
+
+def _group_keys(table, others: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values of the non-kappa swept columns (one group each) and each point's group; a single
+    group of all points when there are none or more than 8."""
+    P = table.num_rows
+    if P and others:
+        keys = np.stack([_col(table, c) for c in others], axis=1)
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = np.asarray(inv).reshape(-1)
+        if len(uniq) <= 8:
+            return uniq, inv
+    return np.zeros((1, 0)), np.zeros(P, dtype=int)
+
+
+def _translate_columns(table) -> dict[str, np.ndarray]:
+    """The Case-2 columns the summary reads, as arrays (NaN or False for nulls)."""
+    P = table.num_rows
+    return {
+        "stable": _col(table, "stable", False).astype(bool),
+        "unfolded_stable": _col(table, "unfolded_stable", False).astype(bool),
+        "fold_margin": _col(table, "fold_margin") if "fold_margin" in table.column_names else np.full(P, np.nan),
+        "speed": _col(table, "speed"),
+        "multipliers_abs": _list_col(table, "multipliers_abs", 3),
+        "displacement_per_cycle": _list_col(table, "displacement_per_cycle", 3),
+        "K1": _list_col(table, "K1", 3),
+        "K2": _list_col(table, "K2", 3),
+    }
+
+
+def _stability_of_group(c: dict[str, np.ndarray], sel: np.ndarray, paper: np.ndarray) -> dict:
+    """A group's stable and unfolded stable points, its fastest unfolded stable gait, and its point nearest the
+    paper's kappa direction (with the fastest gait's angle to it and speed over it)."""
+    G: dict[str, Any] = {"stable": int(c["stable"][sel].sum()), "unfolded_stable": int(c["unfolded_stable"][sel].sum())}
+    # stable, but some hinge's attracting orbit comes within the fold margin of +-pi
+    G["folded"] = G["stable"] - G["unfolded_stable"]
+    fm = c["fold_margin"][sel][np.isfinite(c["fold_margin"][sel])]
+    G["fold_margin"] = [float(fm.min()), float(fm.max())] if fm.size else None
+    G["fraction_unfolded_stable"] = G["unfolded_stable"] / max(1, sel.size)
+    us = sel[c["unfolded_stable"][sel]]
+    if us.size:
+        G["fastest"] = _point_summary(c, int(us[np.argmax(c["speed"][us])]))
+    kap = c["kappa"]
+    if kap is not None and np.linalg.norm(paper) > 0:
+        G["nearest_paper"] = _nearest_paper(c, sel, paper)
+        if "fastest" in G and G["fastest"]["kappa"] is not None:
+            f = np.array(G["fastest"]["kappa"])
+            G["fastest"]["angle_to_paper_deg"] = float(
+                np.degrees(np.arccos(np.clip(f @ paper / (np.linalg.norm(f) * np.linalg.norm(paper)), -1, 1)))
+            )
+            if G["nearest_paper"]["speed"] > 0:
+                G["fastest"]["speed_over_paper"] = G["fastest"]["speed"] / G["nearest_paper"]["speed"]
+    return G
+
+
+def _point_summary(c: dict[str, np.ndarray], best: int) -> dict:
+    """What the atlas says of its fastest gait."""
+    return {
+        "point": int(c["point"][best]),
+        "speed": float(c["speed"][best]),
+        "displacement_per_cycle": c["displacement_per_cycle"][best].tolist(),
+        "K1": c["K1"][best].tolist(),
+        "K2": c["K2"][best].tolist(),
+        "max_multiplier": float(np.nanmax(c["multipliers_abs"][best])),
+        "kappa": None if c["kappa"] is None else c["kappa"][best].tolist(),
+    }
+
+
+def _nearest_paper(c: dict[str, np.ndarray], sel: np.ndarray, paper: np.ndarray) -> dict:
+    """The point of the group whose kappa direction is nearest the paper's, and what it does."""
+    kap = c["kappa"]
+    u = kap[sel] / np.linalg.norm(kap[sel], axis=1, keepdims=True)
+    cosang = u @ (paper / np.linalg.norm(paper))
+    near = int(sel[np.nanargmax(cosang)])
+    stable = bool(c["stable"][near])
+    return {
+        "point": int(c["point"][near]),
+        "angle_deg": float(np.degrees(np.arccos(np.clip(np.nanmax(cosang), -1, 1)))),
+        "status": str(c["status"][near]),
+        "stable": stable,
+        "unfolded_stable": bool(c["unfolded_stable"][near]),
+        "speed": float(c["speed"][near]),
+        "max_multiplier": float(np.nanmax(c["multipliers_abs"][near])) if stable else None,
+        "displacement_per_cycle": c["displacement_per_cycle"][near].tolist(),
+    }
 
 
 def atlas_groups(spec: SweepSpec) -> list[dict]:

@@ -97,98 +97,12 @@ def _compute(
 
     ``stage("cluster")`` while the cluster starts (a local one launches its worker processes then: leaving the
     process at that moment breaks a launch half-way), ``stage("compute")`` once it runs."""
-    from distributed import as_completed
-
-    if stage is not None:
-        stage("cluster")
-    try:
-        cl = _Cluster(scheduler, workers, spec.source).__enter__()
-    finally:
-        if stage is not None:
-            stage("compute")
+    cl = _start_cluster(scheduler, workers, spec.source, stage)
     try:
         run.n_workers, run.address = cl.n_workers, cl.address
-        client = cl.client
-        window = max(4, 3 * run.n_workers)
-        key = uuid.uuid4().hex[:8]
-        # the spec holds every axis' values (a 20,000-direction sphere pickles to ~0.5 MB): sent to every
-        # worker once, not with each task
-        spec_f = client.scatter(spec, broadcast=True, hash=False)
-        if evaluator is evaluate_chunk:
-            client.run(warm_worker, spec)  # every worker at once: part of starting them, not of the compute
-        # workers that share this file system (a local cluster, one machine, a shared disk) write their
-        # parts themselves; the others send their tables here
-        token = uuid.uuid4().hex
-        try:
-            _write_small(parts / _TOKEN_FILE, token)
-        except OSError as e:
-            raise _parts_failure(spec, parts, f"the parts in {parts}", e.strerror or str(e)) from None
-        worker_parts = (str(parts.resolve()), token)
-        queue = list(reversed(todo))
-        ac = as_completed()
-        live: dict[Any, tuple[int, ...]] = {}
-        timed: list[float] = []  # seconds per chunk, as the workers measured them
-
-        def submit() -> None:
-            while queue and len(live) < window:
-                k = task_size(len(queue), run.n_workers, float(np.median(timed)) if timed else None)
-                chunks = tuple(queue.pop() for _ in range(min(k, len(queue))))
-                f = client.submit(
-                    _compute_chunks,
-                    spec_f,
-                    chunks,
-                    evaluator,
-                    worker_parts,
-                    key=f"trident-sweep-{key}-{chunks[0]}-{len(chunks)}",
-                    pure=False,
-                )
-                live[f] = chunks
-                ac.add(f)
-                run.n_tasks += 1
-
-        def finish(i: int, table: Any) -> None:
-            path = _part_path(parts, i)
-            if isinstance(table, PartWriteError):
-                raise _parts_failure(spec, parts, f"the part {table.path}", table.reason)
-            if not isinstance(table, int):  # the worker could not write the part itself
-                try:
-                    _atomic_write_table(table.replace_schema_metadata(_part_metadata(spec, i)), path)
-                except OSError as e:
-                    raise _parts_failure(spec, parts, f"the part {path}", e.strerror or str(e)) from None
-            if on_chunk is not None:
-                if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
-                    table = _read_part(path)
-                on_chunk(table.replace_schema_metadata(None))
-            run.chunks.append(i)
-
-        tc = time.perf_counter()
-        try:
-            submit()
-            while live:
-                if cancel is not None and cancel():
-                    run.status = "interrupted"
-                    break
-                batch = ac.next_batch(block=False) if ac.has_ready() else []
-                if not batch:
-                    time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
-                    continue
-                for f in batch:
-                    chunks = live.pop(f)
-                    results = f.result()
-                    f.release()
-                    assert [r[0] for r in results] == list(chunks[: len(results)])
-                    for i, table, seconds in results:
-                        finish(i, table)
-                        timed.append(seconds)
-                        run.done += spec.chunk_range(i)[1] - spec.chunk_range(i)[0]
-                        if progress is not None:
-                            progress(run.done, spec.n_points)
-                submit()
-        finally:
-            run.compute_s = time.perf_counter() - tc
-            for f in list(live):
-                f.cancel()
-            live.clear()
+        tasks = _Tasks(spec, parts, run, cl.client, evaluator, progress=progress, on_chunk=on_chunk)
+        tasks.prepare()
+        tasks.run(todo, cancel)
     except BaseException:
         cl.__exit__(None, None, None)
         raise
@@ -197,3 +111,123 @@ def _compute(
     closer = threading.Thread(target=cl.__exit__, args=(None, None, None), name="trident-sweep-close")
     closer.start()
     return closer
+
+
+def _start_cluster(scheduler: str | None, workers: int | None, source: str, stage) -> _Cluster:
+    """The cluster entered, with ``stage("cluster")`` before and ``stage("compute")`` after."""
+    if stage is not None:
+        stage("cluster")
+    try:
+        return _Cluster(scheduler, workers, source).__enter__()
+    finally:
+        if stage is not None:
+            stage("compute")
+
+
+class _Tasks:
+    """The chunks as Dask tasks on ``client``: at most a few tasks per worker in flight, each of
+    :func:`task_size` chunks, consumed as they complete and written as parts (by the workers that share this
+    file system, else here)."""
+
+    def __init__(self, spec: SweepSpec, parts: Path, run: _Run, client, evaluator: Callable, *, progress, on_chunk):
+        self.spec, self.parts, self.run_, self.client, self.evaluator = spec, parts, run, client, evaluator
+        self.progress, self.on_chunk = progress, on_chunk
+        self.window = max(4, 3 * run.n_workers)
+        self.key = uuid.uuid4().hex[:8]
+        self.live: dict[Any, tuple[int, ...]] = {}
+        self.timed: list[float] = []  # seconds per chunk, as the workers measured them
+        self.queue: list[int] = []
+
+    def prepare(self) -> None:
+        """The spec sent to every worker, the workers warmed, and the token by which a worker recognises this
+        file system written into the parts folder."""
+        spec, parts, client = self.spec, self.parts, self.client
+        # the spec holds every axis' values (a 20,000-direction sphere pickles to ~0.5 MB): sent to every
+        # worker once, not with each task
+        self.spec_f = client.scatter(spec, broadcast=True, hash=False)
+        if self.evaluator is evaluate_chunk:
+            client.run(warm_worker, spec)  # every worker at once: part of starting them, not of the compute
+        # workers that share this file system (a local cluster, one machine, a shared disk) write their
+        # parts themselves; the others send their tables here
+        token = uuid.uuid4().hex
+        try:
+            _write_small(parts / _TOKEN_FILE, token)
+        except OSError as e:
+            raise _parts_failure(spec, parts, f"the parts in {parts}", e.strerror or str(e)) from None
+        self.worker_parts = (str(parts.resolve()), token)
+
+    def run(self, todo: list[int], cancel) -> None:
+        """Submit and consume the tasks until every chunk is done or ``cancel()`` says stop (the status
+        "interrupted"); the tasks still in flight are then cancelled."""
+        from distributed import as_completed
+
+        self.queue = list(reversed(todo))
+        self.ac = as_completed()
+        tc = time.perf_counter()
+        try:
+            self.submit()
+            while self.live:
+                if cancel is not None and cancel():
+                    self.run_.status = "interrupted"
+                    break
+                batch = self.ac.next_batch(block=False) if self.ac.has_ready() else []
+                if not batch:
+                    time.sleep(0.02)  # the workers need the cores more than this loop needs to be quick
+                    continue
+                for f in batch:
+                    self.collect(f)
+                self.submit()
+        finally:
+            self.run_.compute_s = time.perf_counter() - tc
+            for f in list(self.live):
+                f.cancel()
+            self.live.clear()
+
+    def submit(self) -> None:
+        """Tasks submitted until the window is full, each of :func:`task_size` chunks by the chunk time so far."""
+        run = self.run_
+        while self.queue and len(self.live) < self.window:
+            k = task_size(len(self.queue), run.n_workers, float(np.median(self.timed)) if self.timed else None)
+            chunks = tuple(self.queue.pop() for _ in range(min(k, len(self.queue))))
+            f = self.client.submit(
+                _compute_chunks,
+                self.spec_f,
+                chunks,
+                self.evaluator,
+                self.worker_parts,
+                key=f"trident-sweep-{self.key}-{chunks[0]}-{len(chunks)}",
+                pure=False,
+            )
+            self.live[f] = chunks
+            self.ac.add(f)
+            run.n_tasks += 1
+
+    def collect(self, f) -> None:
+        """A finished task's chunks: each written (if the worker did not), passed on, timed and counted."""
+        chunks = self.live.pop(f)
+        results = f.result()
+        f.release()
+        assert [r[0] for r in results] == list(chunks[: len(results)])
+        for i, table, seconds in results:
+            self.finish(i, table)
+            self.timed.append(seconds)
+            self.run_.done += self.spec.chunk_range(i)[1] - self.spec.chunk_range(i)[0]
+            if self.progress is not None:
+                self.progress(self.run_.done, self.spec.n_points)
+
+    def finish(self, i: int, table: Any) -> None:
+        """Chunk ``i`` done: its part written here unless the worker wrote it, then given to ``on_chunk``."""
+        spec, parts = self.spec, self.parts
+        path = _part_path(parts, i)
+        if isinstance(table, PartWriteError):
+            raise _parts_failure(spec, parts, f"the part {table.path}", table.reason)
+        if not isinstance(table, int):  # the worker could not write the part itself
+            try:
+                _atomic_write_table(table.replace_schema_metadata(_part_metadata(spec, i)), path)
+            except OSError as e:
+                raise _parts_failure(spec, parts, f"the part {path}", e.strerror or str(e)) from None
+        if self.on_chunk is not None:
+            if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
+                table = _read_part(path)
+            self.on_chunk(table.replace_schema_metadata(None))
+        self.run_.chunks.append(i)

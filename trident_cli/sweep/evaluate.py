@@ -57,6 +57,22 @@ def _names(codes: np.ndarray, names: dict[int, str]) -> np.ndarray:
     return out
 
 
+class _Analysed:
+    """A :class:`~trident_cli.maps.joint_maps.BatchAnalysis` of the valid points of a chunk, spread over all of its
+    P points (``vi``: the indices of the points analysed)."""
+
+    def __init__(self, an: Any, vi: np.ndarray, P: int) -> None:
+        self.an, self.vi, self.P = an, vi, P
+
+    def full(self, attr: str, shape: tuple, fill, dtype=float) -> np.ndarray:
+        """Attribute ``attr`` of every point (P,) + shape, ``fill`` where a point was not analysed."""
+        out = np.full((self.P,) + shape, fill, dtype=dtype)
+        # an analysis without the attribute (one made before the fold distances existed) leaves it null
+        if self.vi.size and getattr(self.an, attr, None) is not None:
+            out[self.vi] = np.asarray(getattr(self.an, attr)).reshape((self.vi.size,) + shape)
+        return out
+
+
 def table_from_analysis(points: Points, an: Any, valid: np.ndarray | None = None, class_names=None):
     """The output rows of a chunk from a :class:`trident_cli.maps.joint_maps.BatchAnalysis` of its valid points.
 
@@ -66,93 +82,112 @@ def table_from_analysis(points: Points, an: Any, valid: np.ndarray | None = None
     """
     import pyarrow as pa
 
-    P = len(points)
     if valid is None:
         valid = np.array([m is None for m in points.invalid], dtype=bool)
     names = dict(class_names) if class_names is not None else _branch_names()
-    vi = np.flatnonzero(valid)
-
-    def full(attr: str, shape: tuple, fill, dtype=float) -> np.ndarray:
-        out = np.full((P,) + shape, fill, dtype=dtype)
-        # an analysis without the attribute (one made before the fold distances existed) leaves it null
-        if vi.size and getattr(an, attr, None) is not None:
-            out[vi] = np.asarray(getattr(an, attr)).reshape((vi.size,) + shape)
-        return out
-
-    status = np.full(P, 2, dtype=np.int64)
-    if vi.size:
-        status[vi] = np.asarray(an.status, dtype=np.int64)
-    ok = status == 0
+    got = _Analysed(an, np.flatnonzero(valid), len(points))
+    raw = np.full(len(points), 2, dtype=np.int64)
+    if got.vi.size:
+        raw[got.vi] = np.asarray(an.status, dtype=np.int64)
+    # maps' "unresolved" (3): the loop passes so near a singular posture that its maps cannot be resolved; a
+    # point of the singular kind, with its own message
+    unresolved = raw == 3
+    status = np.where(unresolved, 1, np.where((raw >= 0) & (raw < 3), raw, 2))
     cols: dict[str, Any] = {"point": pa.array(points.index, pa.int64())}
     for c, v in points.columns.items():
         cols[c] = pa.array(v, pa.float64())
-    # maps' "unresolved" (3): the loop passes so near a singular posture that its maps cannot be resolved; a
-    # point of the singular kind, with its own message
-    unresolved = status == 3
-    status = np.where(unresolved, 1, np.where((status >= 0) & (status < 3), status, 2))
     cols["status"] = pa.array(np.array(STATUS_NAMES, dtype=object)[status], pa.string())
     K_null = ~np.all(np.isfinite(points.K1), axis=1) | ~np.all(np.isfinite(points.K2), axis=1)
     cols["K1"] = _fixed(points.K1, 3, K_null, pa.float64())
     cols["K2"] = _fixed(points.K2, 3, K_null, pa.float64())
-    messages = [""] * P
     if points.case == 1:
-        sc = full("shape_change_per_cycle", (6,), np.nan)
-        rc = full("root_class", (3,), -1, np.int64)
-        rn = full("root_rotation_number", (3,), np.nan)
-        for i in np.flatnonzero(status != 0):
-            messages[i] = _message(points, i, int(status[i]), None)
-        cols["message"] = pa.array(messages, pa.string())
-        cols["shape_change_per_cycle"] = _fixed(sc, 6, ~ok | ~np.all(np.isfinite(sc), axis=1), pa.float64())
-        cols["root_class"] = _fixed(_names(rc, names), 3, ~ok, pa.string())
-        cols["root_rotation_number"] = _fixed(rn, 3, ~ok | ~np.all(np.isfinite(rn), axis=1), pa.float64())
+        cols.update(_reshape_columns(points, got, raw == 0, status, names))
     else:
-        margin = full("margin_min", (), np.nan)
-        disp = full("displacement_per_cycle", (3,), np.nan)
-        bc = full("branch_class", (3,), -1, np.int64)
-        folded = full("folded", (3,), False, bool)
-        stable = full("stable", (), False, bool) & ok
-        ustable = full("unfolded_stable", (), False, bool) & stable
-        hfp = full("hinge_fixed_point", (3,), np.nan)
-        mult = full("multipliers_abs", (3,), np.nan)
-        conv = full("converge_cycles", (), np.nan)
-        foh = full("first_order_hinge", (3,), np.nan)
-        forho = full("first_order_rho", (), np.nan)
-        for i in np.flatnonzero(status != 0):
-            messages[i] = _message(points, i, int(status[i]), margin[i])
-        for i in np.flatnonzero(unresolved):
-            messages[i] = (
-                f"the root-joint loop passes so near a singular posture (margin {margin[i]:.3e}) that its "
-                "one-cycle maps cannot be resolved to 1e-9 within 256 steps: counted as singular"
-            )
-        cols["message"] = pa.array(messages, pa.string())
-        margin_null = ~np.isfinite(margin) | (status == 2)
-        cols["margin_min"] = pa.array(np.where(margin_null, 0.0, margin), pa.float64(), mask=margin_null)
-        disp_null = ~ok | ~np.all(np.isfinite(disp), axis=1)
-        cols["displacement_per_cycle"] = _fixed(disp, 3, disp_null, pa.float64())
-        T = 2.0 * np.pi / points.omega
-        speed = np.hypot(disp[:, 0], disp[:, 1]) / T
-        cols["speed"] = pa.array(np.where(disp_null, 0.0, speed), pa.float64(), mask=disp_null)
-        cols["branch_class"] = _fixed(_names(bc, names), 3, ~ok, pa.string())
-        cols["folded"] = _fixed(folded, 3, ~ok, pa.bool_())
-        cols["stable"] = pa.array(stable, pa.bool_(), mask=~ok)
-        cols["unfolded_stable"] = pa.array(ustable, pa.bool_(), mask=~ok)
-        orbit_null = ~stable | ~np.all(np.isfinite(hfp), axis=1)
-        cols["hinge_fixed_point"] = _fixed(hfp, 3, orbit_null, pa.float64())
-        cols["multipliers_abs"] = _fixed(mult, 3, orbit_null | ~np.all(np.isfinite(mult), axis=1), pa.float64())
-        conv_null = ~stable | ~np.isfinite(conv) | (conv < 0)
-        cols["converge_cycles"] = pa.array(
-            np.where(conv_null, 0, np.nan_to_num(conv)).astype(np.int64), pa.int64(), mask=conv_null
-        )
-        fo_null = ~ok | ~np.all(np.isfinite(foh), axis=1) | ~np.isfinite(forho)
-        cols["first_order_hinge"] = _fixed(foh, 3, fo_null, pa.float64())
-        cols["first_order_rho"] = pa.array(np.where(fo_null, 0.0, forho), pa.float64(), mask=fo_null)
-        # the fold (per branch, null for a branch without an attractor) and the margin it was judged by
-        cols["fold_distance"] = _fixed_finite(full("fold_distance", (3,), np.nan), 3, ~ok)
-        cols["fold_distance_min"] = _fixed_finite(full("fold_distance_min", (3,), np.nan), 3, ~ok)
-        fm = full("fold_margin", (), np.nan)
-        cols["fold_margin"] = pa.array(np.where(np.isfinite(fm), fm, 0.0), pa.float64(), mask=~np.isfinite(fm))
+        cols.update(_translate_columns(points, got, raw == 0, status, unresolved, names))
     schema = table_schema(list(points.columns), "reshape" if points.case == 1 else "translate")
     return pa.table([cols[f.name] for f in schema], schema=schema)
+
+
+def _reshape_columns(points: Points, got: _Analysed, ok: np.ndarray, status: np.ndarray, names: dict) -> dict:
+    """The Case-1 columns: the shape change per cycle and the roots' classes and rotation numbers."""
+    import pyarrow as pa
+
+    sc = got.full("shape_change_per_cycle", (6,), np.nan)
+    rc = got.full("root_class", (3,), -1, np.int64)
+    rn = got.full("root_rotation_number", (3,), np.nan)
+    messages = [""] * len(points)
+    for i in np.flatnonzero(status != 0):
+        messages[i] = _message(points, i, int(status[i]), None)
+    return {
+        "message": pa.array(messages, pa.string()),
+        "shape_change_per_cycle": _fixed(sc, 6, ~ok | ~np.all(np.isfinite(sc), axis=1), pa.float64()),
+        "root_class": _fixed(_names(rc, names), 3, ~ok, pa.string()),
+        "root_rotation_number": _fixed(rn, 3, ~ok | ~np.all(np.isfinite(rn), axis=1), pa.float64()),
+    }
+
+
+def _translate_columns(
+    points: Points, got: _Analysed, ok: np.ndarray, status: np.ndarray, unresolved: np.ndarray, names: dict
+) -> dict:
+    """The Case-2 columns: the margin, the displacement and speed, the branches, the hinge cycle and the fold."""
+    import pyarrow as pa
+
+    margin = got.full("margin_min", (), np.nan)
+    messages = [""] * len(points)
+    for i in np.flatnonzero(status != 0):
+        messages[i] = _message(points, i, int(status[i]), margin[i])
+    for i in np.flatnonzero(unresolved):
+        messages[i] = (
+            f"the root-joint loop passes so near a singular posture (margin {margin[i]:.3e}) that its "
+            "one-cycle maps cannot be resolved to 1e-9 within 256 steps: counted as singular"
+        )
+    margin_null = ~np.isfinite(margin) | (status == 2)
+    disp = got.full("displacement_per_cycle", (3,), np.nan)
+    disp_null = ~ok | ~np.all(np.isfinite(disp), axis=1)
+    T = 2.0 * np.pi / points.omega
+    speed = np.hypot(disp[:, 0], disp[:, 1]) / T
+    fm = got.full("fold_margin", (), np.nan)
+    return {
+        "message": pa.array(messages, pa.string()),
+        "margin_min": pa.array(np.where(margin_null, 0.0, margin), pa.float64(), mask=margin_null),
+        "displacement_per_cycle": _fixed(disp, 3, disp_null, pa.float64()),
+        "speed": pa.array(np.where(disp_null, 0.0, speed), pa.float64(), mask=disp_null),
+        "branch_class": _fixed(_names(got.full("branch_class", (3,), -1, np.int64), names), 3, ~ok, pa.string()),
+        "folded": _fixed(got.full("folded", (3,), False, bool), 3, ~ok, pa.bool_()),
+        **_cycle_columns(got, ok),
+        # the fold (per branch, null for a branch without an attractor) and the margin it was judged by
+        "fold_distance": _fixed_finite(got.full("fold_distance", (3,), np.nan), 3, ~ok),
+        "fold_distance_min": _fixed_finite(got.full("fold_distance_min", (3,), np.nan), 3, ~ok),
+        "fold_margin": pa.array(np.where(np.isfinite(fm), fm, 0.0), pa.float64(), mask=~np.isfinite(fm)),
+    }
+
+
+def _cycle_columns(got: _Analysed, ok: np.ndarray) -> dict:
+    """Stability, the hinges' attracting cycle (fixed point, multipliers, cycles to converge; null unless stable)
+    and its first-order prediction."""
+    import pyarrow as pa
+
+    stable = got.full("stable", (), False, bool) & ok
+    ustable = got.full("unfolded_stable", (), False, bool) & stable
+    hfp = got.full("hinge_fixed_point", (3,), np.nan)
+    mult = got.full("multipliers_abs", (3,), np.nan)
+    conv = got.full("converge_cycles", (), np.nan)
+    foh = got.full("first_order_hinge", (3,), np.nan)
+    forho = got.full("first_order_rho", (), np.nan)
+    orbit_null = ~stable | ~np.all(np.isfinite(hfp), axis=1)
+    conv_null = ~stable | ~np.isfinite(conv) | (conv < 0)
+    fo_null = ~ok | ~np.all(np.isfinite(foh), axis=1) | ~np.isfinite(forho)
+    return {
+        "stable": pa.array(stable, pa.bool_(), mask=~ok),
+        "unfolded_stable": pa.array(ustable, pa.bool_(), mask=~ok),
+        "hinge_fixed_point": _fixed(hfp, 3, orbit_null, pa.float64()),
+        "multipliers_abs": _fixed(mult, 3, orbit_null | ~np.all(np.isfinite(mult), axis=1), pa.float64()),
+        "converge_cycles": pa.array(
+            np.where(conv_null, 0, np.nan_to_num(conv)).astype(np.int64), pa.int64(), mask=conv_null
+        ),
+        "first_order_hinge": _fixed(foh, 3, fo_null, pa.float64()),
+        "first_order_rho": pa.array(np.where(fo_null, 0.0, forho), pa.float64(), mask=fo_null),
+    }
 
 
 def _message(points: Points, i: int, status: int, margin: float | None) -> str:

@@ -11,15 +11,15 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from trident_cli.app.scenario import Robot, ScenarioError
+from trident_cli.app.scenario import KappaTable, Robot, Scenario, ScenarioError
+from trident_cli.model.gait import canonical_K
+from trident_cli.model.geometry import DEFAULT_WIDTH_FRACTION
 from trident_cli.sweep.keys import Param, _q, _resolve_key, _value
 
 #: The most values one axis may hold.  An axis' values are built in memory when the file is read (and sent to
 #: every worker): 10^7 is 80 MB for a scalar axis, 240 MB for a sphere of kappa directions.  The sizes are
 #: counted from the file, before any axis is built.
 MAX_AXIS_VALUES = 10**7
-
-
 #: The most points of any sweep (the point index is an int64).
 MAX_ANY_POINTS = 2**62
 #: Points of a random sweep are drawn in blocks of this size, each from its own seeded generator.
@@ -292,3 +292,112 @@ def _random_values(seed: int, j: int, rk: RandomKey, start: int, stop: int) -> n
     allv = np.concatenate(blocks)
     off = start - b0 * RANDOM_BLOCK
     return allv[off : off + (stop - start)]
+
+
+class _Swept:
+    """The swept values of a chunk of P points by key ((P, width) each): a key's column, or the base point's
+    value on every point when the key is not swept."""
+
+    def __init__(self, values: dict[str, np.ndarray], P: int) -> None:
+        self.values, self.P = values, P
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.values
+
+    def scalar(self, key: str, default: float) -> np.ndarray:
+        return self.values[key][:, 0].astype(float) if key in self.values else np.full(self.P, float(default))
+
+    def vec(self, key: str, default) -> np.ndarray:
+        """A vector key, swept whole (``key``) or by component (``key.i``), else the default on every point."""
+        out = np.tile(np.asarray(default, dtype=float), (self.P, 1))
+        if key in self.values:
+            out[:] = self.values[key]
+        for i in range(out.shape[1]):
+            if f"{key}.{i}" in self.values:
+                out[:, i] = self.values[f"{key}.{i}"][:, 0]
+        return out
+
+
+def chunk_points(
+    base: Scenario, case: int, params: list[Param], values: list[np.ndarray], start: int, stop: int
+) -> Points:
+    """Points start..stop-1 resolved to the analysis' inputs, from the swept ``values`` of ``params`` (one
+    (P, width) array per key) and the ``base`` point for every key not swept."""
+    sw = _Swept({p.key: v for p, v in zip(params, values)}, stop - start)
+    r = base.robot
+    body = sw.scalar("robot.body_radius", r.body_radius)
+    L = sw.scalar("robot.link_length", r.link_length)
+    d = sw.scalar("robot.wheel_offset", r.wheel_offset)
+    thr = sw.scalar("robot.singularity_threshold", r.singularity_threshold)
+    # an omitted width is a tenth of each point's link (geometry.DEFAULT_WIDTH_FRACTION)
+    width = (
+        sw.scalar("robot.link_width", r.link_width)
+        if r.link_width is not None or "robot.link_width" in sw
+        else DEFAULT_WIDTH_FRACTION * L
+    )
+    eps = sw.scalar("gait.epsilon", base.gait.epsilon)
+    K1, K2 = _gait_K(sw, base.gait)
+    invalid = _robot_problems(sw, r, np.stack([body, L, d, thr, width], axis=1))
+    _check_loops(invalid, eps, K1, K2)
+    shape, pose = sw.vec("initial.shape", base.initial.shape), sw.vec("initial.pose", base.initial.pose)
+    xi0 = np.concatenate([shape, pose], axis=1)
+    columns: dict[str, np.ndarray] = {}
+    for p in params:
+        for j, c in enumerate(p.columns):
+            columns[c] = np.ascontiguousarray(sw.values[p.key][:, j], dtype=float)
+    return Points(
+        case=case,
+        index=np.arange(start, stop, dtype=np.int64),
+        columns=columns,
+        body_radius=body,
+        link_length=L,
+        wheel_offset=d,
+        threshold=thr,
+        xi0=xi0,
+        K1=K1,
+        K2=K2,
+        epsilon=eps,
+        omega=sw.scalar("gait.omega", base.gait.omega),
+        invalid=invalid,
+        link_width=width,
+    )
+
+
+def _gait_K(sw: _Swept, g) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's (K1, K2): given explicitly, or the canonical pair of its kappa (eq. (18))."""
+    if g.K1 is not None or any(k.startswith("gait.K") for k in sw.values):
+        return sw.vec("gait.K1", g.K1), sw.vec("gait.K2", g.K2)
+    base_k = g.kappa or KappaTable()
+    kap = sw.vec("gait.kappa", [base_k.k12, base_k.k23, base_k.k31])
+    for i, c in enumerate(("k12", "k23", "k31")):
+        if f"gait.kappa.{c}" in sw:
+            kap[:, i] = sw.values[f"gait.kappa.{c}"][:, 0]
+    return canonical_K(kap)
+
+
+def _robot_problems(sw: _Swept, r: Robot, robots: np.ndarray) -> list:
+    """Per point, why its robot (body_radius, link_length, wheel_offset, singularity_threshold, link_width) breaks
+    the robot's own rules (wheel_offset <= link_length, the lengths' ratio, ...), or None; checked once per
+    distinct robot."""
+    invalid: list = [None] * sw.P
+    if any(k.startswith("robot.") for k in sw.values):
+        combos, inv = np.unique(robots, axis=0, return_inverse=True)
+        inv = np.asarray(inv).reshape(-1)
+        for c, row in enumerate(combos):
+            why = _robot_problem(r, row)
+            if why is not None:
+                for i in np.flatnonzero(inv == c):
+                    invalid[i] = why
+    return invalid
+
+
+def _check_loops(invalid: list, eps: np.ndarray, K1: np.ndarray, K2: np.ndarray) -> None:
+    """Mark the points whose loop eps |K| (|K1| = |K2| = sqrt|kappa| for a kappa gait) exceeds the designs' bound."""
+    bound = _loop_bound()
+    loop = eps * np.maximum(np.linalg.norm(K1, axis=1), np.linalg.norm(K2, axis=1))
+    for i in np.flatnonzero(~(loop <= bound * (1 + 1e-12))):
+        if invalid[i] is None:
+            invalid[i] = (
+                f"the gait's loop epsilon * |K| = {float(loop[i]):.4g} exceeds {bound:.4g} (pi, the bound "
+                "every design uses): beyond it the small-amplitude analysis does not hold"
+            )

@@ -30,8 +30,6 @@ from trident_cli.sweep.store import (
 
 #: A sweep with more points than this needs ``force=True``.
 MAX_POINTS = 10**9
-
-
 #: The most chunks a sweep may have, even with ``force=True``: the caller keeps one entry per chunk in memory.
 MAX_CHUNKS = 10**7
 
@@ -119,59 +117,13 @@ def run_sweep(
     t0 = time.perf_counter()
     spec = spec_path_or_model if isinstance(spec_path_or_model, SweepSpec) else load_sweep(spec_path_or_model)
     evaluator = evaluator or evaluate_chunk
-    if workers is not None and workers < 1:
-        raise ScenarioError(f"{spec.source}: --workers must be at least 1 (got {workers}).")
-    if spec.n_points > MAX_POINTS and not force:
-        raise ScenarioError(
-            f"{spec.source}: the sweep has {spec.n_points:,} points ({spec.describe()}), more than "
-            f"{MAX_POINTS:,}: shrink the axes (or samples), or pass --force to run it anyway."
-        )
-    if spec.n_chunks > MAX_CHUNKS:
-        raise ScenarioError(
-            f"{spec.source}: the sweep has {spec.n_chunks:,} chunks of {spec.chunk:,} points, more "
-            f"than {MAX_CHUNKS:,} (each is a part file): raise [sweep] chunk."
-        )
-    out = Path(out) if out is not None else default_output(spec)
-    from trident_cli.app.outputs import sweep_outputs
-    from trident_cli.core.errors import InvalidInput
-
-    try:  # the one check of every output (trident_cli.app.outputs), before anything is computed
-        out = sweep_outputs(out, spec.source, record)[0]
-    except InvalidInput as e:
-        raise ScenarioError(str(e)) from None
+    _check_size(spec, workers, force)
+    out = _checked_output(spec, Path(out) if out is not None else default_output(spec), record)
     parts = parts_dir(out)
     if resume and not parts.exists() and _finished(spec, out):
         # the table of this very file is already there (e.g. the run stopped while recording): nothing to compute
-        import pyarrow.parquet as pq
-
-        counts = _counts(
-            pq.read_table(out, columns=[c for c in ("status", "stable", "unfolded_stable") if c in spec.schema().names])
-        )
-        if on_chunk is not None:
-            f = pq.ParquetFile(out)
-            for g in range(f.num_row_groups):  # one row group per chunk
-                on_chunk(f.read_row_group(g).replace_schema_metadata(None))
-        if progress is not None:
-            progress(spec.n_points, spec.n_points)
-        recording = _atlas_after_table(spec, out) if record else None
-        return SweepResult(
-            "ok",
-            f"{spec.n_points:,} points: the table {out} of this sweep file is complete; nothing to compute",
-            spec.n_points,
-            0,
-            spec.n_points,
-            counts["ok"],
-            counts["singular"],
-            counts["invalid"],
-            counts["stable"],
-            counts["unfolded_stable"],
-            str(out),
-            recording,
-            0,
-            scheduler or "local",
-            time.perf_counter() - t0,
-            0.0,
-            [],
+        return _complete_already(
+            spec, out, t0, scheduler=scheduler, record=record, progress=progress, on_chunk=on_chunk
         )
     lock, reuse, rejected = _open_parts(spec, out, parts, resume, force)
     finished = False
@@ -198,6 +150,70 @@ def run_sweep(
         _close_parts(parts, lock, finished)
 
 
+def _check_size(spec: SweepSpec, workers: int | None, force: bool) -> None:
+    """Refuse a sweep too large to run (:data:`MAX_POINTS` unless forced, :data:`MAX_CHUNKS`) or no workers."""
+    if workers is not None and workers < 1:
+        raise ScenarioError(f"{spec.source}: --workers must be at least 1 (got {workers}).")
+    if spec.n_points > MAX_POINTS and not force:
+        raise ScenarioError(
+            f"{spec.source}: the sweep has {spec.n_points:,} points ({spec.describe()}), more than "
+            f"{MAX_POINTS:,}: shrink the axes (or samples), or pass --force to run it anyway."
+        )
+    if spec.n_chunks > MAX_CHUNKS:
+        raise ScenarioError(
+            f"{spec.source}: the sweep has {spec.n_chunks:,} chunks of {spec.chunk:,} points, more "
+            f"than {MAX_CHUNKS:,} (each is a part file): raise [sweep] chunk."
+        )
+
+
+def _checked_output(spec: SweepSpec, out: Path, record: bool) -> Path:
+    """The table's path, after the one check of every output (trident_cli.app.outputs), before anything is
+    computed."""
+    from trident_cli.app.outputs import sweep_outputs
+    from trident_cli.core.errors import InvalidInput
+
+    try:
+        return sweep_outputs(out, spec.source, record)[0]
+    except InvalidInput as e:
+        raise ScenarioError(str(e)) from None
+
+
+def _complete_already(spec: SweepSpec, out: Path, t0: float, *, scheduler, record, progress, on_chunk) -> SweepResult:
+    """The result of a sweep whose table ``out`` is complete already: its chunks passed on, its atlas written."""
+    import pyarrow.parquet as pq
+
+    counts = _counts(
+        pq.read_table(out, columns=[c for c in ("status", "stable", "unfolded_stable") if c in spec.schema().names])
+    )
+    if on_chunk is not None:
+        f = pq.ParquetFile(out)
+        for g in range(f.num_row_groups):  # one row group per chunk
+            on_chunk(f.read_row_group(g).replace_schema_metadata(None))
+    if progress is not None:
+        progress(spec.n_points, spec.n_points)
+    recording = _atlas_after_table(spec, out) if record else None
+    return SweepResult(
+        status="ok",
+        message=f"{spec.n_points:,} points: the table {out} of this sweep file is complete; nothing to compute",
+        points=spec.n_points,
+        computed=0,
+        reused=spec.n_points,
+        **_status_counts(counts),
+        output=str(out),
+        recording=recording,
+        workers=0,
+        scheduler=scheduler or "local",
+        total_s=time.perf_counter() - t0,
+        compute_s=0.0,
+        chunks_computed=[],
+    )
+
+
+def _status_counts(counts: dict[str, int]) -> dict[str, int]:
+    """The counts of a table as :class:`SweepResult`'s fields."""
+    return {k: counts[k] for k in ("ok", "singular", "invalid", "stable", "unfolded_stable")}
+
+
 def _run_locked(
     spec: SweepSpec,
     out: Path,
@@ -218,12 +234,11 @@ def _run_locked(
     """The chunks not reused, computed on Dask; then the table assembled (the parts folder is locked)."""
     todo = [i for i in range(spec.n_chunks) if i not in reuse]
     reused = sum(spec.chunk_range(i)[1] - spec.chunk_range(i)[0] for i in reuse)
-    total = spec.n_points
     if on_chunk is not None and reuse:
         for i in sorted(reuse):
             on_chunk(_read_part(reuse[i]).replace_schema_metadata(None))
     if progress is not None:
-        progress(reused, total)
+        progress(reused, spec.n_points)
     run = _Run(reused)
     closer: threading.Thread | None = None
     if todo and not (cancel is not None and cancel()):
@@ -242,42 +257,11 @@ def _run_locked(
         )
     elif todo:
         run.status = "interrupted"
-    computed = run.done - reused
-    redo = (
-        (
-            f"; {len(rejected)} part file(s) failed a check, so they were discarded and their chunks computed "
-            "again: " + ", ".join(rejected[:5]) + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")
-        )
-        if rejected
-        else ""
-    )
     try:
         if run.status == "interrupted":
             if closer is not None:
                 closer.join()  # a local cluster's workers finish the chunk they are on, or are stopped, first
-            kept = _kept_points(spec, parts)
-            return SweepResult(
-                "interrupted",
-                f"interrupted: {run.done:,} of {total:,} points done ({computed:,} "
-                f"computed now); {kept:,} points, with the chunks finished while it stopped, are kept in "
-                f"{parts} (run again with --resume to compute only the rest){redo}",
-                total,
-                computed,
-                reused,
-                0,
-                0,
-                0,
-                0,
-                0,
-                None,
-                None,
-                run.n_workers,
-                run.address or scheduler or "local",
-                time.perf_counter() - t0,
-                run.compute_s,
-                sorted(run.chunks),
-                run.n_tasks,
-            )
+            return _interrupted(spec, parts, run, reused, _redone(rejected), t0, scheduler)
         if stage is not None:
             stage("assemble")  # no Dask call in this thread (nor a join of `closer`) until stage "close"
         try:
@@ -290,28 +274,80 @@ def _run_locked(
     finally:
         if closer is not None:
             closer.join()
+    return _done(spec, out, run, reused, counts, recording, _redone(rejected), t0, scheduler)
+
+
+def _redone(rejected: list[str]) -> str:
+    """The report's note on the parts that failed a check (the first five named), or ""."""
+    if not rejected:
+        return ""
+    return (
+        f"; {len(rejected)} part file(s) failed a check, so they were discarded and their chunks computed "
+        "again: " + ", ".join(rejected[:5]) + (f" and {len(rejected) - 5} more" if len(rejected) > 5 else "")
+    )
+
+
+def _interrupted(
+    spec: SweepSpec, parts: Path, run: _Run, reused: int, redo: str, t0: float, scheduler: str | None
+) -> SweepResult:
+    """The result of a run stopped before every chunk was done: the finished parts are kept for --resume."""
+    total, computed = spec.n_points, run.done - reused
+    kept = _kept_points(spec, parts)
+    return SweepResult(
+        status="interrupted",
+        message=f"interrupted: {run.done:,} of {total:,} points done ({computed:,} "
+        f"computed now); {kept:,} points, with the chunks finished while it stopped, are kept in "
+        f"{parts} (run again with --resume to compute only the rest){redo}",
+        points=total,
+        computed=computed,
+        reused=reused,
+        ok=0,
+        singular=0,
+        invalid=0,
+        stable=0,
+        unfolded_stable=0,
+        output=None,
+        recording=None,
+        workers=run.n_workers,
+        scheduler=run.address or scheduler or "local",
+        total_s=time.perf_counter() - t0,
+        compute_s=run.compute_s,
+        chunks_computed=sorted(run.chunks),
+        tasks=run.n_tasks,
+    )
+
+
+def _done(
+    spec: SweepSpec,
+    out: Path,
+    run: _Run,
+    reused: int,
+    counts: dict[str, int],
+    recording: str | None,
+    redo: str,
+    t0: float,
+    scheduler: str | None,
+) -> SweepResult:
+    """The result of a finished run: the table ``out`` (and its atlas ``recording``) and what they hold."""
+    total, computed = spec.n_points, run.done - reused
     msg = (
         f"{total:,} points ({computed:,} computed, {reused:,} reused): {counts['ok']:,} ok, "
         f"{counts['singular']:,} singular, {counts['invalid']:,} invalid; {counts['stable']:,} stable, "
         f"{counts['unfolded_stable']:,} unfolded stable; table {out}{redo}"
     )
     return SweepResult(
-        "ok",
-        msg,
-        total,
-        computed,
-        reused,
-        counts["ok"],
-        counts["singular"],
-        counts["invalid"],
-        counts["stable"],
-        counts["unfolded_stable"],
-        str(out),
-        recording,
-        run.n_workers,
-        run.address or scheduler or "local",
-        time.perf_counter() - t0,
-        run.compute_s,
-        sorted(run.chunks),
-        run.n_tasks,
+        status="ok",
+        message=msg,
+        points=total,
+        computed=computed,
+        reused=reused,
+        **_status_counts(counts),
+        output=str(out),
+        recording=recording,
+        workers=run.n_workers,
+        scheduler=run.address or scheduler or "local",
+        total_s=time.perf_counter() - t0,
+        compute_s=run.compute_s,
+        chunks_computed=sorted(run.chunks),
+        tasks=run.n_tasks,
     )

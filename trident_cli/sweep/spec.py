@@ -15,10 +15,8 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from trident_cli.app.scenario import GaitTable, KappaTable, Robot, Scenario, ScenarioError, parse_scenario
+from trident_cli.app.scenario import GaitTable, Robot, Scenario, ScenarioError, parse_scenario
 from trident_cli.core.meta import __version__
-from trident_cli.model.gait import canonical_K
-from trident_cli.model.geometry import DEFAULT_WIDTH_FRACTION
 from trident_cli.sweep.keys import Param, _q
 from trident_cli.sweep.points import (
     MAX_ANY_POINTS,
@@ -26,11 +24,10 @@ from trident_cli.sweep.points import (
     Points,
     RandomKey,
     _check_sizes,
-    _loop_bound,
     _parse_axis,
     _parse_random_key,
     _random_values,
-    _robot_problem,
+    chunk_points,
 )
 from trident_cli.sweep.schema import table_schema
 from trident_cli.sweep.sweep_file import SweepTable
@@ -105,91 +102,7 @@ class SweepSpec:
 
     def points(self, start: int, stop: int) -> Points:
         """Points start..stop-1 resolved to the analysis' inputs (vectorised; run on the workers)."""
-        sc = self.base
-        P = stop - start
-        vals: dict[str, np.ndarray] = {}
-        for p, v in zip(self.params, self.swept_values(start, stop)):
-            vals[p.key] = v
-
-        def scalar(key: str, default: float) -> np.ndarray:
-            return vals[key][:, 0].astype(float) if key in vals else np.full(P, float(default))
-
-        def vec(key: str, default) -> np.ndarray:
-            out = np.tile(np.asarray(default, dtype=float), (P, 1))
-            if key in vals:
-                out[:] = vals[key]
-            for i in range(out.shape[1]):
-                if f"{key}.{i}" in vals:
-                    out[:, i] = vals[f"{key}.{i}"][:, 0]
-            return out
-
-        r = sc.robot
-        body = scalar("robot.body_radius", r.body_radius)
-        L = scalar("robot.link_length", r.link_length)
-        d = scalar("robot.wheel_offset", r.wheel_offset)
-        thr = scalar("robot.singularity_threshold", r.singularity_threshold)
-        # an omitted width is a tenth of each point's link (geometry.DEFAULT_WIDTH_FRACTION)
-        width = (
-            scalar("robot.link_width", r.link_width)
-            if r.link_width is not None or "robot.link_width" in vals
-            else DEFAULT_WIDTH_FRACTION * L
-        )
-        shape = vec("initial.shape", sc.initial.shape)
-        pose = vec("initial.pose", sc.initial.pose)
-        g = sc.gait
-        eps = scalar("gait.epsilon", g.epsilon)
-        om = scalar("gait.omega", g.omega)
-        explicit = g.K1 is not None or any(k.startswith("gait.K") for k in vals)
-        if explicit:
-            K1 = vec("gait.K1", g.K1)
-            K2 = vec("gait.K2", g.K2)
-        else:
-            base_k = g.kappa or KappaTable()
-            kap = vec("gait.kappa", [base_k.k12, base_k.k23, base_k.k31])
-            for i, c in enumerate(("k12", "k23", "k31")):
-                if f"gait.kappa.{c}" in vals:
-                    kap[:, i] = vals[f"gait.kappa.{c}"][:, 0]
-            K1, K2 = canonical_K(kap)
-        invalid: list = [None] * P
-        if any(k.startswith("robot.") for k in vals):
-            # the robot's own rules (wheel_offset <= link_length, the lengths' ratio, ...), once per robot
-            combos, inv = np.unique(np.stack([body, L, d, thr, width], axis=1), axis=0, return_inverse=True)
-            inv = np.asarray(inv).reshape(-1)
-            for c, row in enumerate(combos):
-                why = _robot_problem(r, row)
-                if why is not None:
-                    for i in np.flatnonzero(inv == c):
-                        invalid[i] = why
-        # the gait's loop eps |K| (|K1| = |K2| = sqrt|kappa| for a kappa gait) within the designs' bound
-        bound = _loop_bound()
-        loop = eps * np.maximum(np.linalg.norm(K1, axis=1), np.linalg.norm(K2, axis=1))
-        for i in np.flatnonzero(~(loop <= bound * (1 + 1e-12))):
-            if invalid[i] is None:
-                invalid[i] = (
-                    f"the gait's loop epsilon * |K| = {float(loop[i]):.4g} exceeds {bound:.4g} (pi, the bound "
-                    "every design uses): beyond it the small-amplitude analysis does not hold"
-                )
-        columns: dict[str, np.ndarray] = {}
-        for p in self.params:
-            v = vals[p.key]
-            for j, c in enumerate(p.columns):
-                columns[c] = np.ascontiguousarray(v[:, j], dtype=float)
-        return Points(
-            self.case,
-            np.arange(start, stop, dtype=np.int64),
-            columns,
-            body,
-            L,
-            d,
-            thr,
-            np.concatenate([shape, pose], axis=1),
-            K1,
-            K2,
-            eps,
-            om,
-            invalid,
-            width,
-        )
+        return chunk_points(self.base, self.case, self.params, self.swept_values(start, stop), start, stop)
 
     # -- the table --------------------------------------------------------------------------------
 
@@ -244,7 +157,39 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
     data = copy.deepcopy(data)
     if text is None:
         text = json.dumps(data, sort_keys=True, default=str)
-    raw = data.pop("sweep", None)
+    table = _sweep_table(src, data.pop("sweep", None))
+    mode = _check_scenario(src, data, table)
+    axes, rkeys, keys = _parse_keys(src, table)
+    _check_conflicts(src, keys)
+    _check_sections(src, data, axes, rkeys)
+    sc = parse_scenario(_base_point(data, mode, keys, axes, rkeys), src)
+    _check_some_robot_valid(src, sc, axes, rkeys)
+    if sc.robot.links_per_branch != 2:
+        raise ScenarioError(
+            f"{src}: invalid sweep: `robot.links_per_branch` = {sc.robot.links_per_branch}: sweeps "
+            "analyse the double-linked robot (links_per_branch = 2)."
+        )
+    spec = SweepSpec(
+        source=src,
+        text=text,
+        base=sc,
+        table=table,
+        mode=mode,
+        axes=axes,
+        random=rkeys,
+        samples=table.random.samples if table.random is not None else 0,
+        seed=table.random.seed if table.random is not None else 0,
+    )
+    if math.prod(spec.shape) > MAX_ANY_POINTS:
+        raise ScenarioError(
+            f"{src}: invalid sweep: {spec.describe()} has {math.prod(spec.shape):,} points, more than "
+            f"2^62 = {MAX_ANY_POINTS:,} (the most any sweep may have)."
+        )
+    return spec
+
+
+def _sweep_table(src: str, raw: Any) -> SweepTable:
+    """The file's ``[sweep]`` table validated, every unknown key and bad value named in one message."""
     if raw is None:
         raise ScenarioError(
             f"{src}: not a sweep file: no [sweep] table. A sweep file is a scenario plus a [sweep] "
@@ -273,6 +218,11 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
             f"{src}: invalid sweep: give exactly one of [sweep.axes] (a cartesian product) or "
             "[sweep.random] (random points)" + (", not both." if table.axes is not None else ".")
         )
+    return table
+
+
+def _check_scenario(src: str, data: dict, table: SweepTable) -> str:
+    """Refuse what a sweep does not analyse (requests, a centred gait, two modes); returns the mode."""
     for req in ("translate", "reshape"):
         if req in data:
             raise ScenarioError(
@@ -292,24 +242,29 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
             f"{src}: invalid sweep: `gait.centered` = true is not supported by sweeps: each point "
             "is analysed from the initial posture (no lead-in). Remove it or set it to false."
         )
+    return mode
 
-    axes: list[Axis] = []
-    rkeys: list[RandomKey] = []
+
+def _parse_keys(src: str, table: SweepTable) -> tuple[list[Axis], list[RandomKey], list[str]]:
+    """The axes (sizes checked before any is built) or the random keys, and the swept keys in file order."""
     if table.axes is not None:
         if not table.axes:
             raise ScenarioError(f"{src}: invalid sweep: `sweep.axes` is empty: give at least one axis.")
         _check_sizes(src, table.axes)  # before any axis is built
         axes = [_parse_axis(src, k, v) for k, v in table.axes.items()]
-        keys = [a.param.key for a in axes]
-    else:
-        extra = dict(table.random.model_extra or {})
-        if not extra:
-            raise ScenarioError(
-                f'{src}: invalid sweep: `sweep.random` has no keys to sample: add e.g. "gait.epsilon" = [0.05, 0.3].'
-            )
-        rkeys = [_parse_random_key(src, k, v) for k, v in extra.items()]
-        keys = [r.param.key for r in rkeys]
-    _check_conflicts(src, keys)
+        return axes, [], [a.param.key for a in axes]
+    extra = dict(table.random.model_extra or {})
+    if not extra:
+        raise ScenarioError(
+            f'{src}: invalid sweep: `sweep.random` has no keys to sample: add e.g. "gait.epsilon" = [0.05, 0.3].'
+        )
+    rkeys = [_parse_random_key(src, k, v) for k, v in extra.items()]
+    return [], rkeys, [r.param.key for r in rkeys]
+
+
+def _check_sections(src: str, data: dict, axes: list[Axis], rkeys: list[RandomKey]) -> None:
+    """Each swept key's extreme values (every value of a list) validated in its scenario table
+    (:func:`_section_check`); a sphere's by its norm along +-(1, 1, 1)."""
     for a in axes:
         where = f"sweep.axes.{_q(a.param.key)}"
         if a.spec == "list":
@@ -329,7 +284,9 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
         for v in vs:
             _section_check(src, where, r.param, v, data)
 
-    # the base point: the file's scenario with each swept key at its first value
+
+def _base_point(data: dict, mode: str, keys: list[str], axes: list[Axis], rkeys: list[RandomKey]) -> dict:
+    """The base point: the file's scenario with each swept key at its first value."""
     base = copy.deepcopy(data)
     base["mode"] = mode
     for key in keys:
@@ -349,30 +306,7 @@ def parse_sweep(data: dict, source: str = "<sweep>", text: str | None = None) ->
         for rk in rkeys:
             if rk.param.key.startswith(("gait.kappa", "gait.K")):
                 _put(base, rk.param, np.array([1.0, 0.0, 0.0]) * rk.norm if rk.norm is not None else np.array([rk.low]))
-    sc = parse_scenario(base, src)
-    _check_some_robot_valid(src, sc, axes, rkeys)
-    if sc.robot.links_per_branch != 2:
-        raise ScenarioError(
-            f"{src}: invalid sweep: `robot.links_per_branch` = {sc.robot.links_per_branch}: sweeps "
-            "analyse the double-linked robot (links_per_branch = 2)."
-        )
-    spec = SweepSpec(
-        src,
-        text,
-        sc,
-        table,
-        mode,
-        axes,
-        rkeys,
-        table.random.samples if table.random is not None else 0,
-        table.random.seed if table.random is not None else 0,
-    )
-    if math.prod(spec.shape) > MAX_ANY_POINTS:
-        raise ScenarioError(
-            f"{src}: invalid sweep: {spec.describe()} has {math.prod(spec.shape):,} points, more than "
-            f"2^62 = {MAX_ANY_POINTS:,} (the most any sweep may have)."
-        )
-    return spec
+    return base
 
 
 def _section_check(src: str, where: str, p: Param, v: np.ndarray, data: dict) -> None:
