@@ -11,6 +11,7 @@ import re
 import shutil
 import stat
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -103,36 +104,43 @@ def _remove_own(path: Path) -> None:
         pass
 
 
-def _write_small(path: Path, text: str) -> None:
-    """A small file written under a temporary name and renamed over whatever is there (a FIFO there is
-    replaced, never opened)."""
-    stem = path.name.lstrip(".").removesuffix(".json")
-    tmp = path.with_name(f".{stem}.{uuid.uuid4().hex}.tmp")
+@contextlib.contextmanager
+def atomic_write(path: Path, stem: str | None = None, *, replace_folder: bool = False) -> Iterator[Path]:
+    """Write ``path`` atomically: the block writes the temporary file it is given (``.<stem>.<32 hex>.tmp`` next
+    to ``path``; ``stem``: the file's name), which is then flushed to disk (a full disk may only say so here,
+    with delayed allocation) and renamed over whatever is at ``path`` (a FIFO there is replaced, never opened;
+    with ``replace_folder``, a folder there, one of the sweep's own names, is removed first).  On any failure
+    or interruption the temporary file is removed and ``path`` is left as it was."""
+    tmp = path.with_name(f".{stem or path.name}.{uuid.uuid4().hex}.tmp")
     try:
-        tmp.write_text(text)
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)  # one of the sweep's own names, taken by a folder
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _atomic_write_table(table, path: Path) -> None:
-    """A part, written under a temporary name and renamed.  Without dictionaries and column statistics: a
-    part is read once, whole, by the assembly, and they cost a third of its writing time.  With page
-    checksums: a part damaged on disk is found when it is read (:func:`_check_part`), not assembled."""
-    import pyarrow.parquet as pq
-
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        pq.write_table(table, tmp, use_dictionary=False, write_statistics=False, write_page_checksum=True)
-        if path.is_dir() and not path.is_symlink():
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        if replace_folder and path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _write_small(path: Path, text: str) -> None:
+    """A small file of the parts folder (the manifest, the token), written atomically."""
+    with atomic_write(path, path.name.lstrip(".").removesuffix(".json"), replace_folder=True) as tmp:
+        tmp.write_text(text)
+
+
+def _atomic_write_table(table, path: Path) -> None:
+    """A part, written atomically.  Without dictionaries and column statistics: a part is read once, whole, by
+    the assembly, and they cost a third of its writing time.  With page checksums: a part damaged on disk is
+    found when it is read (:func:`_check_part`), not assembled."""
+    import pyarrow.parquet as pq
+
+    with atomic_write(path, replace_folder=True) as tmp:
+        pq.write_table(table, tmp, use_dictionary=False, write_statistics=False, write_page_checksum=True)
 
 
 def _read_part(path: Path):
@@ -340,21 +348,15 @@ def _assemble(spec: SweepSpec, parts: Path, out: Path) -> dict[str, int]:
 
     schema = spec.schema()
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.tmp")
     counts = {k: 0 for k in (*STATUS_NAMES, "stable", "unfolded_stable")}
-    try:
-        with pq.ParquetWriter(tmp, schema) as w:
-            for i in range(spec.n_chunks):
-                t = _read_part(_part_path(parts, i)).replace_schema_metadata(schema.metadata)
-                if not t.schema.equals(schema, check_metadata=False):
-                    t = t.cast(schema)
-                for k, v in _counts(t).items():
-                    counts[k] += v
-                w.write_table(t, row_group_size=max(1, t.num_rows))
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_write(out) as tmp, pq.ParquetWriter(tmp, schema) as w:
+        for i in range(spec.n_chunks):
+            t = _read_part(_part_path(parts, i)).replace_schema_metadata(schema.metadata)
+            if not t.schema.equals(schema, check_metadata=False):
+                t = t.cast(schema)
+            for k, v in _counts(t).items():
+                counts[k] += v
+            w.write_table(t, row_group_size=max(1, t.num_rows))
     return counts
 
 
