@@ -16,29 +16,28 @@ or ``[sweep.random]`` with ``samples``, ``seed`` and ``"key" = [low, high]`` (un
 { sphere = "random", norm = r }`` (uniform directions).  Point ``i`` of a random sweep depends only on
 (seed, key, i), never on the chunk size or the workers.
 
-Each point's gait is the canonical (K1, K2) of its kappa (:func:`trident_cli.model.gait.canonical_K`, on
-arrays) unless K1 and K2 are given
-explicitly.  The points of a chunk are generated on the worker (:meth:`SweepSpec.points`) and analysed by
-one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.joint_maps.analyze_batch`), which returns a
-:class:`pyarrow.Table` with the columns of :meth:`SweepSpec.schema`.
+Each point's gait is the canonical (K1, K2) of its kappa (:func:`trident_cli.model.gait.canonical_K`, on arrays)
+unless K1 and K2 are given explicitly. The points of a chunk are generated on the worker (:meth:`SweepSpec.points`)
+and analysed by one evaluator (:func:`evaluate_chunk`, on :func:`trident_cli.maps.joint_maps.analyze_batch`), which
+returns a :class:`pyarrow.Table` with the columns of :meth:`SweepSpec.schema`.
 
-:func:`run_sweep` submits the chunks as Dask futures, one or more chunks per task (:func:`task_size`:
-guided self-scheduling, so that Dask's cost per task stays small and the workers finish together), at
-most a few tasks per worker in flight; it consumes them with ``as_completed``, and each finished chunk is
-written at once to ``<out>.parts/`` (temporary file + rename) by the worker or, when the worker does not
-share this file system, here.  The parts carry the SHA-256 of the sweep file's text, their chunk's point range
-and page checksums; ``resume=True`` refuses a changed file and reuses only the parts that prove to be their
-chunk (:func:`_check_part`: read whole, metadata, columns, point indices and swept values), computing the others
-again.  Only regular files are opened there (never a FIFO or a device), only the sweep's own names are removed,
-and the folder is locked (:class:`PartsLock`) while a sweep writes into it.  When every chunk is done the final
+:func:`run_sweep` submits the chunks as Dask futures, one or more chunks per task (:func:`task_size`: guided
+self-scheduling, so that Dask's cost per task stays small and the workers finish together), at most a few tasks per
+worker in flight; it consumes them with ``as_completed``, and each finished chunk is written at once to
+``<out>.parts/`` (:func:`~trident_cli.sweep.store.atomic_write`: a temporary file, synced to disk and renamed) by
+the worker or, when the worker does not share this file system, here. The parts carry the SHA-256 of the sweep
+file's text, their chunk's point range and page checksums; ``resume=True`` refuses a changed file and reuses only
+the parts that prove to be their chunk (:func:`~trident_cli.sweep.store._check_part`: read whole, metadata, columns,
+point indices and swept values), computing the others again. Only regular files are opened there (never a FIFO or a
+device), only the sweep's own names are removed, and the folder is locked
+(:class:`~trident_cli.sweep.lock.PartsLock`) while a sweep writes into it. When every chunk is done the final
 Parquet file is assembled from the parts in chunk order (one row group per chunk) under a temporary name and
-renamed; the parts are then removed.  The table is therefore the same, row for row, however many workers ran
-it and in whatever order.
+renamed; the parts are then removed. The table is therefore the same, row for row, however many workers ran it and
+in whatever order.
 
-This module installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C), and
+This package installs no signal handlers: ``cancel`` is a callable the caller sets (e.g. on Ctrl-C), and
 ``stage`` tells the caller when an exception raised into the main thread is safe; a ``KeyboardInterrupt``
 keeps the finished parts and propagates.
-
 
 The modules, from the top down (each imports only from those below it):
 

@@ -130,7 +130,7 @@ class _Tasks:
     file system, else here)."""
 
     def __init__(self, spec: SweepSpec, parts: Path, run: _Run, client, evaluator: Callable, *, progress, on_chunk):
-        self.spec, self.parts, self.run_, self.client, self.evaluator = spec, parts, run, client, evaluator
+        self.spec, self.parts, self.state, self.client, self.evaluator = spec, parts, run, client, evaluator
         self.progress, self.on_chunk = progress, on_chunk
         self.window = max(4, 3 * run.n_workers)
         self.key = uuid.uuid4().hex[:8]
@@ -168,7 +168,7 @@ class _Tasks:
             self.submit()
             while self.live:
                 if cancel is not None and cancel():
-                    self.run_.status = "interrupted"
+                    self.state.status = "interrupted"
                     break
                 batch = self.ac.next_batch(block=False) if self.ac.has_ready() else []
                 if not batch:
@@ -178,14 +178,14 @@ class _Tasks:
                     self.collect(f)
                 self.submit()
         finally:
-            self.run_.compute_s = time.perf_counter() - tc
+            self.state.compute_s = time.perf_counter() - tc
             for f in list(self.live):
                 f.cancel()
             self.live.clear()
 
     def submit(self) -> None:
         """Tasks submitted until the window is full, each of :func:`task_size` chunks by the chunk time so far."""
-        run = self.run_
+        run = self.state
         while self.queue and len(self.live) < self.window:
             k = task_size(len(self.queue), run.n_workers, float(np.median(self.timed)) if self.timed else None)
             chunks = tuple(self.queue.pop() for _ in range(min(k, len(self.queue))))
@@ -211,9 +211,9 @@ class _Tasks:
         for i, table, seconds in results:
             self.finish(i, table)
             self.timed.append(seconds)
-            self.run_.done += self.spec.chunk_range(i)[1] - self.spec.chunk_range(i)[0]
+            self.state.done += self.spec.chunk_range(i)[1] - self.spec.chunk_range(i)[0]
             if self.progress is not None:
-                self.progress(self.run_.done, self.spec.n_points)
+                self.progress(self.state.done, self.spec.n_points)
 
     def finish(self, i: int, table: Any) -> None:
         """Chunk ``i`` done: its part written here unless the worker wrote it, then given to ``on_chunk``."""
@@ -230,4 +230,4 @@ class _Tasks:
             if isinstance(table, int):  # the worker wrote it: read it back (one chunk, small)
                 table = _read_part(path)
             self.on_chunk(table.replace_schema_metadata(None))
-        self.run_.chunks.append(i)
+        self.state.chunks.append(i)
