@@ -51,7 +51,7 @@ def _compute_chunks(
                 )
                 table = table.num_rows
             except OSError as e:
-                table = PartWriteError(str(_part_path(Path(parts[0]), i)), e.strerror or str(e))
+                table = PartWriteError(path=str(_part_path(Path(parts[0]), i)), reason=e.strerror or str(e))
         done.append((i, table, time.perf_counter() - t))
         if isinstance(table, PartWriteError):
             break

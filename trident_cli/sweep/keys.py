@@ -60,7 +60,7 @@ def _params(n_shape: int = 6) -> tuple[dict[str, Param], dict[str, TypeAdapter]]
     ad: dict[str, TypeAdapter] = {}
 
     def add(key: str, kind: str, columns: tuple[str, ...], adapter: TypeAdapter) -> None:
-        p[key] = Param(key, kind, columns)
+        p[key] = Param(key=key, kind=kind, columns=columns)
         ad[key] = adapter
 
     for name in ("body_radius", "link_length", "wheel_offset", "singularity_threshold", "link_width"):

@@ -125,7 +125,7 @@ def _parse_axis(src: str, key: str, raw: Any) -> Axis:
         if not raw:
             raise ScenarioError(f"{src}: invalid sweep: `{where}`: empty axis: give at least one value.")
         vals = np.stack([_value(src, f"{where}[{i}]", p, v) for i, v in enumerate(raw)])
-        return Axis(p, vals, "list")
+        return Axis(param=p, values=vals, spec="list")
     if not isinstance(raw, dict):
         raise ScenarioError(
             f"{src}: invalid sweep: `{where}`: an axis is a list of values, {{linspace = [a, b, n]}}, "
@@ -157,7 +157,7 @@ def _parse_axis(src: str, key: str, raw: Any) -> Axis:
             )
         n = _count(src, f"{where}.sphere", raw["sphere"])
         norm = _norm(src, f"{where}.norm", raw["norm"])
-        return Axis(p, fibonacci_sphere(n) * norm, "sphere")
+        return Axis(param=p, values=fibonacci_sphere(n) * norm, spec="sphere")
     if p.kind != "scalar":
         raise ScenarioError(
             f"{src}: invalid sweep: `{where}`: {key} takes a list of values"
@@ -181,7 +181,7 @@ def _parse_axis(src: str, key: str, raw: Any) -> Axis:
         vals = np.geomspace(a, b, n)
     else:
         vals = np.linspace(a, b, n)
-    return Axis(p, vals[:, None], form)
+    return Axis(param=p, values=vals[:, None], spec=form)
 
 
 def _norm(src: str, where: str, v: Any) -> float:
@@ -206,7 +206,7 @@ def _parse_random_key(src: str, key: str, raw: Any) -> RandomKey:
                 f"{src}: invalid sweep: `{where}`: in [sweep.random], gait.kappa takes "
                 f'{{sphere = "random", norm = r}} (got {raw!r}).'
             )
-        return RandomKey(p, norm=_norm(src, f"{where}.norm", raw["norm"]))
+        return RandomKey(param=p, norm=_norm(src, f"{where}.norm", raw["norm"]))
     if p.kind == "vector":
         raise ScenarioError(
             f"{src}: invalid sweep: `{where}`: sample the components of {key} instead "
@@ -218,7 +218,7 @@ def _parse_random_key(src: str, key: str, raw: Any) -> RandomKey:
     hi = float(_value(src, f"{where}[1]", p, raw[1])[0])
     if not lo <= hi:
         raise ScenarioError(f"{src}: invalid sweep: `{where}`: low ({lo!r}) must not exceed high ({hi!r}).")
-    return RandomKey(p, lo, hi)
+    return RandomKey(param=p, low=lo, high=hi)
 
 
 @dataclass

@@ -239,7 +239,7 @@ def _run_locked(
             on_chunk(_read_part(reuse[i]).replace_schema_metadata(None))
     if progress is not None:
         progress(reused, spec.n_points)
-    run = _Run(reused)
+    run = _Run(done=reused)
     closer: threading.Thread | None = None
     if todo and not (cancel is not None and cancel()):
         closer = _compute(
