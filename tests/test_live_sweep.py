@@ -36,9 +36,9 @@ from test_live import (  # noqa: F401
 )
 from test_sweep import SMALL, fake_evaluator, write
 
+from trident_cli import sweep
 from trident_cli.app import load, translate_run
 from trident_cli.app.scenario import default_scenario_path
-from trident_cli.sweep import runner as sweep
 from trident_cli.viz.atlas import ATLAS_TIMELINE, write_atlas_recording
 from trident_cli.viz.live import LiveRecording
 from trident_cli.viz.live_atlas import LiveAtlas

@@ -67,7 +67,7 @@ def version() -> None:
 def schema(sweep_: Annotated[bool, typer.Option("--sweep", help="the schema of sweep files instead")] = False) -> None:
     """Print the JSON Schema of the scenario format, or with --sweep of the sweep format (for editors)."""
     if sweep_:
-        from trident_cli.sweep.runner import sweep_schema
+        from trident_cli.sweep import sweep_schema
 
         typer.echo(json.dumps(sweep_schema(), indent=2))
         return

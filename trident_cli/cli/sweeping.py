@@ -40,7 +40,7 @@ def run_sweep_command(
     def body() -> None:
         want = viewer.live_wanted(live)
         environment.check("numba", "dask", "tmp", *(["rerun"] if want or not no_record else []))
-        from trident_cli.sweep import runner as sw
+        from trident_cli import sweep as sw
 
         stream = None
         spec = sw.load_sweep(sweep_file)
@@ -95,7 +95,7 @@ def _compute(
 ):
     """Run the sweep with its progress bar, a first signal read at safe points and a second one handled by stage
     (:func:`_stages`); its chunks go to the live atlas as they finish."""
-    from trident_cli.sweep import runner as sw
+    from trident_cli import sweep as sw
 
     if stream is not None:
         info = sw.spec_info(spec)
@@ -130,7 +130,7 @@ def _compute(
 
 def _finish_atlas(spec, stream, res) -> None:
     """The live atlas finished from the whole table and written; a signal that cut its last wait short says so."""
-    from trident_cli.sweep import runner as sw
+    from trident_cli import sweep as sw
 
     table, info = sw.atlas_inputs(spec, Path(res.output))
     try:

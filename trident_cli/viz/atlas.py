@@ -1,4 +1,4 @@
-"""The atlas recording of `trident sweep`: a sweep's table drawn in Rerun (:mod:`trident_cli.sweep.runner`
+"""The atlas recording of `trident sweep`: a sweep's table drawn in Rerun (:mod:`trident_cli.sweep`
 computes the table and its summary; this module only draws them).
 
 Entity paths: atlas/<group>/stability/{unfolded_stable,folded,not_stable,singular,invalid,paper,axes} and
@@ -430,10 +430,10 @@ def atlas_blueprint(rr, views: list, *, live: bool = False):
 
 
 def write_atlas_recording(path: Path, table, spec_info: dict) -> Path:
-    """Write the atlas of a sweep table (see ``trident_cli.sweep.runner``) as a Rerun recording; returns the path.
+    """Write the atlas of a sweep table (see ``trident_cli.sweep``) as a Rerun recording; returns the path.
 
-    ``spec_info`` is :func:`trident_cli.sweep.runner.spec_info` with its ``summary``
-    (:func:`trident_cli.sweep.runner.atlas_summary`).  Written to a temporary file and renamed, like
+    ``spec_info`` is :func:`trident_cli.sweep.spec.spec_info` with its ``summary``
+    (:func:`trident_cli.sweep.atlas.atlas_summary`).  Written to a temporary file and renamed, like
     :func:`write_recording`.
     """
     import rerun as rr

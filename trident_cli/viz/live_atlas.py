@@ -64,8 +64,8 @@ class LiveAtlas(LiveRecording):
         return f"{self._points:,} points in {self._chunks} chunk(s)"
 
     def start(self, info: dict) -> None:
-        """``info``: :func:`trident_cli.sweep.runner.spec_info` with ``groups``
-        (:func:`trident_cli.sweep.runner.atlas_groups`)."""
+        """``info``: :func:`trident_cli.sweep.spec.spec_info` with ``groups``
+        (:func:`trident_cli.sweep.atlas.atlas_groups`)."""
         import rerun as rr
 
         self._info = info
