@@ -67,7 +67,7 @@ def main() -> None:
     for _ in range(args.repeats):
         t = time.perf_counter()
         out = subprocess.run(
-            [sys.executable, "-m", "trident_cli.cli.commands", "analyze", "--json"],
+            [sys.executable, "-m", "trident_cli", "analyze", "--json"],
             capture_output=True,
             text=True,
             check=True,

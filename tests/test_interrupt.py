@@ -61,7 +61,7 @@ def test_ctrl_c_keeps_a_valid_recording(tmp_path, signal_during_second_chunk):
 
 def _trident() -> list[str]:
     exe = os.path.join(os.path.dirname(sys.executable), "trident")
-    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "trident_cli.cli.commands"]
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "trident_cli"]
 
 
 def _handles_sigterm(pid: int) -> bool:

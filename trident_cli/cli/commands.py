@@ -258,6 +258,3 @@ def main() -> None:
             os._exit(e.code if isinstance(e.code, int) else EXIT_INTERNAL if e.code else EXIT_OK)
         raise
 
-
-if __name__ == "__main__":
-    main()

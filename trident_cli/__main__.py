@@ -1,0 +1,5 @@
+"""``python -m trident_cli``: the same as the ``trident`` command."""
+
+from trident_cli.cli import main
+
+main()
