@@ -90,6 +90,7 @@ def newton_route(geom, phi1, gait):
 
 
 def section_a(args) -> dict:
+    from trident_cli.maps import _layout
     from trident_cli.maps import joint_maps as maps
     from trident_cli.model.gait import Gait
     from trident_cli.model.geometry import Geometry
@@ -103,7 +104,7 @@ def section_a(args) -> dict:
         an.as_dict()
         orb = newton_route(geom, XI0[:3], gait)
         k = maps._k()  # where the time goes: the compiled call alone, on the inputs analyze_gait builds
-        par = np.empty(k.N_PAR)
+        par = np.empty(_layout.N_PAR)
         par[0:3], par[3:6], par[6:9] = XI0[0:3], gait.K1, gait.K2
         par[9:17] = (
             gait.epsilon,
@@ -115,13 +116,13 @@ def section_a(args) -> dict:
             maps.CYCLE_TOL,
             maps.PARABOLIC_TOL,
         )
-        par[17:20], par[k.P_TH0] = XI0[3:6], XI0[8]
-        buf = np.empty(k.N_OUT)
+        par[17:20], par[_layout.P_TH0] = XI0[3:6], XI0[8]
+        buf = np.empty(_layout.N_OUT)
         k.case2_flat(par, buf)
-        assert np.allclose(buf[: k.N_OUT], maps._case2_flat(geom, XI0, gait, 1e-3), equal_nan=True)
+        assert np.allclose(buf[: _layout.N_OUT], maps._case2_flat(geom, XI0, gait, 1e-3), equal_nan=True)
         fns = {
             "maps.analyze_gait": lambda: maps.analyze_gait(geom, XI0, gait),
-            "  its compiled call alone (_maps_kernels.case2_flat)": lambda: k.case2_flat(par, buf),
+            "  its compiled call alone (_kernels.case2_flat)": lambda: k.case2_flat(par, buf),
             "maps.analyze_gait(...).as_dict()": lambda: maps.analyze_gait(geom, XI0, gait).as_dict(),
             "Newton: first_order_equilibria + exact_periodic_orbit": lambda: newton_route(geom, XI0[:3], gait),
         }

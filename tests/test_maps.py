@@ -64,7 +64,7 @@ def random_case2(rng, geom, min_margin=0.2):
 
 def test_hinge_and_root_coefficients_match_the_general_right_hand_side(rng):
     """(M1) for the Case-2 hinges, (M2) and (M1) for the Case-1 roots and hinges, against _kernels.rhs."""
-    from trident_cli.maps import _kernels as mk
+    from trident_cli.maps import _case1, _posture
 
     beta = np.stack([np.cos(VERTEX_ANGLES), np.sin(VERTEX_ANGLES)])
     for geom in (PAPER, ELLIPTIC_GEOM, Geometry(0.8, 1.5, 0.6)):
@@ -76,8 +76,8 @@ def test_hinge_and_root_coefficients_match_the_general_right_hand_side(rng):
             rhs(xi, u, 2, 2, rb, L, d, VERTEX_ANGLES, out, np.empty((4, 3, 2)))
             tw, cp, sp, cf, sf = (np.empty(3) for _ in range(5))
             coef = np.empty(9)
-            mk.twist_case2(xi[:3], u, rb, d, beta, tw, cp, sp, cf, sf)
-            mk.hinge_abc(u, tw, cp, sp, sf, rb, L, d, coef)
+            _posture.twist_case2(xi[:3], u, rb, d, beta, tw, cp, sp, cf, sf)
+            _posture.hinge_abc(u, tw, cp, sp, sf, rb, L, d, coef)
             a, b, c = coef.reshape(3, 3).T
             np.testing.assert_allclose(a + b * np.cos(xi[3:6]) + c * np.sin(xi[3:6]), out[3:6], atol=1e-12)
             # Case 1: the compiled Case-1 right-hand side of maps (24 states: root and hinge matrices)
@@ -89,7 +89,7 @@ def test_hinge_and_root_coefficients_match_the_general_right_hand_side(rng):
             v0 = np.stack([np.sin(xi[:3] / 2), np.cos(xi[:3] / 2)], axis=1)
             y = np.tile(np.eye(2).ravel(), 6)
             dy = np.empty(24)
-            mk._case1_rhs(0.0, y, np.zeros(3), K2, 1.0, 1.0, xi[8], rb, L, d, beta, v0, dy)
+            _case1._case1_rhs(0.0, y, np.zeros(3), K2, 1.0, 1.0, xi[8], rb, L, d, beta, v0, dy)
             for i in range(3):
                 X_root = dy[8 * i : 8 * i + 4].reshape(2, 2)
                 X_hinge = dy[8 * i + 4 : 8 * i + 8].reshape(2, 2)
@@ -174,7 +174,7 @@ def test_case1_maps_agree_with_the_general_integrator_per_cycle(rng):
 
 def test_step_doubling_of_the_maps_own_integration(rng):
     """The matrices and pose at the chosen step count against 256 steps (twice the ladder's top rung / 2)."""
-    from trident_cli.maps import _kernels as mk
+    from trident_cli.maps import _case2
 
     for geom in (PAPER, ELLIPTIC_GEOM):
         for _ in range(4):
@@ -182,26 +182,7 @@ def test_step_doubling_of_the_maps_own_integration(rng):
             an = maps.analyze_gait(geom, xi0, gait)
             n = 256
             Ys, poses = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
-            mk.case2_integrate(
-                xi0[:3],
-                gait.K1,
-                gait.K2,
-                gait.epsilon,
-                gait.omega,
-                geom.body_radius,
-                geom.link_length,
-                geom.wheel_offset,
-                mk.BETA,
-                mk.GL_C,
-                mk.GL_A,
-                mk.GL_B,
-                n,
-                Ys,
-                poses,
-                np.empty(n * 6),
-                np.empty(n * 6),
-                np.empty(n * 6),
-            )
+            _case2.case2_integrate(maps.case2_par(geom, xi0, gait, 1e-3), n, Ys, poses, np.empty((3, n * 6)))
             for i, m in enumerate(an.branch_maps):
                 np.testing.assert_allclose(m.matrix, Ys[n, i], atol=1e-13 * max(1, np.abs(Ys[n, i]).max()))
             np.testing.assert_allclose(an.pose_step[:2, 2], poses[n, :2], atol=1e-13)
@@ -612,30 +593,12 @@ def test_collision_angle_is_where_a_wheel_touches_the_other_link():
 
 def _kernel_steps(geom, gait, xi0, n):
     """The step-end fundamental matrices of the three hinges (n+1, 3, 2, 2) from the compiled integrator."""
-    k = maps._k()
-    s = k.GL_B.shape[0]
+    from trident_cli.maps import _case2, _layout
+
+    s = _layout.GL_B.shape[0]
     Ys, pose = np.empty((n + 1, 3, 2, 2)), np.empty((n + 1, 3))
     nodes = np.empty((3, n * s))
-    k.case2_integrate(
-        np.ascontiguousarray(xi0[:3]),
-        gait.K1,
-        gait.K2,
-        gait.epsilon,
-        gait.omega,
-        geom.body_radius,
-        geom.link_length,
-        geom.wheel_offset,
-        k.BETA,
-        k.GL_C,
-        k.GL_A,
-        k.GL_B,
-        n,
-        Ys,
-        pose,
-        nodes[0],
-        nodes[1],
-        nodes[2],
-    )
+    _case2.case2_integrate(maps.case2_par(geom, xi0, gait, 1e-3), n, Ys, pose, nodes)
     return Ys
 
 
@@ -643,19 +606,22 @@ def test_fold_functions_numpy_and_compiled_twins_agree(rng):
     """maps.fold_distance_along / fold_min_periodic (numpy, for routes without compilation) and the kernels'
     fold_min_along / fold_min_periodic give the same numbers: on the propagators of random gaits and on
     synthetic periodic samples with crossings of the fold and wraps at phi = 0."""
-    k = maps._k()
+    from trident_cli.maps import _fold, _layout
+
     for _ in range(6):
         gait = Gait(rng.uniform(-0.8, 0.8, 3), rng.uniform(-0.8, 0.8, 3), 0.2, 1.0)
         geom = Geometry(1.0, rng.uniform(1.8, 2.4), 1.0)
         Ys = _kernel_steps(geom, gait, PAPER_XI0, 24)
         for b in range(3):
             for phi in rng.uniform(-np.pi, np.pi, 4):
-                assert maps.fold_distance_along(Ys[:, b], phi) == pytest.approx(k.fold_min_along(Ys, b, phi), abs=1e-14)
+                assert maps.fold_distance_along(Ys[:, b], phi) == pytest.approx(
+                    _fold.fold_min_along(Ys, b, phi), abs=1e-14
+                )
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     for c, a in [(0.3, 0.2), (np.pi - 0.1, 0.3), (np.pi, 0.05), (0.1, 3.0), (2.0, 1.5)]:
-        s = maps._wrap(c + a * np.sin(t) - np.pi)
-        assert maps.fold_min_periodic(s) == pytest.approx(k.fold_min_periodic(s), abs=1e-15)
-    assert maps.FOLD_STEPS == k.FOLD_STEPS == k.STEP_LADDER[k.FOLD_RUNG]
+        s = wrap(c + a * np.sin(t) - np.pi)
+        assert maps.fold_min_periodic(s) == pytest.approx(_fold.fold_min_periodic(s), abs=1e-15)
+    assert maps.FOLD_STEPS == _layout.FOLD_STEPS == _layout.STEP_LADDER[_layout.FOLD_RUNG]
     np.testing.assert_allclose(
         maps.fold_distance([np.pi, -np.pi, 0.0, 3.0, -7.0]),
         [0.0, 0.0, np.pi, np.pi - 3.0, np.pi - abs(wrap(-7.0))],

@@ -14,7 +14,7 @@ from trident_cli.analysis.stability import (
 )
 from trident_cli.dynamics.closed_form import simulate_closed, simulate_span
 from trident_cli.dynamics.simulate import loop_min_margin, simulate, simulate_input
-from trident_cli.maps import _kernels as mk
+from trident_cli.maps import _layout as mk
 from trident_cli.maps import _numpy as mn
 from trident_cli.maps import joint_maps as maps
 from trident_cli.model.gait import Gait, lead_in

@@ -15,8 +15,8 @@ trajectory nonlinearly, so it keeps the kernels' explicit DOP853 steps, a loop o
 the three branches.  ``tests/test_maps_numpy.py`` holds every output of this route to the compiled one to
 ~1e-12 and both to the general integrator.
 
-The output of :func:`case2_flat` has the layout of :func:`trident_cli.maps._kernels.case2_flat` (the O_*
-offsets, checked equal by the tests), so :mod:`trident_cli.maps.joint_maps` unpacks either the same way.
+The input and output of :func:`case2_flat` have the named layouts of :mod:`trident_cli.maps._layout` (``PAR``,
+``OUT``), as the compiled ``case2_flat``'s, so :mod:`trident_cli.maps.joint_maps` unpacks either the same way.
 """
 
 from __future__ import annotations
@@ -26,64 +26,76 @@ import math
 
 import numpy as np
 
+from trident_cli.maps._layout import (  # noqa: F401 - the constants of both routes (closed_form reads ST_*, N_*)
+    BETA,
+    C1_LADDER,
+    CLASS_ELLIPTIC,
+    CLASS_HYPERBOLIC,
+    CLASS_IDENTITY,
+    CLASS_NONE,
+    CLASS_PARABOLIC,
+    COMPLEX_STEP,
+    FOLD_STEPS,
+    GL_A,
+    GL_B,
+    GL_C,
+    GL_STAGES,
+    MARGIN_PARABOLA_ITERS,
+    MAX_STEPS,
+    N_OUT,
+    N_PAR,
+    N_SCAL,
+    O_ABC,
+    O_CLS,
+    O_CYC_H,
+    O_CYC_MU,
+    O_DISP,
+    O_EPS,
+    O_FDMIN,
+    O_FOP,
+    O_FOR,
+    O_FOS,
+    O_FP,
+    O_LAM,
+    O_M,
+    O_MULT,
+    O_NCYC,
+    O_NFO,
+    O_POSE,
+    O_RHO,
+    O_ROT,
+    O_SCAL,
+    O_SE2,
+    P_D,
+    P_EPS,
+    P_H0,
+    P_K1,
+    P_K2,
+    P_L,
+    P_OM,
+    P_PHI1,
+    P_POSE0,
+    P_PTOL,
+    P_RB,
+    P_TH0,
+    P_THR,
+    P_TOL,
+    PAR,
+    SCAL_ERR,
+    SCAL_MARGIN,
+    SCAL_STATUS,
+    SCAL_STEPS,
+    SCAL_T_MARGIN,
+    ST_INVALID,
+    ST_OK,
+    ST_SINGULAR,
+    ST_UNRESOLVED,
+    STEP_LADDER,
+    UNRESOLVED_DET,
+    UNRESOLVED_ERR,
+)
 from trident_cli.model.geometry import wrap
 
-# -- constants shared with trident_cli.maps._kernels (the tests check that they are equal) ----------------
-CLS_HYPERBOLIC, CLS_PARABOLIC, CLS_ELLIPTIC, CLS_IDENTITY, CLS_NONE = 0, 1, 2, 3, -1
-ST_OK, ST_SINGULAR, ST_INVALID, ST_UNRESOLVED = 0, 1, 2, 3
-UNRESOLVED_ERR = 1e-9
-UNRESOLVED_DET = 1e-6
-COMPLEX_STEP = 1e-100
-MARGIN_PARABOLA_ITERS = 6
-STEP_LADDER = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
-MAX_STEPS = 256
-SCAL_STATUS, SCAL_MARGIN, SCAL_T_MARGIN, SCAL_STEPS, SCAL_ERR, N_SCAL = 0, 1, 2, 3, 4, 5
-P_PHI1, P_K1, P_K2, P_EPS, P_OM, P_RB, P_L, P_D, P_THR, P_TOL, P_PTOL, P_H0, N_PAR = (
-    0,
-    3,
-    6,
-    9,
-    10,
-    11,
-    12,
-    13,
-    14,
-    15,
-    16,
-    17,
-    21,
-)
-O_SCAL, O_RHO, O_M, O_POSE, O_CLS, O_FP, O_MULT, O_LAM, O_ROT, O_ABC = 0, 5, 6, 18, 21, 24, 30, 36, 42, 45
-O_FOR, O_FOS, O_FOP, O_NCYC, O_CYC_H, O_CYC_MU, O_NFO, O_DISP, O_SE2, O_EPS, O_FDMIN, N_OUT = (
-    54,
-    60,
-    66,
-    69,
-    70,
-    94,
-    118,
-    121,
-    124,
-    133,
-    134,
-    140,
-)
-P_TH0 = N_PAR - 1
-
-
-def gauss_legendre(s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nodes c, collocation matrix a (a_ij = int_0^c_i l_j) and weights b of s-stage Gauss-Legendre."""
-    x, w = np.polynomial.legendre.leggauss(s)
-    c = (x + 1.0) / 2.0
-    V = np.vander(c, s, increasing=True)
-    rhs = np.array([[ci ** (k + 1) / (k + 1) for k in range(s)] for ci in c])
-    return c, np.ascontiguousarray(rhs @ np.linalg.inv(V)), w / 2.0
-
-
-GL_STAGES = 6
-GL_C, GL_A, GL_B = gauss_legendre(GL_STAGES)
-_VERTEX = np.array([-2.0 * np.pi / 3.0, 0.0, 2.0 * np.pi / 3.0])
-BETA = np.ascontiguousarray(np.stack([np.cos(_VERTEX), np.sin(_VERTEX)]))
 _PI2 = 2.0 * np.pi
 
 
@@ -189,7 +201,7 @@ def prox_margin(phi1, rb, d):
 
 # ---------------------------------------------------------------------------------------------------
 # the fold (pure functions of arrays, public through trident_cli.maps.joint_maps; the compiled twins are
-# _maps_kernels.fold_offset, fold_min_periodic and fold_min_along, held to these by tests/test_maps.py)
+# trident_cli.maps._fold.fold_offset, fold_min_periodic and fold_min_along, held to these by tests/test_maps.py)
 
 
 def fold_distance(phi) -> np.ndarray:
@@ -224,11 +236,6 @@ def fold_min_periodic(s) -> float:
     if np.any(ok & (sv * s <= 0.0)):
         return 0.0
     return float(min(np.min(np.abs(s)), np.min(np.abs(sv))))
-
-
-#: Least steps per cycle to sample the fold at (the kernels' FOLD_STEPS): the parabolic refinement's error
-#: is O(h^3), about 1e-3 rad at 12 steps and below 1e-5 at 96 (tests/test_maps.py, against a dense run).
-FOLD_STEPS = 96
 
 
 def fold_distance_along(Ys, phi) -> float:
@@ -332,16 +339,16 @@ def classify(Ys: np.ndarray, b: int, ptol: float):
     tr = al + de
     fp, mult, lam = np.full(2, np.nan), np.full(2, np.nan), np.full(2, np.nan)
     if not (np.isfinite(tr) and np.isfinite(be) and np.isfinite(ga)):
-        return CLS_NONE, np.nan, fp, mult, lam
+        return CLASS_NONE, np.nan, fp, mult, lam
     e = 0.5 * (al - de)
     disc = e * e + be * ga
     sgn = 1.0 if tr > 0 else -1.0
     if abs(disc) <= ptol:
         if abs(e) + abs(be) + abs(ga) <= ptol:
-            return CLS_IDENTITY, (0.0 if tr > 0 else np.nan), fp, mult, lam
+            return CLASS_IDENTITY, (0.0 if tr > 0 else np.nan), fp, mult, lam
         v0, v1 = _eigvec(e, be, ga, 0.0)
         fp[0], mult[0], lam[0] = wrap(2.0 * np.arctan2(v0, v1)), 1.0, sgn
-        return CLS_PARABOLIC, -lift(Ys, b, v0, v1) / np.pi, fp, mult, lam
+        return CLASS_PARABOLIC, -lift(Ys, b, v0, v1) / np.pi, fp, mult, lam
     if disc > 0.0:
         sq = np.sqrt(disc)
         lam_big = 0.5 * tr + sgn * sq
@@ -351,8 +358,8 @@ def classify(Ys: np.ndarray, b: int, ptol: float):
         fp[:] = wrap(2.0 * np.arctan2(v0, v1)), wrap(2.0 * np.arctan2(w0, w1))
         mult[:] = 1.0 / (lam_big * lam_big), 1.0 / (lam_small * lam_small)
         lam[:] = lam_big, lam_small
-        return CLS_HYPERBOLIC, -lift(Ys, b, v0, v1) / np.pi, fp, mult, lam
-    return CLS_ELLIPTIC, _elliptic_rotation(Ys, b, al, be, ga, de), fp, mult, lam
+        return CLASS_HYPERBOLIC, -lift(Ys, b, v0, v1) / np.pi, fp, mult, lam
+    return CLASS_ELLIPTIC, _elliptic_rotation(Ys, b, al, be, ga, de), fp, mult, lam
 
 
 def _elliptic_rotation(Ys, b, al, be, ga, de) -> float:
@@ -525,7 +532,7 @@ def _valid(par) -> bool:
     eps, om, rb, L, d = par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D]
     ok = np.isfinite(eps) and eps >= 0.0 and np.isfinite(om) and om > 0.0
     ok = ok and all(np.isfinite(x) and x > 0.0 for x in (rb, L, d))
-    return bool(ok and np.all(np.isfinite(par[0:9])))
+    return bool(ok and np.all(np.isfinite(par[P_PHI1 : P_K2 + 3])))
 
 
 @_quiet
@@ -537,7 +544,7 @@ def point(par):
     if not _valid(par):
         out[O_SCAL + SCAL_STATUS] = ST_INVALID
         return out, None, None
-    phi10, K1, K2 = par[0:3].copy(), par[3:6].copy(), par[6:9].copy()
+    phi10, K1, K2 = par[PAR.slice("PHI1")].copy(), par[PAR.slice("K1")].copy(), par[PAR.slice("K2")].copy()
     eps, om, rb, L, d = (float(par[i]) for i in (P_EPS, P_OM, P_RB, P_L, P_D))
     scal, Ys, poses = ladder(phi10, K1, K2, eps, om, rb, L, d, par[P_THR], par[P_TOL])
     out[O_SCAL : O_SCAL + N_SCAL] = scal
@@ -582,10 +589,10 @@ def _fill(out, par, Ys, pose, abc) -> None:
         nr, roots, slopes = first_order_roots(scale * abc[b, 0], scale * abc[b, 1], scale * abc[b, 2], 1.0, 1e-9)
         out[O_NFO + b] = nr
         out[O_FOR + 2 * b : O_FOR + 2 * b + 2], out[O_FOS + 2 * b : O_FOS + 2 * b + 2] = roots, slopes
-    all_h = bool(np.all(cls == CLS_HYPERBOLIC))
+    all_h = bool(np.all(cls == CLASS_HYPERBOLIC))
     near = fp[:, 0] if all_h else par[P_H0 : P_H0 + 3]
-    out[O_FOP : O_FOP + 3], out[O_RHO] = first_order_pick(abc, eps, par[3:6], par[6:9], near)
-    nfp = [2 if c == CLS_HYPERBOLIC else (1 if c == CLS_PARABOLIC else 0) for c in cls]
+    out[O_FOP : O_FOP + 3], out[O_RHO] = first_order_pick(abc, eps, par[PAR.slice("K1")], par[PAR.slice("K2")], near)
+    nfp = [2 if c == CLASS_HYPERBOLIC else (1 if c == CLASS_PARABOLIC else 0) for c in cls]
     nc = 0
     for i0 in range(nfp[0]):
         for i1 in range(nfp[1]):
@@ -603,7 +610,8 @@ def _fill(out, par, Ys, pose, abc) -> None:
 
 @_quiet
 def case2_flat(par) -> np.ndarray:
-    """Everything :func:`trident_cli.maps.joint_maps.analyze_gait` reports for Case 2 (the compiled ``case2_flat``'s output)."""
+    """Everything :func:`trident_cli.maps.joint_maps.analyze_gait` reports for Case 2 (the compiled
+    ``case2_flat``'s output)."""
     return point(np.asarray(par, dtype=float))[0]
 
 
@@ -667,7 +675,7 @@ def closed_run(par, S: int, K: int, t0: float, samples_steps: int | None = None)
     info[:N_SCAL] = out[O_SCAL : O_SCAL + N_SCAL]
     if info[SCAL_STATUS] != ST_OK:
         return info, None, None, None, None
-    phi10, K1, K2 = par[0:3], par[3:6], par[6:9]
+    phi10, K1, K2 = par[PAR.slice("PHI1")], par[PAR.slice("K1")], par[PAR.slice("K2")]
     eps, om, rb, L, d = (float(par[i]) for i in (P_EPS, P_OM, P_RB, P_L, P_D))
     n, T = int(info[SCAL_STEPS]), _PI2 / om
     if n % S:
@@ -683,7 +691,7 @@ def closed_run(par, S: int, K: int, t0: float, samples_steps: int | None = None)
     Tt = t0 + np.concatenate([[0.0], (np.arange(K)[:, None] * T + tj[None, 1:]).ravel()])
     U = np.concatenate([uu[:1], np.tile(uu[1:], (K, 1))])
     X[0, :6] = np.concatenate([phi10, par[P_H0 : P_H0 + 3]])
-    X[0, 6:] = par[N_PAR : N_PAR + 3]
+    X[0, 6:] = par[P_POSE0 : P_POSE0 + 3]
     X[1:, :3] = np.tile(phi1[1:], (K, 1))
     _pose_samples(X, poses, m, K, S)
     for b in range(3):
@@ -730,11 +738,11 @@ def _hinge_samples(X, Ys, b, m, K, S) -> None:
 @_quiet
 def state_at(par, tau: float, steps: int = 64) -> np.ndarray:
     """xi(tau) within the first cycle, from the fundamental solution over [0, tau] (the start hinges at
-    par[P_H0 :], the start pose at par[N_PAR :])."""
-    xi0 = np.concatenate([par[0:3], par[P_H0 : P_H0 + 3], par[N_PAR : N_PAR + 3]])
+    par[P_H0 :], the start pose at par[P_POSE0 :])."""
+    xi0 = np.concatenate([par[PAR.slice("PHI1")], par[P_H0 : P_H0 + 3], par[P_POSE0 : P_POSE0 + 3]])
     if tau == 0.0:
         return xi0
-    phi10, K1, K2 = par[0:3], par[3:6], par[6:9]
+    phi10, K1, K2 = par[PAR.slice("PHI1")], par[PAR.slice("K1")], par[PAR.slice("K2")]
     eps, om, rb, L, d = (float(par[i]) for i in (P_EPS, P_OM, P_RB, P_L, P_D))
     Ys, poses, *_ = integrate(phi10, K1, K2, eps, om, rb, L, d, steps, float(tau), want_margin=False)
     return _state_from(xi0, roots_and_rates(phi10, K1, K2, eps, om, np.array([tau]))[0][0], Ys, poses[-1])
@@ -755,8 +763,6 @@ def _state_from(xi0, phi1, Ys, g) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------
 # Case 1: the roots' and hinges' fundamental matrices with the explicit DOP853 weights (as the compiled
 # case1_point: each hinge depends on its root's trajectory nonlinearly, which rules out the linear solve)
-
-C1_LADDER = (16, 32, 64, 128, 256)
 
 
 def _case1_rhs(t, Y, K1, K2, eps, om, th0, rb, L, d, v0):
@@ -818,7 +824,7 @@ def case1_point(xi0, K1, K2, eps, om, rb, L, d, tab, tol, ptol):
     """Case-1 maps of one gait from ``xi0`` (the compiled case1_point's outputs): (M (6, 2, 2), cls (6,), fp,
     mult, lam (6, 2), rot (6,), dphi (6,), scal (N_SCAL,)); rows 0-2 the roots, 3-5 the hinges."""
     M, fp, mult, lam = np.full((6, 2, 2), np.nan), *(np.full((6, 2), np.nan) for _ in range(3))
-    cls, rot, dphi, scal = np.full(6, CLS_NONE), np.full(6, np.nan), np.full(6, np.nan), np.full(N_SCAL, np.nan)
+    cls, rot, dphi, scal = np.full(6, CLASS_NONE), np.full(6, np.nan), np.full(6, np.nan), np.full(N_SCAL, np.nan)
     xi0, K1, K2 = (np.asarray(x, dtype=float) for x in (xi0, K1, K2))
     ok = np.isfinite(eps) and eps >= 0.0 and np.isfinite(om) and om > 0.0
     ok = ok and all(np.isfinite(x) and x > 0.0 for x in (rb, L, d))

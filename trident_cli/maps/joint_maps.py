@@ -90,9 +90,28 @@ from itertools import product
 
 import numpy as np
 
-from trident_cli.maps._numpy import fold_distance
+from trident_cli.maps import _numpy
+from trident_cli.maps._layout import (
+    BATCH,
+    CLASS_ELLIPTIC,
+    CLASS_HYPERBOLIC,
+    CLASS_IDENTITY,
+    CLASS_NONE,
+    CLASS_PARABOLIC,
+    N_OUT,
+    OUT,
+    PAR,
+    RUN_PAR,
+    SCAL,
+)
+from trident_cli.maps._numpy import (  # noqa: F401 - the fold functions are public here (see above)
+    FOLD_STEPS,
+    fold_distance,
+    fold_distance_along,
+    fold_min_periodic,
+)
 from trident_cli.model.gait import Gait
-from trident_cli.model.geometry import Geometry
+from trident_cli.model.geometry import Geometry, wrap
 
 #: Estimated error per cycle of the one-cycle matrices (relative) and pose the step ladder aims at.
 CYCLE_TOL = 1e-13
@@ -105,7 +124,13 @@ FOLDED_TOL = 1e-6
 #: Hinge convergence target for ``converge_cycles``: cycles until a deviation shrinks by this factor.
 CONVERGE_FACTOR = 1e-6
 
-CLASS_NAMES = {0: "hyperbolic", 1: "parabolic", 2: "elliptic", 3: "identity", -1: "none"}
+CLASS_NAMES = {
+    CLASS_HYPERBOLIC: "hyperbolic",
+    CLASS_PARABOLIC: "parabolic",
+    CLASS_ELLIPTIC: "elliptic",
+    CLASS_IDENTITY: "identity",
+    CLASS_NONE: "none",
+}
 STATUS_NAMES = {0: "ok", 1: "singular", 2: "invalid", 3: "unresolved"}
 
 
@@ -130,10 +155,6 @@ def _k():
 
         _CACHE["k"] = k
     return k
-
-
-def _wrap(a):
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 # ---------------------------------------------------------------------------------------------
@@ -199,7 +220,7 @@ class MobiusMap:
         phi = np.asarray(phi, dtype=float)
         Mk = np.linalg.matrix_power(self.matrix, int(cycles))
         y = Mk @ np.stack([np.sin(phi / 2.0), np.cos(phi / 2.0)])
-        return _wrap(2.0 * np.arctan2(y[0], y[1]))
+        return wrap(2.0 * np.arctan2(y[0], y[1]))
 
     def as_dict(self) -> dict:
         return {
@@ -422,43 +443,42 @@ def _state(geom: Geometry, xi0) -> np.ndarray:
     return xi0
 
 
-def _layout():
-    """The output layout (the O_* offsets, equal in both routes: the tests check it), without numba."""
-    from trident_cli.maps import _numpy as _maps_numpy
-
-    return _maps_numpy
-
-
 #: The routes of one gait's analysis: "numpy" (no compilation: single runs) or "compiled" (the numba kernel
 #: that the batches use; the tests hold the two to each other).
 ROUTES = ("numpy", "compiled")
 
 
+def case2_par(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float, layout=PAR) -> np.ndarray:
+    """One gait's parameter vector (:data:`trident_cli.maps._layout.PAR`, or ``RUN_PAR`` with the start pose)."""
+    fields = dict(
+        PHI1=xi0[0:3],
+        K1=gait.K1,
+        K2=gait.K2,
+        EPS=gait.epsilon,
+        OM=gait.omega,
+        RB=geom.body_radius,
+        L=geom.link_length,
+        D=geom.wheel_offset,
+        THR=threshold,
+        TOL=CYCLE_TOL,
+        PTOL=PARABOLIC_TOL,
+        H0=xi0[3:6],
+        TH0=xi0[8],
+    )
+    if layout is RUN_PAR:
+        fields["POSE0"] = xi0[6:9]
+    return layout.pack(**fields)
+
+
 def _case2_flat(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float, route: str = "numpy") -> np.ndarray:
-    """One gait's analysis as one flat vector (see :func:`trident_cli.maps._kernels.case2_flat` for the
-    layout): by numpy (single runs: nothing to compile) or by the compiled kernel."""
+    """One gait's analysis as one flat vector (the layout :data:`trident_cli.maps._layout.OUT`): by numpy
+    (single runs: nothing to compile) or by the compiled kernel."""
     if route not in ROUTES:
         raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
-    k = _layout()
-    par = np.empty(k.N_PAR)
-    par[0:3] = xi0[0:3]
-    par[3:6] = gait.K1
-    par[6:9] = gait.K2
-    par[9:17] = (
-        gait.epsilon,
-        gait.omega,
-        geom.body_radius,
-        geom.link_length,
-        geom.wheel_offset,
-        threshold,
-        CYCLE_TOL,
-        PARABOLIC_TOL,
-    )
-    par[17:20] = xi0[3:6]
-    par[k.P_TH0] = xi0[8]
+    par = case2_par(geom, xi0, gait, threshold)
     if route == "numpy":
-        return k.case2_flat(par)
-    out = np.empty(k.N_OUT)
+        return _numpy.case2_flat(par)
+    out = np.empty(N_OUT)
     _k().case2_flat(par, out)
     return out
 
@@ -472,56 +492,75 @@ def _mobius(M: np.ndarray, cls: int, fp: np.ndarray, mult: np.ndarray, lam: np.n
     return MobiusMap(M, name, fp[:m], mult[:m], float(rot), lam[:m])
 
 
+def _scalar(out: np.ndarray, name: str) -> float:
+    """One of the per-point scalars (:data:`trident_cli.maps._layout.SCAL`) of a flat output."""
+    return float(out[OUT.offset["SCAL"] + SCAL.offset[name]])
+
+
+def _not_ok(case: int, status: str, message: str, margin: float, margin_time: float) -> GaitAnalysis:
+    """The analysis of a gait whose maps were not computed (status other than ok)."""
+    return GaitAnalysis(
+        case=case,
+        status=status,
+        message=message,
+        branch_maps=[],
+        cycle_hinges=_NO_ORBITS,
+        cycle_multipliers=_NO_ORBITS,
+        attracting=False,
+        displacement_per_cycle=np.full(3, np.nan),
+        pose_step=np.full((3, 3), np.nan),
+        margin_min=margin,
+        margin_time=margin_time,
+        _raw=None,
+        steps_per_cycle=0,
+        error_estimate=float("nan"),
+    )
+
+
 def _unpack_case2(out: np.ndarray) -> GaitAnalysis:
-    k = _layout()
-    M = out[k.O_M : k.O_M + 12].reshape(3, 2, 2)
-    fp = out[k.O_FP : k.O_FP + 6].reshape(3, 2)
-    mu = out[k.O_MULT : k.O_MULT + 6].reshape(3, 2)
-    lam = out[k.O_LAM : k.O_LAM + 6].reshape(3, 2)
-    cls, rot = out[k.O_CLS : k.O_CLS + 3], out[k.O_ROT : k.O_ROT + 3]
+    M, fp = OUT.read(out, "M", (3, 2, 2)), OUT.read(out, "FP", (3, 2))
+    mu, lam = OUT.read(out, "MULT", (3, 2)), OUT.read(out, "LAM", (3, 2))
+    cls, rot = OUT.read(out, "CLS"), OUT.read(out, "ROT")
     bm = [_mobius(M[i], cls[i], fp[i], mu[i], lam[i], rot[i]) for i in range(3)]
-    nc = int(out[k.O_NCYC])
-    H = out[k.O_CYC_H : k.O_CYC_H + 3 * nc].reshape(nc, 3)
-    MU = out[k.O_CYC_MU : k.O_CYC_MU + 3 * nc].reshape(nc, 3)
-    # row 0 combines every branch's first fixed point: the attractors, when all three maps are hyperbolic
-    attr = nc == 8
-    fmin = out[k.O_FDMIN : k.O_FDMIN + 6].reshape(3, 2).copy()
+    nc = int(out[OUT.offset["NCYC"]])
+    H = OUT.read(out, "CYC_H")[: 3 * nc].reshape(nc, 3)
+    MU = OUT.read(out, "CYC_MU")[: 3 * nc].reshape(nc, 3)
+    fmin = OUT.read(out, "FDMIN", (3, 2)).copy()
     # the orbits' rows in the kernel's order (branch 1's fixed point slowest), with their fold minima
     nfp = [_NFP.get(m.cls, 0) for m in bm]
     cfold = np.array([[fmin[b, r] for b, r in enumerate(idx)] for idx in product(*map(range, nfp))]).reshape(-1, 3)
     return GaitAnalysis(
-        2,
-        "ok",
-        f"{nc} exact periodic orbit(s)",
-        bm,
-        H,
-        MU,
-        attr,
-        out[k.O_DISP : k.O_DISP + 3],
-        out[k.O_SE2 : k.O_SE2 + 9].reshape(3, 3),
-        float(out[1]),
-        float(out[2]),
-        out,
-        int(out[3]),
-        float(out[4]),
+        case=2,
+        status="ok",
+        message=f"{nc} exact periodic orbit(s)",
+        branch_maps=bm,
+        cycle_hinges=H,
+        cycle_multipliers=MU,
+        # row 0 combines every branch's first fixed point: the attractors, when all three maps are hyperbolic
+        attracting=nc == 8,
+        displacement_per_cycle=OUT.read(out, "DISP"),
+        pose_step=OUT.read(out, "SE2", (3, 3)),
+        margin_min=_scalar(out, "MARGIN"),
+        margin_time=_scalar(out, "T_MARGIN"),
+        _raw=out,
+        steps_per_cycle=int(_scalar(out, "STEPS")),
+        error_estimate=_scalar(out, "ERR"),
         fold_min_fixed_points=fmin,
         cycle_fold_min=cfold,
     )
 
 
 def _first_order_summary(out: np.ndarray) -> FirstOrderSummary:
-    k = _layout()
-    fo_r = out[k.O_FOR : k.O_FOR + 6].reshape(3, 2)
-    fo_s = out[k.O_FOS : k.O_FOS + 6].reshape(3, 2)
-    pick = out[k.O_FOP : k.O_FOP + 3]
-    nr = out[k.O_NFO : k.O_NFO + 3].astype(int)
-    eps = out[k.O_EPS]
+    fo_r, fo_s = OUT.read(out, "FOR", (3, 2)), OUT.read(out, "FOS", (3, 2))
+    pick = OUT.read(out, "FOP")
+    nr = OUT.read(out, "NFO").astype(int)
+    eps = out[OUT.offset["EPS"]]
     return FirstOrderSummary(
-        np.pi * eps**2 * out[k.O_ABC : k.O_ABC + 9].reshape(3, 3),
-        [fo_r[i, : nr[i]] for i in range(3)],
-        [fo_s[i, : nr[i]] for i in range(3)],
-        None if pick[0] != pick[0] else pick,
-        float(out[k.O_RHO]),
+        coefficients=np.pi * eps**2 * OUT.read(out, "ABC", (3, 3)),
+        roots=[fo_r[i, : nr[i]] for i in range(3)],
+        slopes=[fo_s[i, : nr[i]] for i in range(3)],
+        nearest_stable=None if pick[0] != pick[0] else pick,
+        spectral_radius=float(out[OUT.offset["RHO"]]),
     )
 
 
@@ -542,15 +581,35 @@ def pose_step(geom: Geometry, phi1, gait: Gait, *, threshold: float = 1e-3) -> n
     xi0 = np.zeros(9)
     xi0[:3] = phi1
     out = _case2_flat(geom, xi0, gait, threshold)
-    if out[0] != 0.0:
-        raise ValueError(f"no pose step: the gait's root loop is {STATUS_NAMES[int(out[0])]} (margin {out[1]:.3e})")
-    k = _layout()
-    return out[k.O_SE2 : k.O_SE2 + 9].reshape(3, 3).copy()
+    status = int(_scalar(out, "STATUS"))
+    if status != 0:
+        margin = _scalar(out, "MARGIN")
+        raise ValueError(f"no pose step: the gait's root loop is {STATUS_NAMES[status]} (margin {margin:.3e})")
+    return OUT.read(out, "SE2", (3, 3)).copy()
 
 
 def exact_cycles(geom: Geometry, xi0, gait: Gait, *, threshold: float = 1e-3) -> list[ExactCycle]:
     """Every exact periodic orbit of the Case-2 hinges (up to 2^3), from the maps' eigenvectors."""
     return analyze_gait(geom, xi0, gait, 2, threshold=threshold).exact_cycles
+
+
+def first_order_branches(geom: Geometry, phi1, gait: Gait) -> tuple[np.ndarray, list[list[tuple[float, int, float]]]]:
+    """The first order of the Case-2 hinges (eq. (19)-(22), (25)) at roots ``phi1``, in closed form: per branch
+    Delta phi_i2 = A_i + B_i cos phi_i2 + C_i sin phi_i2.  Returns the coefficients (3, 3) (rows (A, B, C),
+    pi eps^2 included) and per branch its roots on the circle as (angle, multiplicity, dDelta/dphi there)
+    (a double root, |A| = R within 1e-9 R, has slope 0).  The one implementation of the maps' first order,
+    numpy twin of the kernels' (:mod:`trident_cli.maps._first_order`)."""
+    _require_two_links(geom)
+    rb, L, d = float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset)
+    K1, K2 = np.asarray(gait.K1, dtype=float), np.asarray(gait.K2, dtype=float)
+    abc = _numpy.first_order_abc(np.asarray(phi1, dtype=float)[:3], K1, K2, rb, L, d)
+    scale = np.pi * gait.epsilon**2
+    coef = scale * abc
+    out = []
+    for A, B, C in coef:
+        nr, roots, slopes = _numpy.first_order_roots(A, B, C, 1.0, 1e-9)
+        out.append(sorted((float(roots[q]), 2 if nr == 1 else 1, float(slopes[q])) for q in range(nr)))
+    return coef, out
 
 
 def analyze_gait(
@@ -582,40 +641,27 @@ def _analyze(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, threshold: 
     if case != 2:
         raise ValueError(f"case must be 1 or 2, got {case!r}")
     out = _case2_flat(geom, xi0, gait, threshold, route)
-    if out[0] != 0.0:
-        status = STATUS_NAMES[int(out[0])]
+    status = STATUS_NAMES[int(_scalar(out, "STATUS"))]
+    margin, t_margin = _scalar(out, "MARGIN"), _scalar(out, "T_MARGIN")
+    if status != "ok":
         if status == "singular":
             msg = (
-                f"the root loop reaches a singular posture: margin {out[1]:.3e} at t = {out[2]:.6g} "
+                f"the root loop reaches a singular posture: margin {margin:.3e} at t = {t_margin:.6g} "
                 f"(threshold {threshold:.1e})"
             )
         elif status == "unresolved":
             msg = (
-                f"the root loop passes near a singular posture (margin {out[1]:.3e}): the one-cycle maps are "
+                f"the root loop passes near a singular posture (margin {margin:.3e}): the one-cycle maps are "
                 "not resolved to 1e-9 within 256 steps (or have lost their unit determinant to rounding)"
             )
         else:
             msg = "invalid input (non-finite or non-positive dimensions, frequency or amplitude)"
-        return GaitAnalysis(
-            2,
-            status,
-            msg,
-            [],
-            _NO_ORBITS,
-            _NO_ORBITS,
-            False,
-            np.full(3, np.nan),
-            np.full((3, 3), np.nan),
-            float(out[1]),
-            float(out[2]),
-            None,
-            0,
-            float("nan"),
-        )
+        return _not_ok(2, status, msg, margin, t_margin)
     return _unpack_case2(out)
 
 
 def _dop853() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The DOP853 weights (a, b, c) for the numpy route of Case 1."""
     if "dop" not in _CACHE:
         from trident_cli.core import dop853 as dc
 
@@ -623,75 +669,46 @@ def _dop853() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _CACHE["dop"]
 
 
+def _case1_maps(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str) -> tuple:
+    """(M (6, 2, 2), cls (6,), fp, mult, lam (6, 2), rot (6,), dphi (6,), scal) of Case 1 by either route."""
+    if route == "numpy":
+        dims = (float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset))
+        return _numpy.case1_point(
+            xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, _dop853(), CYCLE_TOL, PARABOLIC_TOL
+        )
+    k = _k()
+    M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
+    mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(SCAL.size)
+    k.case1_point(case2_par(geom, xi0, gait, 0.0, RUN_PAR), M, cls, fp, mult, lam, rot, dphi, sc)
+    return M, cls, fp, mult, lam, rot, dphi, sc
+
+
 def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "numpy") -> GaitAnalysis:
     """Case 1: the roots' maps (state-independent; they depend on theta0, which returns every cycle)
     and the hinges' maps given the roots' start; the exact first-cycle shape change."""
     if route not in ROUTES:
         raise ValueError(f"route must be one of {ROUTES}, got {route!r}")
-    dims = (float(geom.body_radius), float(geom.link_length), float(geom.wheel_offset))
-    if route == "numpy":
-        M, cls, fp, mult, lam, rot, dphi, sc = _layout().case1_point(
-            xi0, gait.K1, gait.K2, gait.epsilon, gait.omega, *dims, _dop853(), CYCLE_TOL, PARABOLIC_TOL
-        )
-    else:
-        k = _k()
-        M, cls, fp = np.empty((6, 2, 2)), np.empty(6, dtype=np.int64), np.empty((6, 2))
-        mult, lam, rot, dphi, sc = np.empty((6, 2)), np.empty((6, 2)), np.empty(6), np.empty(6), np.empty(k.N_SCAL)
-        k.case1_point(
-            xi0,
-            gait.K1,
-            gait.K2,
-            gait.epsilon,
-            gait.omega,
-            *dims,
-            k.BETA,
-            *_dop853(),
-            CYCLE_TOL,
-            PARABOLIC_TOL,
-            M,
-            cls,
-            fp,
-            mult,
-            lam,
-            rot,
-            dphi,
-            sc,
-        )
-    status = STATUS_NAMES[int(sc[0])]
+    M, cls, fp, mult, lam, rot, dphi, sc = _case1_maps(geom, xi0, gait, route)
+    status = STATUS_NAMES[int(sc[SCAL.offset["STATUS"]])]
     if status != "ok":
-        return GaitAnalysis(
-            1,
-            status,
-            f"{status} (see BatchAnalysis for the codes)",
-            [],
-            _NO_ORBITS,
-            _NO_ORBITS,
-            False,
-            np.full(3, np.nan),
-            np.full((3, 3), np.nan),
-            float("nan"),
-            float("nan"),
-            None,
-            0,
-            float("nan"),
-        )
+        return _not_ok(1, status, f"{status} (see BatchAnalysis for the codes)", float("nan"), float("nan"))
     maps = [_mobius(M[i], cls[i], fp[i], mult[i], lam[i], rot[i]) for i in range(6)]
     return GaitAnalysis(
-        1,
-        "ok",
-        "Case 1: root maps (state-independent) and hinge maps given the roots' start; "
+        case=1,
+        status="ok",
+        message="Case 1: root maps (state-independent) and hinge maps given the roots' start; "
         "no periodic orbit (the roots drift)",
-        maps[3:],
-        _NO_ORBITS,
-        _NO_ORBITS,
-        False,
-        np.zeros(3),
-        np.eye(3),
-        float("nan"),
-        float("nan"),
-        None,
-        int(sc[3]),
-        float(sc[4]),
+        branch_maps=maps[3:],
+        cycle_hinges=_NO_ORBITS,
+        cycle_multipliers=_NO_ORBITS,
+        attracting=False,
+        displacement_per_cycle=np.zeros(3),
+        pose_step=np.eye(3),
+        margin_min=float("nan"),
+        margin_time=float("nan"),
+        _raw=None,
+        steps_per_cycle=int(sc[SCAL.offset["STEPS"]]),
+        error_estimate=float(sc[SCAL.offset["ERR"]]),
         root_maps=maps[:3],
         shape_change_per_cycle=dphi.copy(),
     )
@@ -703,8 +720,6 @@ def _analyze_case1(geom: Geometry, xi0: np.ndarray, gait: Gait, route: str = "nu
 
 #: Integer codes of ``BatchAnalysis.status``.
 STATUS_OK, STATUS_SINGULAR, STATUS_INVALID, STATUS_UNRESOLVED = 0, 1, 2, 3
-#: Integer codes of ``BatchAnalysis.branch_class`` / ``root_class`` (see :data:`CLASS_NAMES`).
-CLASS_HYPERBOLIC, CLASS_PARABOLIC, CLASS_ELLIPTIC, CLASS_IDENTITY, CLASS_NONE = 0, 1, 2, 3, -1
 
 
 @dataclass(frozen=True, eq=False)
@@ -843,90 +858,89 @@ def analyze_batch(
         chunks = max(1, min(P, 8 * numba.get_num_threads()))
     k = _k()
     fm = _fold_margins(P, a["link_length"], a["wheel_offset"], link_width, fold_margin)
-    if case == 1:
-        return _batch_case1(a, P, chunks, fm)
-    if case != 2:
+    if case not in (1, 2):
         raise ValueError(f"case must be 1 or 2, got {case!r}")
-    f3 = lambda: np.empty((P, 3))
-    o = {
-        "status": np.empty(P, dtype=np.int64),
-        "margin_min": np.empty(P),
-        "displacement_per_cycle": f3(),
-        "branch_class": np.empty((P, 3), dtype=np.int64),
-        "folded": np.empty((P, 3), dtype=np.bool_),
-        "fold_distance": f3(),
-        "fold_distance_min": f3(),
-        "stable": np.empty(P, dtype=np.bool_),
-        "unfolded_stable": np.empty(P, dtype=np.bool_),
-        "hinge_fixed_point": f3(),
-        "multipliers_abs": f3(),
-        "converge_cycles": np.empty(P, dtype=np.int64),
-        "first_order_hinge": f3(),
-        "first_order_rho": np.empty(P),
-        "steps_per_cycle": np.empty(P, dtype=np.int64),
-        "error_estimate": np.empty(P),
+    res = np.empty((P, BATCH.size))
+    if P and case == 1:
+        k.case1_batch(_batch_par(a, threshold), fm, res, int(chunks))
+    elif P:
+        k.case2_batch(_batch_par(a, threshold), fm, CONVERGE_FACTOR, res, int(chunks))
+    return _batch_case1(res, P, fm) if case == 1 else BatchAnalysis(2, fold_margin=fm, **_columns(res, _CASE2_FIELDS))
+
+
+def _batch_par(a: dict, threshold: float) -> np.ndarray:
+    """The points' parameter rows (P, :data:`trident_cli.maps._layout.RUN_PAR`), by name."""
+    xi0 = a["xi0"]
+    fields = {
+        "PHI1": xi0[:, 0:3],
+        "K1": a["K1"],
+        "K2": a["K2"],
+        "EPS": a["epsilon"],
+        "OM": a["omega"],
+        "RB": a["body_radius"],
+        "L": a["link_length"],
+        "D": a["wheel_offset"],
+        "THR": float(threshold),
+        "TOL": CYCLE_TOL,
+        "PTOL": PARABOLIC_TOL,
+        "H0": xi0[:, 3:6],
+        "TH0": xi0[:, 8],
+        "POSE0": xi0[:, 6:9],
     }
-    if P:
-        k.case2_batch(
-            a["body_radius"],
-            a["link_length"],
-            a["wheel_offset"],
-            a["xi0"],
-            a["K1"],
-            a["K2"],
-            a["epsilon"],
-            a["omega"],
-            k.BETA,
-            k.GL_C,
-            k.GL_A,
-            k.GL_B,
-            k.PHASES,
-            float(threshold),
-            CYCLE_TOL,
-            PARABOLIC_TOL,
-            fm,
-            CONVERGE_FACTOR,
-            *o.values(),
-            int(chunks),
-        )
-    return BatchAnalysis(2, fold_margin=fm, **o)
+    par = np.empty((xi0.shape[0], RUN_PAR.size))
+    for name, value in fields.items():
+        sl = RUN_PAR.slice(name)
+        par[:, sl] = np.reshape(value, (-1, sl.stop - sl.start)) if np.ndim(value) else value
+    return par
 
 
-def _batch_case1(a: dict, P: int, chunks: int, fm: np.ndarray) -> BatchAnalysis:
+#: The batch's fields (:data:`trident_cli.maps._layout.BATCH`, names lower case) and their types, per case.
+_INT, _BOOL, _FLOAT = np.int64, np.bool_, np.float64
+_CASE2_FIELDS = {
+    "status": _INT,
+    "margin_min": _FLOAT,
+    "displacement_per_cycle": _FLOAT,
+    "branch_class": _INT,
+    "folded": _BOOL,
+    "fold_distance": _FLOAT,
+    "fold_distance_min": _FLOAT,
+    "stable": _BOOL,
+    "unfolded_stable": _BOOL,
+    "hinge_fixed_point": _FLOAT,
+    "multipliers_abs": _FLOAT,
+    "converge_cycles": _INT,
+    "first_order_hinge": _FLOAT,
+    "first_order_rho": _FLOAT,
+    "steps_per_cycle": _INT,
+    "error_estimate": _FLOAT,
+}
+_CASE1_FIELDS = {
+    "status": _INT,
+    "branch_class": _INT,
+    "folded": _BOOL,
+    "fold_distance": _FLOAT,
+    "multipliers_abs": _FLOAT,
+    "shape_change_per_cycle": _FLOAT,
+    "root_class": _INT,
+    "root_rotation_number": _FLOAT,
+    "steps_per_cycle": _INT,
+    "error_estimate": _FLOAT,
+}
+
+
+def _columns(res: np.ndarray, fields: dict) -> dict:
+    """The named columns of the batch's rows ``res`` (P, BATCH.size), each as its own array of its type."""
+    out = {}
+    for name, dtype in fields.items():
+        sl = BATCH.slice(name.upper())
+        col = res[:, sl.start] if sl.stop - sl.start == 1 else res[:, sl]
+        out[name] = np.ascontiguousarray(col.astype(dtype))
+    return out
+
+
+def _batch_case1(res: np.ndarray, P: int, fm: np.ndarray) -> BatchAnalysis:
     """Case 1: hinge maps given the roots' start (class, folded, |mu|), root maps, shape change; the
     Case-2 quantities (margin, orbits, first order) are NaN / -1 / False."""
-    k = _k()
-    f3 = lambda: np.empty((P, 3))
-    o = {
-        "status": np.empty(P, dtype=np.int64),
-        "branch_class": np.empty((P, 3), dtype=np.int64),
-        "folded": np.empty((P, 3), dtype=np.bool_),
-        "fold_distance": f3(),
-        "multipliers_abs": f3(),
-        "shape_change_per_cycle": np.empty((P, 6)),
-        "root_class": np.empty((P, 3), dtype=np.int64),
-        "root_rotation_number": f3(),
-        "steps_per_cycle": np.empty(P, dtype=np.int64),
-        "error_estimate": np.empty(P),
-    }
-    if P:
-        k.case1_batch(
-            a["body_radius"],
-            a["link_length"],
-            a["wheel_offset"],
-            a["xi0"],
-            a["K1"],
-            a["K2"],
-            a["epsilon"],
-            a["omega"],
-            k.BETA,
-            *_dop853(),
-            CYCLE_TOL,
-            PARABOLIC_TOL,
-            fm,
-            *o.values(),
-            int(chunks),
-        )
     nan3 = np.full((P, 3), np.nan)
     return BatchAnalysis(
         1,
@@ -940,5 +954,5 @@ def _batch_case1(a: dict, P: int, chunks: int, fm: np.ndarray) -> BatchAnalysis:
         converge_cycles=np.full(P, -1, dtype=np.int64),
         first_order_hinge=nan3.copy(),
         first_order_rho=np.full(P, np.nan),
-        **o,
+        **_columns(res, _CASE1_FIELDS),
     )
