@@ -170,17 +170,20 @@ def first_order_equilibria(
     """All first-order approximate equilibria phi_.2* of the hinges at root posture ``phi1`` (eq. (19), (25), (29)).
 
     For N = 2 every root of each branch's scalar equation is found (double roots included) and the
-    equilibria are all combinations over the branches.  For N >= 3 each branch's (N-1)-dimensional
-    equation is solved by Newton's method from a grid of starts (complete in practice, not proven).
+    equilibria are all combinations over the branches: in Case 2 from the maps' closed form
+    (:func:`_case2_equilibria`), in Case 1 from exact samples (FFT, then Newton).  For N >= 3 each branch's
+    (N-1)-dimensional equation is solved by Newton's method from a grid of starts (complete in practice, not proven).
     Each equilibrium carries the eigenvalues and spectral radius of A = I + dDelta/dphi_.2 and its verdict.
     Roots whose residual is not below ``residual_tol`` are dropped.
     """
     phi1 = np.asarray(phi1, dtype=float)
-    delta = hinge_increment_function(geom, phi1, gait, case, theta0)
     if geom.N == 1 or geom.N > MAX_N_EQUILIBRIA:
         return []
     # the size of Delta: pi eps^2 |K1| |K2| (tolerances follow it, so that the roots do not depend on eps)
     scale = np.pi * gait.epsilon**2 * (np.linalg.norm(gait.K1) * np.linalg.norm(gait.K2) + 1e-300)
+    if geom.N == 2 and case == CASE_ROOT:
+        return _case2_equilibria(geom, phi1, gait, scale, residual_tol)
+    delta = hinge_increment_function(geom, phi1, gait, case, theta0)
     if geom.N == 2:
         samples = _branch_samples(delta, n_samples)
         per_branch = [_trig_roots(samples[i], scale) for i in range(3)]
@@ -197,6 +200,35 @@ def first_order_equilibria(
         rho = float(np.max(np.abs(eig)))
         # a double root is marginal whatever the rounding; otherwise |rho - 1| <= 1e-9 is, except for tiny
         # gaits, where rho - 1 (proportional to the gait's scale) is below 1e-9 for every root
+        v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
+        out.append(
+            Equilibrium(
+                hinge=wrap(hinge),
+                eigenvalues=eig,
+                spectral_radius=rho,
+                verdict=v,
+                residual=res,
+                multiplicity=tuple(int(c[1]) for c in combo),
+            )
+        )
+    return out
+
+
+def _case2_equilibria(geom: Geometry, phi1: np.ndarray, gait: Gait, scale: float, residual_tol: float) -> list:
+    """N = 2, Case 2: the equilibria from the closed-form first order of the maps
+    (:func:`trident_cli.maps.joint_maps.first_order_branches`): each branch's Delta phi_i2 = A + B cos + C sin
+    has its roots in closed form, and A = I + dDelta/dphi_.2 is diagonal (the hinges decouple)."""
+    from trident_cli.maps.joint_maps import first_order_branches
+
+    coef, per_branch = first_order_branches(geom, phi1, gait)
+    out = []
+    for combo in itertools.product(*per_branch):
+        hinge = np.array([c[0] for c in combo])
+        res = float(np.max(np.abs(coef[:, 0] + coef[:, 1] * np.cos(hinge) + coef[:, 2] * np.sin(hinge))))
+        if not res < residual_tol * max(1.0, scale):
+            continue
+        eig = 1.0 + np.array([c[2] for c in combo])
+        rho = float(np.max(np.abs(eig)))
         v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
         out.append(
             Equilibrium(
