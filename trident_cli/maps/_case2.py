@@ -63,7 +63,7 @@ from trident_cli.maps._posture import _node_margin, gait_roots_cs, hinge_abc, lo
 # one collocation step
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage_system(G, h, Mw, Rw):
     """The stage equations Z_i - h sum_j a_ij G_j Z_j = I as 2x2 blocks: Mw (s, s, 4), right-hand sides Rw (s, 4)."""
     s = GL_B.shape[0]
@@ -82,7 +82,7 @@ def _stage_system(G, h, Mw, Rw):
         Rw[i, 3] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _eliminate(Mw, Rw):
     """Forward 2x2-block Gaussian elimination without pivoting: block row k <- P_k^-1 row k (P_k the pivot
     block), then row k removed from the rows below it."""
@@ -130,7 +130,7 @@ def _eliminate(Mw, Rw):
             Rw[i, 3] -= l2 * Rw[k, 1] + l3 * Rw[k, 3]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _back_substitute(Mw, Rw):
     """The stage values Z_i into Rw (s, 4) from the eliminated (unit upper block-triangular) system."""
     s = GL_B.shape[0]
@@ -194,37 +194,7 @@ def case2_integrate(par, n, Ys, pose, nodes, t_end=-1.0):
     case2_integrate_cs(par, n, h, cs, Ys, pose, nodes, True)
 
 
-@njit(cache=True, error_model="numpy")
-def _node_generators(par, t, c, s_, q, G, i, Vn, nodes, want_margin, w):
-    """At node time ``t`` (cos, sin of omega t: c, s_) of flat index ``q``: the roots and the body twist into
-    Vn[i], the proximal determinant, margin and time into nodes[:, q], and each hinge's generator
-    X = [[c/2, (a+b)/2], [-(a-b)/2, -c/2]] of (M1) into G[branch, i].  ``w``: scratch (8, 9)."""
-    rb, L, d = par[P_RB], par[P_L], par[P_D]
-    phi1, u, tw, cpsi, spsi, cphi, sphi = w[0, :3], w[1, :3], w[2, :3], w[3, :3], w[4, :3], w[5, :3], w[6, :3]
-    coef = w[7]
-    K1, K2 = par[P_K1 : P_K1 + 3], par[P_K2 : P_K2 + 3]
-    gait_roots_cs(par[P_PHI1 : P_PHI1 + 3], K1, K2, par[P_EPS], par[P_OM], c, s_, phi1, u)
-    det = twist_case2(phi1, u, rb, d, BETA, tw, cpsi, spsi, cphi, sphi)
-    nodes[0, q] = det
-    nodes[2, q] = t
-    if want_margin:
-        nodes[1, q] = _node_margin(det, cpsi, spsi, cphi, rb, d)
-    hinge_abc(u, tw, cpsi, spsi, sphi, rb, L, d, coef)
-    for b in range(3):
-        a_ = coef[3 * b]
-        b_ = coef[3 * b + 1]
-        c_ = coef[3 * b + 2]
-        G[b, i, 0] = 0.5 * c_
-        G[b, i, 1] = 0.5 * (a_ + b_)
-        # -(a - b)/2 = s (2d - L) / (2d), s = -a: exactly 0 for L = 2d (z = infinity is fixed)
-        G[b, i, 2] = -0.5 * a_ * (2.0 * d - L) / d
-        G[b, i, 3] = -0.5 * c_
-    Vn[i, 0] = tw[0]
-    Vn[i, 1] = tw[1]
-    Vn[i, 2] = tw[2]
-
-
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _pose_step(h, Vn, pose):
     """One step of the pose's collocation (theta' = w, p' = R(theta) v: triangular, so explicit) from the
     twist at the nodes ``Vn`` (s, 3); ``pose`` [x, y, theta] is advanced in place."""
@@ -255,29 +225,45 @@ def case2_integrate_cs(par, n, h, cs, Ys, poses, nodes, want_margin):
     Writes the hinge fundamental matrices at every step end into ``Ys`` (>= n+1, 3, 2, 2) (Ys[0] = I),
     the body-frame pose [x, y, theta] (from the identity) at every step end into ``poses`` (>= n+1, 3),
     and at every node (n*s of them) the proximal determinant, the margin (when ``want_margin``) and the
-    time into ``nodes`` (3, >= n s) (for the margin search).
+    time into ``nodes`` (3, >= n s) (for the margin search).  At each node: the roots, the body twist and
+    each hinge's generator X = [[c/2, (a+b)/2], [-(a-b)/2, -c/2]] of (M1).
     """
     s = GL_B.shape[0]
+    phi10, K1, K2 = par[P_PHI1 : P_PHI1 + 3], par[P_K1 : P_K1 + 3], par[P_K2 : P_K2 + 3]
+    eps, om, rb, L, d = par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D]
+    w = np.empty((8, 3))
+    phi1, u, tw, cpsi, spsi, cphi, sphi = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    coef = np.empty(9)
     G = np.empty((3, s, 4))
     Vn = np.empty((s, 3))
     Mw = np.empty((s, s, 4))
     Rw = np.empty((s, 4))
     Phi = np.empty((2, 2))
-    w = np.empty((8, 9))
     pose = np.zeros(3)
-    for b in range(3):
-        Ys[0, b, 0, 0] = 1.0
-        Ys[0, b, 0, 1] = 0.0
-        Ys[0, b, 1, 0] = 0.0
-        Ys[0, b, 1, 1] = 1.0
-    poses[0, 0] = 0.0
-    poses[0, 1] = 0.0
-    poses[0, 2] = 0.0
+    _identity_start(Ys, poses)
     for k in range(n):
         t0 = k * h
         for i in range(s):
             q = k * s + i
-            _node_generators(par, t0 + GL_C[i] * h, cs[0, q], cs[1, q], q, G, i, Vn, nodes, want_margin, w)
+            gait_roots_cs(phi10, K1, K2, eps, om, cs[0, q], cs[1, q], phi1, u)
+            det = twist_case2(phi1, u, rb, d, BETA, tw, cpsi, spsi, cphi, sphi)
+            nodes[0, q] = det
+            nodes[2, q] = t0 + GL_C[i] * h
+            if want_margin:
+                nodes[1, q] = _node_margin(det, cpsi, spsi, cphi, rb, d)
+            hinge_abc(u, tw, cpsi, spsi, sphi, rb, L, d, coef)
+            for b in range(3):
+                a_ = coef[3 * b]
+                b_ = coef[3 * b + 1]
+                c_ = coef[3 * b + 2]
+                G[b, i, 0] = 0.5 * c_
+                G[b, i, 1] = 0.5 * (a_ + b_)
+                # -(a - b)/2 = s (2d - L) / (2d), s = -a: exactly 0 for L = 2d (z = infinity is fixed)
+                G[b, i, 2] = -0.5 * a_ * (2.0 * d - L) / d
+                G[b, i, 3] = -0.5 * c_
+            Vn[i, 0] = tw[0]
+            Vn[i, 1] = tw[1]
+            Vn[i, 2] = tw[2]
         _pose_step(h, Vn, pose)
         poses[k + 1, 0] = pose[0]
         poses[k + 1, 1] = pose[1]
@@ -287,6 +273,19 @@ def case2_integrate_cs(par, n, h, cs, Ys, poses, nodes, want_margin):
             for r in range(2):
                 for q in range(2):
                     Ys[k + 1, b, r, q] = Phi[r, 0] * Ys[k, b, 0, q] + Phi[r, 1] * Ys[k, b, 1, q]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _identity_start(Ys, poses):
+    """Ys[0] = I for every branch, poses[0] = 0."""
+    for b in range(3):
+        Ys[0, b, 0, 0] = 1.0
+        Ys[0, b, 0, 1] = 0.0
+        Ys[0, b, 1, 0] = 0.0
+        Ys[0, b, 1, 1] = 1.0
+    poses[0, 0] = 0.0
+    poses[0, 1] = 0.0
+    poses[0, 2] = 0.0
 
 
 # ---------------------------------------------------------------------------------------------
