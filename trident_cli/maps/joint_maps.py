@@ -375,7 +375,8 @@ class GaitAnalysis:
 
     @property
     def exact_cycles(self) -> list[ExactCycle]:
-        return [ExactCycle(h, m, f) for h, m, f in zip(self.cycle_hinges, self.cycle_multipliers, self._cycle_fold())]
+        rows = zip(self.cycle_hinges, self.cycle_multipliers, self._cycle_fold())
+        return [ExactCycle(hinge=h, multipliers=m, fold_distance_min=f) for h, m, f in rows]
 
     def _cycle_fold(self) -> np.ndarray:
         n = self.cycle_hinges.shape[0]
@@ -384,7 +385,11 @@ class GaitAnalysis:
     @property
     def attracting_cycle(self) -> ExactCycle | None:
         return (
-            ExactCycle(self.cycle_hinges[0], self.cycle_multipliers[0], self._cycle_fold()[0])
+            ExactCycle(
+                hinge=self.cycle_hinges[0],
+                multipliers=self.cycle_multipliers[0],
+                fold_distance_min=self._cycle_fold()[0],
+            )
             if self.attracting
             else None
         )
@@ -489,7 +494,14 @@ _NFP = {"hyperbolic": 2, "parabolic": 1}
 def _mobius(M: np.ndarray, cls: int, fp: np.ndarray, mult: np.ndarray, lam: np.ndarray, rot: float) -> MobiusMap:
     name = CLASS_NAMES[int(cls)]
     m = _NFP.get(name, 0)
-    return MobiusMap(M, name, fp[:m], mult[:m], float(rot), lam[:m])
+    return MobiusMap(
+        matrix=M,
+        cls=name,
+        fixed_points=fp[:m],
+        multipliers=mult[:m],
+        rotation_number=float(rot),
+        eigenvalues=lam[:m],
+    )
 
 
 def _scalar(out: np.ndarray, name: str) -> float:
@@ -781,11 +793,11 @@ class BatchAnalysis:
         return int(self.status.shape[0])
 
 
-#: Bytes of input and output per point of :func:`analyze_batch` (Case 2): 21 input floats (168 B) and the
-#: outputs (21 eight-byte numbers and 5 booleans, 173 B), the fold margin in (8 B) and the fold distances
-#: out (48 B).  Scratch is per parallel chunk, not per point: about 100 kB (two 257-step stacks of 2x2
+#: Bytes per point of :func:`analyze_batch`'s kernel call: the parameter row (RUN_PAR, 24 floats), the result
+#: row (BATCH, 44 floats) and the fold margin; the typed columns copied out of the result rows take about as
+#: much again.  Scratch is per parallel chunk, not per point: about 100 kB (two 257-step stacks of 2x2
 #: matrices, the node tables, the pose stacks).
-BATCH_BYTES_PER_POINT = 8 * 21 + 8 * 21 + 5 + 8 + 48
+BATCH_BYTES_PER_POINT = 8 * RUN_PAR.size + 8 * BATCH.size + 8
 BATCH_SCRATCH_BYTES_PER_CHUNK = 8 * (2 * 257 * 12 + 3 * 256 * 6 + 2 * 257 * 3)
 
 
@@ -865,7 +877,9 @@ def analyze_batch(
         k.case1_batch(_batch_par(a, threshold), fm, res, int(chunks))
     elif P:
         k.case2_batch(_batch_par(a, threshold), fm, CONVERGE_FACTOR, res, int(chunks))
-    return _batch_case1(res, P, fm) if case == 1 else BatchAnalysis(2, fold_margin=fm, **_columns(res, _CASE2_FIELDS))
+    if case == 1:
+        return _batch_case1(res, P, fm)
+    return BatchAnalysis(case=2, fold_margin=fm, **_columns(res, _CASE2_FIELDS))
 
 
 def _batch_par(a: dict, threshold: float) -> np.ndarray:
@@ -943,7 +957,7 @@ def _batch_case1(res: np.ndarray, P: int, fm: np.ndarray) -> BatchAnalysis:
     Case-2 quantities (margin, orbits, first order) are NaN / -1 / False."""
     nan3 = np.full((P, 3), np.nan)
     return BatchAnalysis(
-        1,
+        case=1,
         margin_min=np.full(P, np.nan),
         displacement_per_cycle=np.zeros((P, 3)),
         fold_distance_min=nan3.copy(),
