@@ -41,6 +41,7 @@ from trident_cli.maps._layout import (
     P_POSE0,
     P_PTOL,
     P_RB,
+    P_TH0,
     P_TOL,
     SCAL_ERR,
     SCAL_STATUS,
@@ -108,8 +109,12 @@ def _case1_rhs(t, y, K1, K2, eps, om, th0, rb, L, d, beta, v0, dy):
 
 
 @njit(cache=True, error_model="numpy")
-def case1_integrate(K1, K2, eps, om, th0, rb, L, d, beta, v0, n, tab_a, tab_b, tab_c, Yr, Yh):
-    """One Case-1 cycle in n DOP853 steps; root and hinge matrices at every step end into Yr, Yh."""
+def case1_integrate(par, v0, n, Yr, Yh):
+    """One Case-1 cycle of gait ``par`` (from the heading P_TH0) in n DOP853 steps; root and hinge matrices at
+    every step end into Yr, Yh; ``v0`` (3, 2): (sin, cos) of the roots' start halves."""
+    K1, K2 = par[P_K1 : P_K1 + 3], par[P_K2 : P_K2 + 3]
+    eps, om, th0, rb, L, d = par[P_EPS], par[P_OM], par[P_TH0], par[P_RB], par[P_L], par[P_D]
+    tab_a, tab_b, tab_c = TAB_A, TAB_B, TAB_C
     st_n = tab_b.shape[0]
     h = 2.0 * np.pi / om / n
     y = np.zeros(24)
@@ -132,7 +137,7 @@ def case1_integrate(K1, K2, eps, om, th0, rb, L, d, beta, v0, n, tab_a, tab_b, t
                     if ar != 0.0:
                         for q in range(24):
                             ys[q] += h * ar * ks[r, q]
-                _case1_rhs(t0 + tab_c[st] * h, ys, K1, K2, eps, om, th0, rb, L, d, beta, v0, dy)
+                _case1_rhs(t0 + tab_c[st] * h, ys, K1, K2, eps, om, th0, rb, L, d, BETA, v0, dy)
                 for q in range(24):
                     ks[st, q] = dy[q]
             for st in range(st_n):
@@ -185,21 +190,18 @@ def _start(par, xi0):
 
 
 @njit(cache=True, error_model="numpy")
-def _case1_ladder(par, xi0, v0, Yr, Yh, Yr2, Yh2):
+def _case1_ladder(par, v0, Yr, Yh, Yr2, Yh2):
     """The step ladder of Case 1 (8th order: error = change / (ratio^8 - 1)) on the four scratch stacks;
     returns (steps, error estimate, the root and hinge matrices of the accepted run)."""
-    K1 = par[P_K1 : P_K1 + 3]
-    K2 = par[P_K2 : P_K2 + 3]
-    eps, om, rb, L, d = par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D]
     tol = par[P_TOL]
     pz = np.zeros(3)
     na = C1_LADDER[0]
-    case1_integrate(K1, K2, eps, om, xi0[8], rb, L, d, BETA, v0, na, TAB_A, TAB_B, TAB_C, Yr, Yh)
+    case1_integrate(par, v0, na, Yr, Yh)
     nb = na
     err = np.inf
     for r in range(1, len(C1_LADDER)):
         nb = C1_LADDER[r]
-        case1_integrate(K1, K2, eps, om, xi0[8], rb, L, d, BETA, v0, nb, TAB_A, TAB_B, TAB_C, Yr2, Yh2)
+        case1_integrate(par, v0, nb, Yr2, Yh2)
         ch = max(change(Yr, na, pz, Yr2, nb, pz), change(Yh, na, pz, Yh2, nb, pz))
         err = ch / ((nb / na) ** 8 - 1.0)
         if err <= tol and ch <= 1e-8:
@@ -231,7 +233,7 @@ def case1_point(par, M_out, cls_out, fp_out, mult_out, lam_out, rot_out, dphi, s
     Yh = np.empty((nmax + 1, 3, 2, 2))
     Yr2 = np.empty((nmax + 1, 3, 2, 2))
     Yh2 = np.empty((nmax + 1, 3, 2, 2))
-    nb, err, Yr2, Yh2 = _case1_ladder(par, xi0, v0, Yr, Yh, Yr2, Yh2)
+    nb, err, Yr2, Yh2 = _case1_ladder(par, v0, Yr, Yh, Yr2, Yh2)
     scal[SCAL_STEPS] = nb
     scal[SCAL_ERR] = err
     if not (err <= UNRESOLVED_ERR and unimodular(Yr2, nb) and unimodular(Yh2, nb)):
