@@ -64,12 +64,12 @@ from trident_cli.maps._posture import _node_margin, gait_roots_cs, hinge_abc, lo
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _stage_system(G, h, Mw, Rw):
+def _stage_system(G, h, Mw, Rw, gl_a, gl_b):
     """The stage equations Z_i - h sum_j a_ij G_j Z_j = I as 2x2 blocks: Mw (s, s, 4), right-hand sides Rw (s, 4)."""
-    s = GL_B.shape[0]
+    s = gl_b.shape[0]
     for i in range(s):
         for j in range(s):
-            ha = -h * GL_A[i, j]
+            ha = -h * gl_a[i, j]
             Mw[i, j, 0] = ha * G[j, 0]
             Mw[i, j, 1] = ha * G[j, 1]
             Mw[i, j, 2] = ha * G[j, 2]
@@ -83,10 +83,10 @@ def _stage_system(G, h, Mw, Rw):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _eliminate(Mw, Rw):
+def _eliminate(Mw, Rw, gl_b):
     """Forward 2x2-block Gaussian elimination without pivoting: block row k <- P_k^-1 row k (P_k the pivot
     block), then row k removed from the rows below it."""
-    s = GL_B.shape[0]
+    s = gl_b.shape[0]
     for k in range(s):
         p0 = Mw[k, k, 0]
         p1 = Mw[k, k, 1]
@@ -131,9 +131,9 @@ def _eliminate(Mw, Rw):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _back_substitute(Mw, Rw):
+def _back_substitute(Mw, Rw, gl_b):
     """The stage values Z_i into Rw (s, 4) from the eliminated (unit upper block-triangular) system."""
-    s = GL_B.shape[0]
+    s = gl_b.shape[0]
     for k in range(s - 2, -1, -1):
         for j in range(k + 1, s):
             Rw[k, 0] -= Mw[k, j, 0] * Rw[j, 0] + Mw[k, j, 1] * Rw[j, 2]
@@ -143,7 +143,7 @@ def _back_substitute(Mw, Rw):
 
 
 @njit(cache=True, error_model="numpy")
-def gl_step_propagator(G, h, Mw, Rw, Phi):
+def gl_step_propagator(G, h, Mw, Rw, Phi, gl_a, gl_b):
     """Phi (2, 2) = one Gauss-Legendre collocation step of Y' = G(t) Y from Y = I.
 
     ``G`` (s, 4): the generator [g00, g01, g10, g11] at the s nodes.  The stage values Z_i solve
@@ -152,16 +152,16 @@ def gl_step_propagator(G, h, Mw, Rw, Phi):
     at any step size the ladder accepts (a step too large to be solved this way gives non-finite
     numbers, a large change between rungs, and a finer rung).  ``Mw`` (s, s, 4), ``Rw`` (s, 4): scratch.
     """
-    s = GL_B.shape[0]
-    _stage_system(G, h, Mw, Rw)
-    _eliminate(Mw, Rw)
-    _back_substitute(Mw, Rw)
+    s = gl_b.shape[0]
+    _stage_system(G, h, Mw, Rw, gl_a, gl_b)
+    _eliminate(Mw, Rw, gl_b)
+    _back_substitute(Mw, Rw, gl_b)
     p00 = 1.0
     p01 = 0.0
     p10 = 0.0
     p11 = 1.0
     for i in range(s):
-        hb = h * GL_B[i]
+        hb = h * gl_b[i]
         p00 += hb * (G[i, 0] * Rw[i, 0] + G[i, 1] * Rw[i, 2])
         p01 += hb * (G[i, 0] * Rw[i, 1] + G[i, 1] * Rw[i, 3])
         p10 += hb * (G[i, 2] * Rw[i, 0] + G[i, 3] * Rw[i, 2])
@@ -195,10 +195,10 @@ def case2_integrate(par, n, Ys, pose, nodes, t_end=-1.0):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _pose_step(h, Vn, pose):
+def _pose_step(h, Vn, pose, gl_a, gl_b):
     """One step of the pose's collocation (theta' = w, p' = R(theta) v: triangular, so explicit) from the
     twist at the nodes ``Vn`` (s, 3); ``pose`` [x, y, theta] is advanced in place."""
-    s = GL_B.shape[0]
+    s = gl_b.shape[0]
     x = pose[0]
     y = pose[1]
     th = pose[2]
@@ -206,12 +206,12 @@ def _pose_step(h, Vn, pose):
     for i in range(s):
         thi = thn
         for j in range(s):
-            thi += h * GL_A[i, j] * Vn[j, 2]
+            thi += h * gl_a[i, j] * Vn[j, 2]
         ci = np.cos(thi)
         si = np.sin(thi)
-        x += h * GL_B[i] * (ci * Vn[i, 0] - si * Vn[i, 1])
-        y += h * GL_B[i] * (si * Vn[i, 0] + ci * Vn[i, 1])
-        th += h * GL_B[i] * Vn[i, 2]
+        x += h * gl_b[i] * (ci * Vn[i, 0] - si * Vn[i, 1])
+        y += h * gl_b[i] * (si * Vn[i, 0] + ci * Vn[i, 1])
+        th += h * gl_b[i] * Vn[i, 2]
     pose[0] = x
     pose[1] = y
     pose[2] = th
@@ -228,7 +228,10 @@ def case2_integrate_cs(par, n, h, cs, Ys, poses, nodes, want_margin):
     time into ``nodes`` (3, >= n s) (for the margin search).  At each node: the roots, the body twist and
     each hinge's generator X = [[c/2, (a+b)/2], [-(a-b)/2, -c/2]] of (M1).
     """
-    s = GL_B.shape[0]
+    # the method's tables as ordinary arrays: read as numba's frozen constants the stage loops compiled
+    # about 5-10% slower (measured on the compiled one-gait call and the batch)
+    gl_a, gl_b, gl_c, beta = GL_A.copy(), GL_B.copy(), GL_C.copy(), BETA.copy()
+    s = gl_b.shape[0]
     phi10, K1, K2 = par[P_PHI1 : P_PHI1 + 3], par[P_K1 : P_K1 + 3], par[P_K2 : P_K2 + 3]
     eps, om, rb, L, d = par[P_EPS], par[P_OM], par[P_RB], par[P_L], par[P_D]
     w = np.empty((8, 3))
@@ -246,9 +249,9 @@ def case2_integrate_cs(par, n, h, cs, Ys, poses, nodes, want_margin):
         for i in range(s):
             q = k * s + i
             gait_roots_cs(phi10, K1, K2, eps, om, cs[0, q], cs[1, q], phi1, u)
-            det = twist_case2(phi1, u, rb, d, BETA, tw, cpsi, spsi, cphi, sphi)
+            det = twist_case2(phi1, u, rb, d, beta, tw, cpsi, spsi, cphi, sphi)
             nodes[0, q] = det
-            nodes[2, q] = t0 + GL_C[i] * h
+            nodes[2, q] = t0 + gl_c[i] * h
             if want_margin:
                 nodes[1, q] = _node_margin(det, cpsi, spsi, cphi, rb, d)
             hinge_abc(u, tw, cpsi, spsi, sphi, rb, L, d, coef)
@@ -264,12 +267,12 @@ def case2_integrate_cs(par, n, h, cs, Ys, poses, nodes, want_margin):
             Vn[i, 0] = tw[0]
             Vn[i, 1] = tw[1]
             Vn[i, 2] = tw[2]
-        _pose_step(h, Vn, pose)
+        _pose_step(h, Vn, pose, gl_a, gl_b)
         poses[k + 1, 0] = pose[0]
         poses[k + 1, 1] = pose[1]
         poses[k + 1, 2] = pose[2]
         for b in range(3):
-            gl_step_propagator(G[b], h, Mw, Rw, Phi)
+            gl_step_propagator(G[b], h, Mw, Rw, Phi, gl_a, gl_b)
             for r in range(2):
                 for q in range(2):
                     Ys[k + 1, b, r, q] = Phi[r, 0] * Ys[k, b, 0, q] + Phi[r, 1] * Ys[k, b, 1, q]
