@@ -277,7 +277,7 @@ def _build_numbalsoda():
             h = 2.0 * math.pi / om_g / steps
             out[0] = y
             w = 1
-            for cyc in range(cycles):
+            for _cyc in range(cycles):
                 for st in range(steps):
                     t = st * h  # cycle-local time (u is periodic): no rounding of a large t
                     for i in range(12):

@@ -346,7 +346,7 @@ def profile(args, avail, repeats: int) -> None:
             for k in list(runs)[r % len(runs) :] + list(runs)[: r % len(runs)]:
                 res[k].append(runs[k][0]())
         rows = []
-        for k, (fn, ev) in runs.items():
+        for k, (_fn, ev) in runs.items():
             wall = statistics.median(x[0] for x in res[k])
             cpu = statistics.median(x[2] for x in res[k])
             kern = [x[1] for x in res[k] if x[1] is not None]

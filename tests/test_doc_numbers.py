@@ -45,7 +45,8 @@ from trident_cli.model import kinematics as K
 from trident_cli.model import lie
 from trident_cli.model.gait import Gait
 from trident_cli.model.geometry import PAPER_GEOMETRY, Geometry, wrap
-from trident_cli.sweep import runner as sweep
+from trident_cli.sweep import points as sweep_points
+from trident_cli.sweep import run as sweep_run
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -692,4 +693,6 @@ def test_sweep_bounds_are_the_codes():
     """docs/scenarios.md, The table: "Axis sizes are counted before any axis is built (at most 10^7 values per axis,
     2^62 points, 10^7 chunks)" (tests/test_hostile_sweep.py sends inputs beyond each)."""
     assert_doc_says("scenarios.md", "at most 10⁷ values per axis, 2⁶² points, 10⁷ chunks")
-    assert sweep.MAX_AXIS_VALUES == 10**7 and sweep.MAX_ANY_POINTS == 2**62 and sweep.MAX_CHUNKS == 10**7
+    assert (
+        sweep_points.MAX_AXIS_VALUES == 10**7 and sweep_points.MAX_ANY_POINTS == 2**62 and sweep_run.MAX_CHUNKS == 10**7
+    )

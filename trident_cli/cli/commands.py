@@ -257,4 +257,3 @@ def main() -> None:
                     pass
             os._exit(e.code if isinstance(e.code, int) else EXIT_INTERNAL if e.code else EXIT_OK)
         raise
-
