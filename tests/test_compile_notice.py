@@ -86,3 +86,23 @@ def test_a_local_sweep_cluster_says_once_that_its_workers_compile_on_a_cold_cach
     finally:
         compile_notice.set_hook(None)
     assert len(lines) == 1 and "compiling" in lines[0] and str(tmp_path) in lines[0]
+
+
+def test_the_default_cache_folder_follows_every_kernel_source(tmp_path, monkeypatch):
+    """numba checks only the source file of the kernel it loads, not of the kernels compiled into it from other
+    modules: a change to one of those (an editable install after `git pull`) must not reuse the stale copy."""
+    from trident_cli.core import meta
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    before = meta.cache_dir()
+    assert before.startswith(str(tmp_path / "trident" / "numba" / "src-"))
+    root = os.path.dirname(os.path.dirname(meta.__file__))
+    callee = os.path.join(root, "maps", "_case2.py")  # inlined into maps/_kernels.py's and maps/_batch.py's kernels
+    st = os.stat(callee)
+    try:
+        os.utime(callee, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
+        assert meta.cache_dir() != before
+    finally:
+        os.utime(callee, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert meta.cache_dir() == before

@@ -9,7 +9,8 @@ __version__ = "0.1.0"
 def cache_dir() -> str:
     """Where numba caches trident's compiled code: ``$NUMBA_CACHE_DIR`` when set, else the user's cache
     directory by the platform's convention (``$XDG_CACHE_HOME`` or ``~/.cache`` on Linux,
-    ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows) under ``trident/numba``.
+    ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows) under ``trident/numba/<stamp>``
+    (:func:`kernel_sources_stamp`).
 
     Never inside the installed package: a cache there breaks read-only installs, and pip's uninstall
     leaves the folder behind, where it shadows a later editable install as a namespace package.
@@ -23,7 +24,32 @@ def cache_dir() -> str:
         base = os.path.join(home, "Library", "Caches")
     else:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(home, ".cache")
-    return os.path.join(base, "trident", "numba")
+    return os.path.join(base, "trident", "numba", kernel_sources_stamp())
+
+
+#: The sources of the compiled kernels (relative to the package): numba checks only the file of the function it
+#: loads, not those of the functions compiled into it from other modules.
+KERNEL_SOURCES = ("maps", os.path.join("dynamics", "_kernels.py"), os.path.join("model", "_twist.py"))
+
+
+def kernel_sources_stamp() -> str:
+    """A short hash of the size and modification time of every kernel source: the default cache folder's last
+    part.  A kernel module that changed alone (a ``git pull`` in an editable install) would otherwise leave the
+    cached copies of the kernels that inline it in use, silently stale; with it, any change starts a new folder."""
+    import hashlib
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    stamps = []
+    for rel in KERNEL_SOURCES:
+        path = os.path.join(root, rel)
+        files = sorted(f for f in os.listdir(path) if f.endswith(".py")) if os.path.isdir(path) else [""]
+        for f in files:
+            try:
+                st = os.stat(os.path.join(path, f) if f else path)
+            except OSError:  # pragma: no cover - an installation without sources
+                continue
+            stamps.append(f"{rel}/{f}:{st.st_size}:{st.st_mtime_ns}")
+    return "src-" + hashlib.sha1("\n".join(stamps).encode()).hexdigest()[:12]
 
 
 def use_cache_dir() -> None:
