@@ -753,3 +753,21 @@ def _write(tmp_path, text):
     p = tmp_path / "s.toml"
     p.write_text(text)
     return p
+
+
+@pytest.mark.parametrize("case", [2, 1])
+def test_a_ladder_that_runs_to_its_last_rung_keeps_that_rung(monkeypatch, case):
+    """An error target no step count meets: both routes accept the ladder's last rung as it is, and agree with
+    each other and with the default target's maps.  (Before: the compiled kernels swapped buffers after the last
+    rung and read the coarser run under the finer step count, which in Case 2 failed the unimodularity check.)"""
+    xi0 = np.array([np.pi / 2, 0, -np.pi / 2, 0.1, -0.2, 0.3, 0, 0, 0.0])
+    gait = Gait([0, -0.69, 0], [0.49, 0, 0.49], 0.2, 1.0)
+    default = maps.gait_maps(PAPER, xi0, gait, case)
+    monkeypatch.setattr(maps, "CYCLE_TOL", 1e-300)
+    runs = [maps.gait_maps(PAPER, xi0, gait, case, route=r) for r in ("numpy", "compiled")]
+    for a in runs:
+        assert a.status == "ok" and a.steps_per_cycle > default.steps_per_cycle
+        assert a.error_estimate < 1e-12
+        for m, d in zip(a.branch_maps, default.branch_maps):
+            np.testing.assert_allclose(m.matrix, d.matrix, rtol=0, atol=1e-11)
+    assert runs[0].steps_per_cycle == runs[1].steps_per_cycle

@@ -204,7 +204,7 @@ def _case1_ladder(par, v0, Yr, Yh, Yr2, Yh2):
         case1_integrate(par, v0, nb, Yr2, Yh2)
         ch = max(change(Yr, na, pz, Yr2, nb, pz), change(Yh, na, pz, Yh2, nb, pz))
         err = ch / ((nb / na) ** 8 - 1.0)
-        if err <= tol and ch <= 1e-8:
+        if err <= tol and ch <= 1e-8 or r == len(C1_LADDER) - 1:  # the last rung as it is (no swap after it)
             break
         Yr, Yr2 = Yr2, Yr
         Yh, Yh2 = Yh2, Yh

@@ -379,7 +379,9 @@ def _ladder(par, out, work, nodes, pwork):
         case2_integrate_cs(par, nb, T / nb, PHASES[r], Yb, pb, nodes, False)
         ch = change(Ya, na, pa[na], Yb, nb, pb[nb])
         err = ch / ((nb / na) ** (2 * s) - 1.0)
-        if err <= tol and ch <= 1e-8:
+        # the last rung is accepted as it is (its error estimate decides the status): swapping after it would
+        # leave the caller the coarser run
+        if err <= tol and ch <= 1e-8 or r == len(STEP_LADDER) - 1:
             break
         Ya, Yb = Yb, Ya
         pa, pb = pb, pa
