@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import sampled_loop_margin
 
 from trident_cli.analysis import stability as sb
 from trident_cli.dynamics._kernels import rhs
 from trident_cli.dynamics.general import choose_steps, one_cycle
-from trident_cli.dynamics.simulate import loop_min_margin, simulate
+from trident_cli.dynamics.simulate import simulate
 from trident_cli.maps import joint_maps as maps
 from trident_cli.model.gait import Gait, Kappa
 from trident_cli.model.geometry import VERTEX_ANGLES, Geometry
@@ -50,11 +51,11 @@ def cross_ratio(z):
 
 def random_case2(rng, geom, min_margin=0.2):
     """A random gait and state whose root loop stays min_margin away from singular postures
-    (checked by simulate.loop_min_margin, a route independent of maps.py)."""
+    (checked by the brute-force sampled_loop_margin, a route independent of maps.py)."""
     for _ in range(200):
         gait = Gait(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.05, 0.35), rng.uniform(0.5, 2.0))
         xi0 = np.concatenate([rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 1)])
-        if loop_min_margin(geom, xi0, gait, samples=181)[0] > min_margin:
+        if sampled_loop_margin(geom, xi0, gait, samples=181)[0] > min_margin:
             return gait, xi0
     raise RuntimeError("no regular loop found")  # pragma: no cover
 
@@ -252,7 +253,7 @@ def test_paper_gait_attracting_orbit_equals_newton_and_other_points_are_pi(start
         x = np.r_[xi0[:3], c.hinge, 0.0, 0.0, 0.0]
         np.testing.assert_allclose(wrap(general_cycle(PAPER, x, PAPER_GAIT, 2)[3:6] - c.hinge), 0, atol=1e-10)
     np.testing.assert_allclose(an.displacement_per_cycle, newton.displacement_per_cycle, atol=1e-10)
-    assert an.margin_min == pytest.approx(loop_min_margin(PAPER, xi0, PAPER_GAIT)[0], rel=1e-5)
+    assert an.margin_min == pytest.approx(sampled_loop_margin(PAPER, xi0, PAPER_GAIT)[0], rel=1e-5)
     d = an.as_dict()
     assert set(d["exact_cycles"][0]) >= {"hinge", "multipliers", "multipliers_abs", "stable"}
     assert set(d["branch_maps"][0]) >= {"class", "fixed_points", "multipliers", "rotation_number"}
@@ -440,7 +441,7 @@ def test_batch_status_codes_singular_and_invalid():
     gait = Gait([0.2, -0.1, 0.3], [0.1, 0.4, -0.2], 0.3, 1.0)
     xi_sing = np.zeros(9)
     xi_sing[:3] = _singular_roots(geom) - gait.epsilon * (gait.K2 - gait.K1)
-    assert loop_min_margin(geom, xi_sing, gait)[0] <= 1e-3
+    assert sampled_loop_margin(geom, xi_sing, gait)[0] <= 1e-3
     pts = [(geom, gait, xi_sing), (geom, PAPER_GAIT, PAPER_XI0)]
     b = _run_batch(pts, 2)
     assert list(b.status) == [1, 0]
@@ -546,7 +547,7 @@ def test_loop_margin_against_a_dense_scan(rng):
         for _ in range(4):
             gait, xi0 = random_case2(rng, geom, 0.05)
             an = maps.gait_maps(geom, xi0, gait)
-            scan = loop_min_margin(geom, xi0, gait, samples=4001)[0]
+            scan = sampled_loop_margin(geom, xi0, gait, samples=4001)[0]
             assert scan - 1e-6 * max(1.0, scan) <= an.margin_min <= scan + 1e-12
 
 

@@ -14,10 +14,11 @@ from trident_cli.analysis.stability import (
 )
 from trident_cli.dynamics.closed_form import simulate_closed, simulate_span
 from trident_cli.dynamics.general import simulate_input
-from trident_cli.dynamics.simulate import loop_min_margin, simulate
+from trident_cli.dynamics.simulate import simulate
 from trident_cli.maps import _layout as mk
 from trident_cli.maps import _numpy as mn
 from trident_cli.maps import joint_maps as maps
+from trident_cli.maps.joint_maps import loop_min_margin
 from trident_cli.model.gait import Gait, lead_in
 from trident_cli.model.geometry import Geometry, wrap
 
@@ -210,7 +211,9 @@ def test_the_maps_orbit_is_newtons_orbit_to_1e9():
         assert m.residual < 1e-12
 
 
-def test_the_loop_margin_equals_a_dense_scan_of_the_svd(rng):
+def test_the_loop_margin_is_a_refined_dense_scan_of_the_svd(rng):
+    """The loop margin (nodes refined by parabolas) is at most a 721-sample scan of numpy's SVD, within the scan's
+    resolution of it, and found within one sample of the scan's minimiser; a crossing is margin 0."""
     from trident_cli.model.kinematics import proximal_block, singularity_margin
 
     for _ in range(5):
@@ -223,7 +226,10 @@ def test_the_loop_margin_equals_a_dense_scan_of_the_svd(rng):
         if np.any(dets[:-1] * dets[1:] <= 0):  # the loop crosses a singular posture between two samples
             assert m == 0.0
         else:
-            assert m == pytest.approx(min(ref), rel=1e-10) and t == pytest.approx(ts[int(np.argmin(ref))])
+            lo = min(ref)
+            assert lo - 1e-4 * max(1.0, lo) <= m <= lo + 1e-12
+            gap = abs(t - ts[int(np.argmin(ref))]) % gait.period
+            assert min(gap, gait.period - gap) <= 1.01 * gait.period / 720
 
 
 @pytest.mark.parametrize("seed", range(3))

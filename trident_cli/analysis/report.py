@@ -23,7 +23,7 @@ from trident_cli.analysis.stability import (
     hinge_warnings,
     nearest_stable,
 )
-from trident_cli.dynamics.simulate import loop_min_margin
+from trident_cli.maps.joint_maps import loop_min_margin
 from trident_cli.model import lie
 from trident_cli.model.gait import Gait, area_rule
 from trident_cli.model.geometry import Geometry

@@ -26,7 +26,7 @@ from trident_cli.analysis.stability import Equilibrium, first_order_equilibria
 from trident_cli.core import errors
 from trident_cli.dynamics.general import accuracy_warning, choose_steps, one_cycle, simulate_input, step_choice
 from trident_cli.dynamics.result import SimulationResult, concatenate
-from trident_cli.dynamics.simulate import loop_min_margin, simulate
+from trident_cli.dynamics.simulate import simulate
 from trident_cli.model import lie
 from trident_cli.model.gait import MAX_LOOP, Gait, Kappa, area_rule, lead_in
 from trident_cli.model.geometry import Geometry, rotation, wrap
@@ -112,9 +112,9 @@ def exact_displacement(geom: Geometry, xi: np.ndarray, gait: Gait, steps: int | 
     body twist, which depends on phi_.1 alone); otherwise, or when ``steps`` is given, or where the maps are
     not resolved (a loop at a singular posture), one cycle of the general integrator."""
     xi = np.asarray(xi, dtype=float)
-    if geom.N == 2 and steps is None:
-        from trident_cli.maps import joint_maps as maps
+    from trident_cli.maps import joint_maps as maps
 
+    if geom.N == 2 and steps is None:
         a = maps.gait_maps(geom, xi, gait, CASE_ROOT, threshold=0.0)
         if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
             return np.array(a.displacement_per_cycle, dtype=float)
@@ -127,15 +127,15 @@ def _checked_displacement(
     """The exact world displacement of one cycle, or None when the cycle's root loop reaches a singular posture
     (margin at or below ``threshold``).  Two links per branch: one compiled call of the closed-form maps settles
     both (the margin over the loop and the SE(2) step); otherwise a scan of the loop and one integrated cycle."""
-    if geom.N == 2 and steps is None:
-        from trident_cli.maps import joint_maps as maps
+    from trident_cli.maps import joint_maps as maps
 
+    if geom.N == 2 and steps is None:
         a = maps.gait_maps(geom, xi, gait, CASE_ROOT, threshold=threshold)
         if a.status == "singular" or not a.margin_min > threshold:
             return None
         if a.status == "ok" and np.all(np.isfinite(a.displacement_per_cycle)):
             return np.array(a.displacement_per_cycle, dtype=float)
-    if loop_min_margin(geom, xi, gait, 181)[0] <= threshold:
+    if maps.loop_min_margin(geom, xi, gait)[0] <= threshold:
         return None
     return exact_displacement(geom, xi, gait, steps)
 

@@ -100,7 +100,7 @@ def one_cycle(geom: Geometry, xi0: np.ndarray, gait: Gait, case: int, steps: int
     """The exact one-cycle map: xi(T) (n,) from xi(0) = ``xi0`` under ``gait`` (eq. (4) or (8)).
 
     ``steps``: fixed steps per cycle (default: :func:`choose_steps`).  No singularity stop: callers that need
-    one check the root loop with :func:`trident_cli.dynamics.simulate.loop_min_margin` (Case 2).
+    one check the root loop with :func:`trident_cli.maps.joint_maps.loop_min_margin` (Case 2).
     """
     xi0 = np.ascontiguousarray(xi0, dtype=float)
     if steps is None:

@@ -126,29 +126,3 @@ def _closed_route(
         if route == "closed":
             raise
         return None  # N != 2, or a loop so near a singular posture that the maps are not resolved
-
-
-def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait, samples: int = 721) -> tuple[float, float]:
-    """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when.
-
-    In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly, and the margin depends on
-    the roots alone, so this needs no simulation (and nothing compiled: all samples at once in numpy).
-    A change of sign of the proximal determinant between two samples is a crossing of a singular posture
-    (margin 0), located by bisection.
-    """
-    from trident_cli.maps import _numpy as mn
-
-    rb, d = geom.body_radius, geom.wheel_offset
-    ts = np.linspace(0.0, gait.period, samples)
-    phi10 = np.asarray(xi, dtype=float)[:3]
-    det, m = mn.prox_margin(phi10 + gait.integral(ts), rb, d)
-    cross = np.flatnonzero(det[:-1] * det[1:] <= 0)
-    if cross.size:
-        a, b, da = ts[cross[0]], ts[cross[0] + 1], det[cross[0]]
-        for _ in range(60):
-            mid = 0.5 * (a + b)
-            dm = float(mn.prox_margin(phi10 + gait.integral(mid), rb, d)[0])
-            a, b, da = (a, mid, da) if da * dm <= 0 else (mid, b, dm)
-        return 0.0, float(0.5 * (a + b))
-    i = int(np.argmin(m))
-    return float(m[i]), float(ts[i])

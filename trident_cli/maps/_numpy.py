@@ -492,6 +492,16 @@ def loop_margin(phi10, K1, K2, eps, om, rb, d, dets, margins, tn):
     return best, float(tb % T)
 
 
+def root_loop_margin(phi10, K1, K2, eps, om, rb, d):
+    """The loop margin exactly as the maps take it (the nodes of their first rung, then :func:`loop_margin`),
+    from the roots alone: (margin, time)."""
+    n = STEP_LADDER[0]
+    tn = ((np.arange(n)[:, None] + GL_C[None, :]) * (_PI2 / om / n)).ravel()
+    phi1, u = roots_and_rates(phi10, K1, K2, eps, om, tn)
+    _, det, *_ = twist(phi1, u, rb, d)
+    return loop_margin(phi10, K1, K2, eps, om, rb, d, det, prox_margin(phi1, rb, d)[1], tn)
+
+
 def _change(Ya, pa, Yb, pb) -> float:
     """Largest change of the one-cycle matrices (relative to their size) and of the pose."""
     big = np.maximum(1.0, np.max(np.abs(Yb), axis=(1, 2)))

@@ -624,6 +624,21 @@ def first_order_branches(geom: Geometry, phi1, gait: Gait) -> tuple[np.ndarray, 
     return coef, out
 
 
+def loop_min_margin(geom: Geometry, xi: np.ndarray, gait: Gait) -> tuple[float, float]:
+    """Smallest Case-2 singularity margin on the root joints' loop over one cycle from ``xi``, and when:
+    ``(margin, t)``, margin 0 at the first node past a crossing of a singular posture.
+
+    In Case 2 the roots follow phi_.1(t) = phi_.1(0) + int_0^t u exactly (eq. (14)) and the margin depends on the
+    roots alone, so this needs no simulation and holds for any number of links.  It is the loop margin of
+    :func:`gait_maps` (``margin_min``, ``margin_time``), bit for bit: the nodes of the first rung, refined by
+    successive parabolic interpolation."""
+    xi = np.asarray(xi, dtype=float)
+    m, t = _numpy.root_loop_margin(
+        xi[:3], gait.K1, gait.K2, gait.epsilon, gait.omega, geom.body_radius, geom.wheel_offset
+    )
+    return float(m), float(t)
+
+
 def gait_maps(
     geom: Geometry,
     xi0,
