@@ -697,6 +697,10 @@ def test_the_fold_is_exact_at_L_2d_and_continuous_in_L():
     np.testing.assert_allclose(d4[brisk] / d3[brisk], 0.1, atol=0.002)
 
 
+#: The fold criterion before issue 15 (an attractor within this of +-pi), which the test below compares with.
+OLD_FOLDED_TOL = 1e-6
+
+
 def test_folded_changes_smoothly_with_link_length():
     """issue 15: with FOLDED_TOL the share of folded attractors fell from ~95 % at L = 2 to 0 at L = 2.025 (an
     equality tolerance at a fixed point that exists at L = 2d only); with the fold margin it moves by a few
@@ -708,7 +712,7 @@ def test_folded_changes_smoothly_with_link_length():
         an = _batch_at(L, K1, K2)
         st = an.stable
         share.append(np.sum(st & an.folded.any(1)) / st.sum())
-        old_share.append(np.sum(st & (an.fold_distance <= maps.FOLDED_TOL).any(1)) / st.sum())
+        old_share.append(np.sum(st & (an.fold_distance <= OLD_FOLDED_TOL).any(1)) / st.sum())
         assert np.all(an.folded == (an.fold_distance_min <= an.fold_margin[:, None]))
         assert np.all(an.unfolded_stable == (st & ~an.folded.any(1)))
     share, old_share = np.array(share), np.array(old_share)

@@ -118,9 +118,6 @@ CYCLE_TOL = 1e-13
 #: A map is parabolic when |tr^2 - 4| / 4 (about | |tr| - 2 |) is at most this: the multiplier is then 1
 #: within ~2 sqrt(tol) = 2e-5 (the matrix itself is computed to ~1e-13).
 PARABOLIC_TOL = 1e-10
-#: Kept for callers of the old criterion (an attractor within this of +-pi); "folded" is now physical:
-#: the attracting orbit comes within the robot's fold margin of +-pi along the cycle (see :func:`fold_distance`).
-FOLDED_TOL = 1e-6
 #: Hinge convergence target for ``converge_cycles``: cycles until a deviation shrinks by this factor.
 CONVERGE_FACTOR = 1e-6
 
