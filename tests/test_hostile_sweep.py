@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from cli_helpers import assert_failure, invoke, json_of
@@ -309,9 +310,25 @@ def test_property_any_damage_to_the_parts_resumes_to_the_fresh_table(
             make_special(chunk(out, i), how)
         if not (chunk(out, i).is_file() and chunk(out, i).read_bytes() == originals[i]):
             changed.add(i)
+    # a flipped byte that neither a page checksum covers nor the decoding reads (a page header's unused field)
+    # leaves the part's table as it was: reusing it is right, so such a part may or may not be computed again
+    damaged = {i for i in changed if not _reads_as(chunk(out, i), originals[i])}
     r = resume(p, out, cluster)
-    assert r.status == "ok" and set(r.chunks_computed) == changed
+    assert r.status == "ok" and damaged <= set(r.chunks_computed) <= changed
     assert pq.read_table(out).equals(reference, check_metadata=True)
+
+
+def _reads_as(path: Path, original: bytes) -> bool:
+    """Whether the file at ``path`` is a regular file whose table (page checksums verified) is ``original``'s."""
+    if not path.is_file() or path.is_symlink():
+        return False
+    try:
+        with pq.ParquetFile(pa.BufferReader(path.read_bytes()), page_checksum_verification=True) as f:
+            got = f.read()
+        with pq.ParquetFile(pa.BufferReader(original)) as f:
+            return got.equals(f.read(), check_metadata=True) and f.schema_arrow.metadata == got.schema.metadata
+    except Exception:  # noqa: BLE001 - any failure to read is damage
+        return False
 
 
 # ---------------------------------------------------------------------------------------------
