@@ -106,3 +106,23 @@ def test_the_default_cache_folder_follows_every_kernel_source(tmp_path, monkeypa
     finally:
         os.utime(callee, ns=(st.st_atime_ns, st.st_mtime_ns))
     assert meta.cache_dir() == before
+
+
+def test_the_stamp_covers_every_module_numba_compiles():
+    """Every module that imports numba (and the layout its kernels read as constants) is in KERNEL_SOURCES, so
+    that a change to any of them starts a new cache folder; and nothing else is, so that other edits keep it."""
+    import ast
+    from pathlib import Path
+
+    from trident_cli.core import meta
+
+    root = Path(meta.__file__).resolve().parents[1]
+    compiled = set()
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            if any(n == "numba" or n.startswith("numba.") for n in names) and node.col_offset == 0:
+                compiled.add(str(path.relative_to(root)))
+    assert compiled | {os.path.join("maps", "_layout.py")} == set(meta.KERNEL_SOURCES)

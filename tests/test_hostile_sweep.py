@@ -741,7 +741,8 @@ def test_a_double_signal_leaves_at_once_with_one_json_object_and_no_traceback(tm
         "twice: stopped at once" in d["message"] or d["message"].startswith("interrupted: ")
     )
     assert "Traceback" not in r.stderr and "Error" not in r.stderr, r.stderr
-    assert r.stderr.strip() == f"trident: {d['message']}"  # one paragraph: no warning of a leaked resource either
+    said = [x for x in r.stderr.strip().splitlines() if not x.startswith("trident: compiling the numerical kernels")]
+    assert said == [f"trident: {d['message']}"]  # one paragraph (and the line before a first compilation, if any)
 
 
 def test_what_a_double_signal_kept_resumes_to_the_uninterrupted_table(tmp_path, real_reference):

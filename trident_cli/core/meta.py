@@ -27,9 +27,25 @@ def cache_dir() -> str:
     return os.path.join(base, "trident", "numba", kernel_sources_stamp())
 
 
-#: The sources of the compiled kernels (relative to the package): numba checks only the file of the function it
-#: loads, not those of the functions compiled into it from other modules.
-KERNEL_SOURCES = ("maps", os.path.join("dynamics", "_kernels.py"), os.path.join("model", "_twist.py"))
+#: The sources of the compiled kernels (relative to the package): every module that numba compiles, and the
+#: layout whose constants the kernels read as globals (frozen into the compiled code).  numba checks only the file
+#: of the function it loads, not those of the functions compiled into it from other modules.
+KERNEL_SOURCES = tuple(
+    os.path.join(*m.split("/"))
+    for m in (
+        "dynamics/_kernels.py",
+        "model/_twist.py",
+        "maps/_batch.py",
+        "maps/_case1.py",
+        "maps/_case2.py",
+        "maps/_classify.py",
+        "maps/_first_order.py",
+        "maps/_fold.py",
+        "maps/_kernels.py",
+        "maps/_layout.py",
+        "maps/_posture.py",
+    )
+)
 
 
 def kernel_sources_stamp() -> str:
@@ -41,14 +57,11 @@ def kernel_sources_stamp() -> str:
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     stamps = []
     for rel in KERNEL_SOURCES:
-        path = os.path.join(root, rel)
-        files = sorted(f for f in os.listdir(path) if f.endswith(".py")) if os.path.isdir(path) else [""]
-        for f in files:
-            try:
-                st = os.stat(os.path.join(path, f) if f else path)
-            except OSError:  # pragma: no cover - an installation without sources
-                continue
-            stamps.append(f"{rel}/{f}:{st.st_size}:{st.st_mtime_ns}")
+        try:
+            st = os.stat(os.path.join(root, rel))
+        except OSError:  # pragma: no cover - an installation without sources
+            continue
+        stamps.append(f"{rel}:{st.st_size}:{st.st_mtime_ns}")
     return "src-" + hashlib.sha1("\n".join(stamps).encode()).hexdigest()[:12]
 
 

@@ -65,7 +65,9 @@ class _Cluster:
                         threads_per_worker=1,
                         processes=True,
                         dashboard_address=None,
-                        silence_logs=logging.ERROR,
+                        # Dask's own errors (a worker whose heartbeat finds the scheduler closed while a failed
+                        # sweep shuts down) are not the user's: what fails in a task comes back as its exception
+                        silence_logs=logging.CRITICAL,
                         env=dict(WORKER_ENV),
                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                     )
