@@ -104,19 +104,7 @@ def section_a(args) -> dict:
         an.as_dict()
         orb = newton_route(geom, XI0[:3], gait)
         k = maps._k()  # where the time goes: the compiled call alone, on the inputs gait_maps builds
-        par = np.empty(_layout.N_PAR)
-        par[0:3], par[3:6], par[6:9] = XI0[0:3], gait.K1, gait.K2
-        par[9:17] = (
-            gait.epsilon,
-            gait.omega,
-            geom.body_radius,
-            geom.link_length,
-            geom.wheel_offset,
-            1e-3,
-            maps.CYCLE_TOL,
-            maps.PARABOLIC_TOL,
-        )
-        par[17:20], par[_layout.P_TH0] = XI0[3:6], XI0[8]
+        par = maps.case2_par(geom, XI0, gait, 1e-3)
         buf = np.empty(_layout.N_OUT)
         k.case2_flat(par, buf)
         assert np.allclose(buf[: _layout.N_OUT], maps._case2_flat(geom, XI0, gait, 1e-3), equal_nan=True)

@@ -33,6 +33,7 @@ import numpy as np
 
 from trident_cli.dynamics.result import DEFAULT_THRESHOLD, SimulationResult
 from trident_cli.maps import joint_maps as maps
+from trident_cli.maps._layout import RUN_PAR
 from trident_cli.model.gait import Gait
 from trident_cli.model.geometry import Geometry
 
@@ -55,25 +56,8 @@ def _compiled_run(par: np.ndarray, S: int, K: int, t0: float):
 
 
 def _par(geom: Geometry, xi0: np.ndarray, gait: Gait, threshold: float) -> np.ndarray:
-    k = _mn()
-    par = np.zeros(k.N_PAR + 3)
-    par[0:3] = xi0[0:3]
-    par[3:6] = gait.K1
-    par[6:9] = gait.K2
-    par[9:17] = (
-        gait.epsilon,
-        gait.omega,
-        geom.body_radius,
-        geom.link_length,
-        geom.wheel_offset,
-        threshold,
-        maps.CYCLE_TOL,
-        maps.PARABOLIC_TOL,
-    )
-    par[17:20] = xi0[3:6]
-    par[k.P_TH0] = xi0[8]
-    par[k.N_PAR : k.N_PAR + 3] = xi0[6:9]
-    return par
+    """The run's parameter vector: the maps' layout with the start pose (``RUN_PAR``)."""
+    return maps.case2_par(geom, xi0, gait, threshold, RUN_PAR)
 
 
 def simulate_closed(
