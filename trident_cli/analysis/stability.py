@@ -196,22 +196,25 @@ def first_order_equilibria(
         if not res < residual_tol * max(1.0, scale):
             continue
         J = ad.jacobian(delta, hinge)
-        eig = np.linalg.eigvals(np.eye(hinge.size) + J)
-        rho = float(np.max(np.abs(eig)))
-        # a double root is marginal whatever the rounding; otherwise |rho - 1| <= 1e-9 is, except for tiny
-        # gaits, where rho - 1 (proportional to the gait's scale) is below 1e-9 for every root
-        v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
-        out.append(
-            Equilibrium(
-                hinge=wrap(hinge),
-                eigenvalues=eig,
-                spectral_radius=rho,
-                verdict=v,
-                residual=res,
-                multiplicity=tuple(int(c[1]) for c in combo),
-            )
-        )
+        out.append(_equilibrium(combo, hinge, np.linalg.eigvals(np.eye(hinge.size) + J), res, scale))
     return out
+
+
+def _equilibrium(combo, hinge: np.ndarray, eig: np.ndarray, res: float, scale: float) -> Equilibrium:
+    """One root of the first-order map, ``combo`` its per-branch roots (angle, multiplicity, ...), with its
+    eigenvalues of I + dDelta/dphi_.2 and verdict."""
+    rho = float(np.max(np.abs(eig)))
+    # a double root is marginal whatever the rounding; otherwise |rho - 1| <= 1e-9 is, except for tiny
+    # gaits, where rho - 1 (proportional to the gait's scale) is below 1e-9 for every root
+    v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
+    return Equilibrium(
+        hinge=wrap(hinge),
+        eigenvalues=eig,
+        spectral_radius=rho,
+        verdict=v,
+        residual=res,
+        multiplicity=tuple(int(c[1]) for c in combo),
+    )
 
 
 def _case2_equilibria(geom: Geometry, phi1: np.ndarray, gait: Gait, scale: float, residual_tol: float) -> list:
@@ -227,19 +230,7 @@ def _case2_equilibria(geom: Geometry, phi1: np.ndarray, gait: Gait, scale: float
         res = float(np.max(np.abs(coef[:, 0] + coef[:, 1] * np.cos(hinge) + coef[:, 2] * np.sin(hinge))))
         if not res < residual_tol * max(1.0, scale):
             continue
-        eig = 1.0 + np.array([c[2] for c in combo])
-        rho = float(np.max(np.abs(eig)))
-        v = "marginal" if any(c[1] > 1 for c in combo) else verdict(rho, min(MARGINAL_TOL, 1e-6 * scale))
-        out.append(
-            Equilibrium(
-                hinge=wrap(hinge),
-                eigenvalues=eig,
-                spectral_radius=rho,
-                verdict=v,
-                residual=res,
-                multiplicity=tuple(int(c[1]) for c in combo),
-            )
-        )
+        out.append(_equilibrium(combo, hinge, 1.0 + np.array([c[2] for c in combo]), res, scale))
     return out
 
 
