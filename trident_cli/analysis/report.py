@@ -175,7 +175,7 @@ def analyze_gait(
     if case == CASE_ROOT and 2 <= geom.N <= MAX_N_EQUILIBRIA and moving and not any(e.stable for e in eqs):
         warnings.append("no stable first-order hinge equilibrium: the hinges are not expected to settle")
     warnings.extend(hinge_warnings(eqs, start[3:n]))
-    loop_margin = _loop_margin(geom, start, gait, case, threshold, warnings)
+    loop_margin = _loop_margin(geom, start, gait, case, threshold, warnings, maps_res)
     return AnalysisReport(
         name=name,
         case=case,
@@ -240,13 +240,17 @@ def _exact_cycle(
 
 
 def _loop_margin(
-    geom: Geometry, start: np.ndarray, gait: Gait, case: int, threshold: float, warnings: list[str]
+    geom: Geometry, start: np.ndarray, gait: Gait, case: int, threshold: float, warnings: list[str], maps_res=None
 ) -> float | None:
     """Case 2: the smallest singularity margin on the roots' loop of the first cycle (a warning when a run would
-    stop there); None in Case 1, whose roots do not return."""
+    stop there); None in Case 1, whose roots do not return.  Taken from the maps' analysis when it has one (the
+    same computation, :func:`~trident_cli.maps.joint_maps.loop_min_margin`)."""
     if case != CASE_ROOT:
         return None
-    loop_margin, loop_t = loop_min_margin(geom, start, gait)
+    if maps_res is not None and np.isfinite(maps_res.margin_min):
+        loop_margin, loop_t = maps_res.margin_min, maps_res.margin_time
+    else:
+        loop_margin, loop_t = loop_min_margin(geom, start, gait)
     if loop_margin <= threshold:
         warnings.append(
             f"the root-joint loop of this gait comes to a singular posture (margin {loop_margin:.1e} "
